@@ -1,0 +1,50 @@
+"""Target input programs: geometry of circle/helix, determinism of random maneuvers."""
+
+import numpy as np
+import pytest
+
+from uav_pursuit_env import dynamics as dyn
+from uav_pursuit_env import maneuvers
+
+
+def fly(program, state, seconds, dt=0.05):
+    target = dyn.target_model()
+    states = [state]
+    for k in range(int(round(seconds / dt))):
+        state = target.step(state, program(k * dt, state), dt)
+        states.append(state)
+    return np.array(states)
+
+
+def test_circle_has_requested_radius():
+    track = fly(maneuvers.circle(speed=10.0, radius=80.0), np.array([0, 0, 50, 10.0, 0, 0]), 60.0)
+    centre = np.array([0.0, 80.0])
+    radii = np.linalg.norm(track[:, :2] - centre, axis=1)
+    np.testing.assert_allclose(radii, 80.0, rtol=1e-6)
+    np.testing.assert_allclose(track[:, dyn.Z], 50.0)
+
+
+def test_helix_radius_and_climb():
+    gamma = np.deg2rad(10.0)
+    track = fly(maneuvers.helix(speed=12.0, radius=60.0, climb_angle=gamma), np.array([0, 0, 0, 12.0, gamma, 0]), 40.0)
+    centre = np.array([0.0, 60.0])
+    np.testing.assert_allclose(np.linalg.norm(track[:, :2] - centre, axis=1), 60.0, rtol=1e-6)
+    assert track[-1, dyn.Z] == pytest.approx(12.0 * np.sin(gamma) * 40.0, rel=1e-9)
+
+
+def test_random_maneuver_is_seeded_and_bounded():
+    a, b, c = (maneuvers.RandomManeuver(seed=s) for s in (3, 3, 4))
+    state = np.array([0, 0, 100, 10.0, 0, 0])
+    ta, tb, tc = (fly(p, state, 60.0) for p in (a, b, c))
+    np.testing.assert_array_equal(ta, tb)
+    assert not np.array_equal(ta, tc)
+    assert np.all(np.abs(ta[:, dyn.GAMMA]) < np.deg2rad(40.0))
+
+
+def test_bad_program_parameters_raise():
+    with pytest.raises(ValueError, match="radius"):
+        maneuvers.circle(10.0, 0.0)
+    with pytest.raises(ValueError, match="command"):
+        maneuvers.ConstantInput((1.0, np.nan, 0.0))
+    with pytest.raises(ValueError, match="speed_range"):
+        maneuvers.RandomManeuver(seed=0, speed_range=(5.0, 1.0))

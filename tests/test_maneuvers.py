@@ -33,7 +33,7 @@ def test_helix_radius_and_climb():
 
 
 def test_random_maneuver_is_seeded_and_bounded():
-    a, b, c = (maneuvers.RandomManeuver(seed=s) for s in (3, 3, 4))
+    a, b, c = (maneuvers.random_maneuver(seed=s) for s in (3, 3, 4))
     state = np.array([0, 0, 100, 10.0, 0, 0])
     ta, tb, tc = (fly(p, state, 60.0) for p in (a, b, c))
     np.testing.assert_array_equal(ta, tb)
@@ -47,4 +47,17 @@ def test_bad_program_parameters_raise():
     with pytest.raises(ValueError, match="command"):
         maneuvers.ConstantInput((1.0, np.nan, 0.0))
     with pytest.raises(ValueError, match="speed_range"):
-        maneuvers.RandomManeuver(seed=0, speed_range=(5.0, 1.0))
+        maneuvers.random_maneuver(seed=0, speed_range=(5.0, 1.0))
+
+
+def test_batched_schedule_matches_single_schedules():
+    rng = np.random.default_rng(5)
+    commands = maneuvers.random_schedule(rng, 6, batch=(3,))
+    batched = maneuvers.PiecewiseConstant(commands, segment=2.0)
+    states = np.tile(np.array([0, 0, 0, 10.0, 0.0, 0.0]), (3, 1))
+    times = np.array([0.0, 3.0, 100.0])
+    out = batched(times, states)
+    for b in range(3):
+        single = maneuvers.PiecewiseConstant(commands[b], segment=2.0)
+        np.testing.assert_array_equal(out[b], single(times[b], states[b]))
+    np.testing.assert_array_equal(out[2], commands[2, -1])

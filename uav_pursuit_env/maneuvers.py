@@ -9,7 +9,7 @@ after construction, so an episode is reproducible from its seed.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -83,50 +83,74 @@ class AutopilotHold:
         return _broadcast(np.array([self.speed, self.gamma, self.chi], dtype=float), state)
 
 
-@dataclass(frozen=True)
-class RandomManeuver:
-    """Seeded piecewise-constant random maneuvers (acceleration model).
+def random_schedule(
+    rng: np.random.Generator,
+    n_segments: int,
+    speed_range: tuple[float, float] = (9.0, 14.0),
+    max_a_h: float = 2.0,
+    max_a_v: float = 0.5,
+    batch: tuple[int, ...] = (),
+) -> np.ndarray:
+    """Draw ``batch + (n_segments, 3)`` random acceleration-model commands ``[v_c, a_h, a_v]``.
 
-    Every ``segment`` seconds a new command is drawn: speed uniform in ``speed_range``, ``a_h``
-    uniform in ``[-max_a_h, max_a_h]``, ``a_v`` uniform in ``[-max_a_v, max_a_v]``. The vertical
-    command is reversed while ``|gamma|`` exceeds ``gamma_soft_limit`` and still pointing outwards,
-    so the target never climbs or dives into the flight-path limit. The schedule is drawn once at
-    construction from ``seed`` (``horizon`` seconds), so calls are pure functions of ``(t, state)``.
+    Speed uniform in ``speed_range``, ``a_h`` uniform in ``[-max_a_h, max_a_h]``, ``a_v`` uniform in
+    ``[-max_a_v, max_a_v]``.
+    """
+    lo, hi = speed_range
+    if not 0 < lo <= hi:
+        raise ValueError(f"speed_range must satisfy 0 < low <= high, got {speed_range!r}")
+    if max_a_h < 0 or max_a_v < 0:
+        raise ValueError(f"max_a_h and max_a_v must be non-negative, got {max_a_h!r}, {max_a_v!r}")
+    shape = tuple(batch) + (int(n_segments),)
+    return np.stack(
+        (rng.uniform(lo, hi, shape), rng.uniform(-max_a_h, max_a_h, shape), rng.uniform(-max_a_v, max_a_v, shape)),
+        axis=-1,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class PiecewiseConstant:
+    """Piecewise-constant acceleration-model commands: ``commands[..., k, :]`` holds on
+    ``[k segment, (k+1) segment)``, the last one for ever after.
+
+    ``commands`` is ``(K, 3)`` for one schedule or ``(B, K, 3)`` for one per environment (then ``t``
+    may be a ``(B,)`` array of per-environment times). The vertical command is reversed while
+    ``|gamma|`` exceeds ``gamma_soft_limit`` and points outwards, so a random target never climbs or
+    dives into the flight-path limit.
     """
 
-    seed: int
+    commands: np.ndarray
     segment: float = 4.0
-    speed_range: tuple[float, float] = (9.0, 14.0)
-    max_a_h: float = 2.0
-    max_a_v: float = 0.5
     gamma_soft_limit: float = float(np.deg2rad(25.0))
-    horizon: float = 600.0
-    _schedule: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        if self.segment <= 0 or self.horizon <= 0:
-            raise ValueError(f"segment and horizon must be positive, got {self.segment!r}, {self.horizon!r}")
-        lo, hi = self.speed_range
-        if not 0 < lo <= hi:
-            raise ValueError(f"speed_range must satisfy 0 < low <= high, got {self.speed_range!r}")
-        rng = np.random.default_rng(self.seed)
-        n = int(np.ceil(self.horizon / self.segment)) + 1
-        schedule = np.column_stack(
-            (
-                rng.uniform(lo, hi, n),
-                rng.uniform(-self.max_a_h, self.max_a_h, n),
-                rng.uniform(-self.max_a_v, self.max_a_v, n),
-            )
-        )
-        object.__setattr__(self, "_schedule", schedule)
+        cmd = np.asarray(self.commands, dtype=float)
+        if cmd.ndim < 2 or cmd.shape[-1] != 3 or cmd.shape[-2] < 1 or not np.all(np.isfinite(cmd)):
+            raise ValueError(f"commands must be a finite (..., K, 3) array, got shape {cmd.shape}")
+        if not self.segment > 0:
+            raise ValueError(f"segment must be positive, got {self.segment!r}")
+        object.__setattr__(self, "commands", cmd)
 
-    def __call__(self, t: float, state: np.ndarray) -> np.ndarray:
-        k = min(int(t // self.segment), len(self._schedule) - 1)
-        cmd = _broadcast(self._schedule[k], state)
+    def __call__(self, t: float | np.ndarray, state: np.ndarray) -> np.ndarray:
+        n_seg = self.commands.shape[-2]
+        k = np.minimum((np.asarray(t) // self.segment).astype(int), n_seg - 1)
+        if self.commands.ndim == 2:
+            cmd = _broadcast(self.commands[k], state)
+        else:
+            cmd = np.take_along_axis(self.commands, np.broadcast_to(k, self.commands.shape[:-2])[..., None, None], -2)[..., 0, :]
+            cmd = _broadcast(cmd, state)
         gamma = state[..., GAMMA]
         outward = (np.abs(gamma) > self.gamma_soft_limit) & (np.sign(cmd[..., 2]) == np.sign(gamma))
         cmd[..., 2] = np.where(outward, -cmd[..., 2], cmd[..., 2])
         return cmd
+
+
+def random_maneuver(seed: int, horizon: float = 600.0, segment: float = 4.0, **limits) -> PiecewiseConstant:
+    """Seeded random piecewise-constant maneuvers over ``horizon`` seconds (see :func:`random_schedule`)."""
+    if not horizon > 0:
+        raise ValueError(f"horizon must be positive, got {horizon!r}")
+    n = int(np.ceil(horizon / segment)) + 1
+    return PiecewiseConstant(random_schedule(np.random.default_rng(seed), n, **limits), segment=segment)
 
 
 __all__ = [
@@ -137,5 +161,7 @@ __all__ = [
     "circle",
     "helix",
     "AutopilotHold",
-    "RandomManeuver",
+    "random_schedule",
+    "PiecewiseConstant",
+    "random_maneuver",
 ]

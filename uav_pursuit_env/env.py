@@ -1,0 +1,229 @@
+"""The PettingZoo ParallelEnv: N chaser UAVs tracking a maneuvering target over a communication graph."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from .dynamics import CHI
+from .observations import OBS_BOUND
+from .scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
+from .world import PursuitWorld, StepInfo
+
+AGENT_PREFIX = "chaser_"
+
+
+def check_action(name: str, action: Any, dim: int) -> np.ndarray:
+    """An action as a float64 ``(dim,)`` array, or a clear error naming ``name``."""
+    if isinstance(action, (str, bytes)) or action is None:
+        raise TypeError(f"action for {name} must be a numeric array of shape ({dim},), got {type(action).__name__}")
+    arr = np.asarray(action)
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise TypeError(f"action for {name} must be a real numeric array of shape ({dim},), got dtype {arr.dtype}")
+    if arr.shape != (dim,):
+        raise ValueError(f"action for {name} must have shape ({dim},), got {arr.shape}")
+    arr = arr.astype(np.float64)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"action for {name} must be finite, got {arr.tolist()} (NaN/inf actions are rejected)")
+    return arr
+
+
+class PursuitParallelEnv(ParallelEnv):
+    """Cooperative UAV pursuit (PettingZoo ``ParallelEnv``).
+
+    N chasers (``chaser_0 .. chaser_{N-1}``) with the dissertation's point-mass dynamics track a
+    maneuvering target. Who hears whom is decided by the communication graph (adjacency ``A``,
+    row i lists whom agent i hears) and who hears the target by the pinning gains ``b``; both may
+    switch in time. Observations contain only what an agent could know.
+
+    ## Action space
+    ``Box(-1, 1, (3 + message_dim,), float32)``. For autopilot chasers (Eq. 2.1):
+
+    | index | meaning | physical range (default) |
+    |---|---|---|
+    | 0 | speed command v_c | ``action_limits.speed`` (4 - 40 m/s), affine |
+    | 1 | flight-path command gamma_c | ``+-action_limits.gamma`` (60 deg) |
+    | 2 | course change chi_c - chi | ``+-action_limits.course_change`` (pi) |
+    | 3.. | message broadcast to the agents that hear this one | delivered in their next observation |
+
+    For acceleration chasers (Eq. 2.6) indices 1, 2 are ``a_h``, ``a_v`` in ``+-action_limits.a_h/a_v``.
+    Finite actions outside [-1, 1] are clipped and flagged in ``infos["action_clipped"]``; NaN/inf,
+    wrong shape or dtype raise. ``action_from_command(agent, command)`` converts physical commands.
+
+    ## Observation space
+    ``Box(-1000, 1000, (D,), float64)``, laid out by :class:`~uav_pursuit_env.observations.ObservationLayout`
+    (``env.layout.describe()`` lists every slice): own navigation state, the target block (masked
+    unless pinned), and one slot per other chaser (masked unless linked). Modes: ``truth``
+    (complete information), ``measurement`` (GPS+IMU and seeker readings), ``estimate`` (env-run EKFs).
+
+    ## Rewards
+    Per agent: ``-distance_weight |p_i - slot_i| / distance_scale - effort_weight |a_i|^2
+    - collision_penalty [collided] - ground_penalty [crashed]``, optionally mixed with the team mean.
+
+    ## Starting state
+    The scenario's nominal initial states plus uniform perturbations (``InitialConditions``).
+
+    ## Episode end
+    Terminated for all agents when a chaser hits the ground (``ground_altitude``) or two chasers
+    come closer than ``collision_radius`` (each when enabled); truncated at ``max_steps``.
+
+    ## Arguments
+    ``scenario`` (preset name or ``Scenario``), ``render_mode`` (``"human"``, ``"rgb_array"``),
+    ``max_cycles`` (alias of ``max_steps``), and any ``Scenario`` field as a keyword override,
+    plus ``n_chasers``.
+    """
+
+    metadata = {
+        "name": "uav_pursuit_v0",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 20,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self,
+        scenario: str | Scenario = DEFAULT_SCENARIO,
+        *,
+        render_mode: str | None = None,
+        max_cycles: int | None = None,
+        **overrides: Any,
+    ) -> None:
+        if max_cycles is not None:
+            if "max_steps" in overrides and overrides["max_steps"] != max_cycles:
+                raise ValueError("give max_steps or its alias max_cycles, not both")
+            overrides["max_steps"] = max_cycles
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.scenario = make_scenario(scenario, **overrides)
+        self.render_mode = render_mode
+        self.world = PursuitWorld(self.scenario, batch_size=1)
+        self.layout = self.world.layout
+        n = self.scenario.n_chasers
+        self.possible_agents = [f"{AGENT_PREFIX}{i}" for i in range(n)]
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        obs_space = gymnasium.spaces.Box(-OBS_BOUND, OBS_BOUND, (self.layout.size,), np.float64)
+        act_space = gymnasium.spaces.Box(-1.0, 1.0, (self.world.action_dim,), np.float32)
+        # one object per agent, returned by identity (PettingZoo's API test checks this)
+        self.observation_spaces = {a: obs_space for a in self.possible_agents}
+        self.action_spaces = {a: act_space for a in self.possible_agents}
+        self.state_space = gymnasium.spaces.Box(-OBS_BOUND, OBS_BOUND, (self.world.state_dim,), np.float64)
+        self._seeded = False
+        self._renderer = None
+
+    # -- PettingZoo API ----------------------------------------------------------------------
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Box:
+        return self.action_spaces[agent]
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None or not self._seeded:
+            self.world.seed(seed)
+            self._seeded = True
+        obs = self.world.reset()[0]
+        self.agents = self.possible_agents[:]
+        if self._renderer is not None:
+            self._renderer.reset()
+        infos = {a: {} for a in self.agents}
+        self._record_frame()
+        return {a: obs[i] for i, a in enumerate(self.agents)}, infos
+
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise RuntimeError("step() called on an episode that has ended (or never started): call reset() first")
+        if not isinstance(actions, dict):
+            raise TypeError(f"actions must be a dict mapping agent names to actions, got {type(actions).__name__}")
+        missing = [a for a in self.agents if a not in actions]
+        extra = [a for a in actions if a not in self._index or a not in self.agents]
+        if missing or extra:
+            raise ValueError(f"actions must have exactly one entry per live agent {self.agents}; "
+                             f"missing {missing}, unexpected {extra}")
+        dim = self.world.action_dim
+        batch = np.stack([check_action(a, actions[a], dim) for a in self.possible_agents])
+        obs, rewards, terminated, truncated, info = self.world.step(batch[None])
+        agents = self.agents
+        observations = {a: obs[0, i] for i, a in enumerate(agents)}
+        reward = {a: float(rewards[0, i]) for i, a in enumerate(agents)}
+        terminations = {a: bool(terminated[0]) for a in agents}
+        truncations = {a: bool(truncated[0]) for a in agents}
+        infos = self._infos(info)
+        if terminated[0] or truncated[0]:
+            self.agents = []
+        self._record_frame()
+        return observations, reward, terminations, truncations, infos
+
+    def _infos(self, info: StepInfo) -> dict[str, dict[str, Any]]:
+        adjacency = info.adjacency[0].copy()
+        out = {}
+        for i, a in enumerate(self.agents):
+            out[a] = {
+                "distance_to_slot": float(info.distance_to_slot[0, i]),
+                "distance_to_target": float(info.distance_to_target[0, i]),
+                "slot_error": info.slot_error[0, i].copy(),
+                "action_clipped": bool(info.action_clipped[0, i]),
+                "command_saturated": bool(info.command_saturated[0, i]),
+                "collided": bool(info.collided[0, i]),
+                "crashed": bool(info.crashed[0, i]),
+                "pinned": bool(info.pinning[0, i] > 0),
+                "adjacency": adjacency,
+                "effort": float(info.effort[0, i]),
+            }
+        return out
+
+    def state(self) -> np.ndarray:
+        return self.world.state()[0]
+
+    # -- helpers -------------------------------------------------------------------------------
+    def action_from_command(self, agent: str, command: np.ndarray, course: float | None = None) -> np.ndarray:
+        """The normalised action that makes ``agent`` fly the physical ``command`` (clipped to [-1, 1]).
+
+        For autopilot chasers the course part is relative to the course ``course`` (default: the
+        agent's current true course; a policy passes its own estimate).
+        """
+        i = self._index[agent]
+        chi = self.world.chasers[0, i, CHI] if course is None else course
+        return self.world.action_from_command(np.asarray(command, float), chi).astype(np.float32)
+
+    # -- rendering -----------------------------------------------------------------------------
+    def _record_frame(self) -> None:
+        if self.render_mode is None:
+            return
+        if self._renderer is None:
+            from .render import SceneRenderer
+
+            self._renderer = SceneRenderer(self.scenario)
+        self._renderer.record(self.world)
+
+    def render(self):
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        frame = self._renderer.draw()
+        if self.render_mode == "rgb_array":
+            return frame
+        self._renderer.show(frame)
+        return None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def parallel_env(scenario: str | Scenario = DEFAULT_SCENARIO, **kwargs: Any) -> PursuitParallelEnv:
+    """The PettingZoo ParallelEnv (see :class:`PursuitParallelEnv`)."""
+    return PursuitParallelEnv(scenario, **kwargs)
+
+
+def raw_env(scenario: str | Scenario = DEFAULT_SCENARIO, **kwargs: Any):
+    """The AEC version, PettingZoo style: ``parallel_to_aec(parallel_env(...))``."""
+    return parallel_to_aec(PursuitParallelEnv(scenario, **kwargs))
+
+
+env = raw_env

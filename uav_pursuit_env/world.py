@@ -1,0 +1,379 @@
+"""The simulation core shared by every environment: B episodes of one scenario stepped as arrays.
+
+:class:`PursuitWorld` owns the truth (target ``(B, 6)``, chasers ``(B, N, 6)``), the sensors and
+their noise states, the env-run filters of ``estimate`` mode, the message buffers and the episode
+clocks, and turns them into observations ``(B, N, D)``, rewards ``(B, N)`` and termination flags.
+The PettingZoo env is this world with ``B = 1``; the vector envs use larger B. All randomness comes
+from one ``np.random.Generator`` owned by the world and seeded at reset, so the same seed gives
+the same episodes, bit for bit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import topology as topo
+from .dynamics import CHI, GAMMA, STATE_DIM, V, Model, acceleration, velocity, wrap_angle
+from .maneuvers import PiecewiseConstant, random_schedule
+from .observations import (
+    ACCEL_SCALE,
+    OBS_BOUND,
+    POSITION_SCALE,
+    SPEED_SCALE,
+    ObservationLayout,
+    others_index,
+)
+from .scenarios import RandomTarget, Scenario
+
+ACTION_DIM = 3
+
+
+@dataclass
+class StepInfo:
+    """Per-step diagnostics as arrays; the envs turn them into per-agent ``infos`` dicts."""
+
+    distance_to_slot: np.ndarray  # (B, N) metres
+    distance_to_target: np.ndarray  # (B, N)
+    slot_error: np.ndarray  # (B, N, 3)
+    action_clipped: np.ndarray  # (B, N) bool
+    command_saturated: np.ndarray  # (B, N) bool
+    collided: np.ndarray  # (B, N) bool
+    crashed: np.ndarray  # (B, N) bool
+    adjacency: np.ndarray  # (B, N, N)
+    pinning: np.ndarray  # (B, N)
+    effort: np.ndarray  # (B, N)
+
+
+class PursuitWorld:
+    """B simultaneous episodes of ``scenario``.
+
+    Parameters
+    ----------
+    scenario:
+        A validated :class:`~uav_pursuit_env.scenarios.Scenario`.
+    batch_size:
+        Number of episodes B stepped together.
+    """
+
+    def __init__(self, scenario: Scenario, batch_size: int = 1) -> None:
+        if not isinstance(scenario, Scenario):
+            raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+        if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
+            raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
+        self.scenario = scenario
+        self.batch_size = B = int(batch_size)
+        self.n = N = scenario.n_chasers
+        self.layout = ObservationLayout(N, scenario.obs_mode, scenario.message_dim)
+        self.action_dim = ACTION_DIM + scenario.message_dim
+        self._others = others_index(N)
+        self._offsets = np.asarray(scenario.offsets, dtype=float)  # (N, 3)
+        self._rel_offsets = (self._offsets[self._others] - self._offsets[:, None, :]) / POSITION_SCALE
+        self._topology_tables()
+        lim = scenario.action_limits
+        self._speed_lo, self._speed_hi = lim.speed
+        self.rng = np.random.default_rng()
+        # episode state
+        self.steps = np.zeros(B, dtype=np.int64)
+        self.target = np.zeros((B, STATE_DIM))
+        self.chasers = np.zeros((B, N, STATE_DIM))
+        self.messages = np.zeros((B, N, scenario.message_dim))
+        self.last_action = np.zeros((B, N, self.action_dim))
+        self._target_schedule: np.ndarray | None = None
+        self.done = np.zeros(B, dtype=bool)
+        self._gps = np.zeros((B, N, STATE_DIM))  # latest GPS+IMU readings
+        self._seeker = np.zeros((B, N, 3))  # latest seeker readings [range, azimuth, elevation]
+        self.seeker_sensor = scenario.make_seeker()
+        self.gps_sensor = scenario.make_gps()
+        self._seeker_noise = self.seeker_sensor.initial_noise_state(self.rng, (B, N))
+        self._gps_noise = self.gps_sensor.initial_noise_state(self.rng, (B, N))
+
+    # ------------------------------------------------------------------------------------------
+    # topology
+    # ------------------------------------------------------------------------------------------
+    def _topology_tables(self) -> None:
+        """Stack the schedule's adjacencies so that lookups for B clocks are one fancy index."""
+        top = self.scenario.topology
+        members = top.topologies if isinstance(top, topo.SwitchingTopology) else (top,)
+        self._adjacency_table = np.stack([m.adjacency for m in members])  # (K, N, N)
+        self._pinning_table = np.stack([m.pinning for m in members])  # (K, N)
+        self._switch_times = np.asarray(getattr(top, "switch_times", (0.0,)), dtype=float)
+        self._period = top.period if isinstance(top, topo.SwitchingTopology) and top.cyclic else None
+
+    def topology_at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Adjacency ``(B, N, N)`` and pinning ``(B, N)`` in force at per-episode times ``t`` (B,)."""
+        if len(self._switch_times) == 1:
+            B = len(t)
+            return (np.broadcast_to(self._adjacency_table[0], (B, self.n, self.n)),
+                    np.broadcast_to(self._pinning_table[0], (B, self.n)))
+        # 1e-9 s guards the k*dt clock against landing a rounding error short of a switch time
+        tt = np.asarray(t, dtype=float) + 1e-9
+        if self._period is not None:
+            tt = np.fmod(tt, self._period)
+        k = np.searchsorted(self._switch_times, tt, side="right") - 1
+        return self._adjacency_table[k], self._pinning_table[k]
+
+    @property
+    def time(self) -> np.ndarray:
+        """Elapsed time of every episode, ``(B,)`` seconds (``steps * dt``)."""
+        return self.steps * self.scenario.dt
+
+    # ------------------------------------------------------------------------------------------
+    # actions <-> commands
+    # ------------------------------------------------------------------------------------------
+    def command_from_action(self, action: np.ndarray, chasers: np.ndarray | None = None) -> np.ndarray:
+        """Physical command ``(..., 3)`` for normalised actions in [-1, 1] (see ``ActionLimits``)."""
+        chasers = self.chasers if chasers is None else chasers
+        lim = self.scenario.action_limits
+        a = action[..., :ACTION_DIM]
+        cmd = np.empty(a.shape)
+        cmd[..., 0] = self._speed_lo + 0.5 * (a[..., 0] + 1.0) * (self._speed_hi - self._speed_lo)
+        if self.scenario.chaser.model is Model.AUTOPILOT:
+            cmd[..., 1] = a[..., 1] * lim.gamma
+            cmd[..., 2] = wrap_angle(chasers[..., CHI] + a[..., 2] * lim.course_change)
+        else:
+            cmd[..., 1] = a[..., 1] * lim.a_h
+            cmd[..., 2] = a[..., 2] * lim.a_v
+        return cmd
+
+    def action_from_command(self, command: np.ndarray, course: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`command_from_action`, clipped to [-1, 1].
+
+        ``course`` is the chaser's current course chi (``(...,)``), which the autopilot action is
+        relative to; a policy passes its own knowledge of it.
+        """
+        lim = self.scenario.action_limits
+        command = np.asarray(command, dtype=float)
+        a = np.empty(command.shape[:-1] + (ACTION_DIM,))
+        a[..., 0] = 2.0 * (command[..., 0] - self._speed_lo) / (self._speed_hi - self._speed_lo) - 1.0
+        if self.scenario.chaser.model is Model.AUTOPILOT:
+            a[..., 1] = command[..., 1] / lim.gamma
+            a[..., 2] = wrap_angle(command[..., 2] - course) / lim.course_change
+        else:
+            a[..., 1] = command[..., 1] / lim.a_h
+            a[..., 2] = command[..., 2] / lim.a_v
+        return np.clip(a, -1.0, 1.0)
+
+    # ------------------------------------------------------------------------------------------
+    # reset
+    # ------------------------------------------------------------------------------------------
+    def seed(self, seed: int | None) -> None:
+        """Re-seed the world's generator (``None``: fresh OS entropy)."""
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self, mask: np.ndarray | None = None) -> np.ndarray:
+        """Start new episodes where ``mask`` (B,) is true (all by default); returns all observations."""
+        sc = self.scenario
+        B, N = self.batch_size, self.n
+        mask = np.ones(B, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        idx = np.flatnonzero(mask)
+        m = len(idx)
+        if m == 0:
+            return self.observe()
+        init = sc.initial
+        rng = self.rng
+        target = np.broadcast_to(np.asarray(init.target), (m, STATE_DIM)).copy()
+        chasers = np.broadcast_to(np.asarray(init.chasers), (m, N, STATE_DIM)).copy()
+        spreads = np.array([init.position_spread] * 3 + [init.speed_spread, init.gamma_spread, init.chi_spread])
+        if np.any(spreads > 0):
+            target += rng.uniform(-1.0, 1.0, (m, STATE_DIM)) * spreads
+            chasers += rng.uniform(-1.0, 1.0, (m, N, STATE_DIM)) * spreads
+        sc.target.project(target)
+        sc.chaser.project(chasers)
+        self.target[idx] = target
+        self.chasers[idx] = chasers
+        if isinstance(sc.target_program, RandomTarget):
+            prog = sc.target_program
+            n_seg = int(np.ceil(sc.max_steps * sc.dt / prog.segment)) + 1
+            if self._target_schedule is None:
+                self._target_schedule = np.zeros((B, n_seg, 3))
+            self._target_schedule[idx] = random_schedule(
+                rng, n_seg, prog.speed_range, prog.max_a_h, prog.max_a_v, batch=(m,)
+            )
+        self.steps[idx] = 0
+        self.messages[idx] = 0.0
+        self.last_action[idx] = 0.0
+        self.done[idx] = False
+        if self.scenario.obs_mode != "truth":
+            self._seeker_noise[idx] = self.seeker_sensor.initial_noise_state(rng, (m, N))
+            self._gps_noise[idx] = self.gps_sensor.initial_noise_state(rng, (m, N))
+        self._measure(idx)
+        return self.observe()
+
+    def _target_command(self) -> np.ndarray:
+        sc = self.scenario
+        if isinstance(sc.target_program, RandomTarget):
+            program = PiecewiseConstant(self._target_schedule, sc.target_program.segment)
+            return program(self.time, self.target)
+        return np.asarray(sc.target_program(self.time, self.target), dtype=float)
+
+    def target_acceleration(self) -> np.ndarray:
+        """True target acceleration ``(B, 3)`` under the current input."""
+        rhs = self.scenario.target.rhs(self.target, self._target_command())
+        return acceleration(self.target, rhs)
+
+    # ------------------------------------------------------------------------------------------
+    # sensors (measurement and estimate modes)
+    # ------------------------------------------------------------------------------------------
+    def _measure(self, idx: np.ndarray) -> None:
+        """GPS+IMU and seeker readings of episodes ``idx`` with the current noise states."""
+        if self.scenario.obs_mode == "truth" or len(idx) == 0:
+            return
+        chasers = self.chasers[idx]
+        self._gps[idx] = self.gps_sensor.measure(chasers, self.rng, self._gps_noise[idx])
+        self._seeker[idx] = self.seeker_sensor.measure(self.target[idx][:, None, :], chasers, self.rng,
+                                                        self._seeker_noise[idx])
+
+    def _advance_noise(self, idx: np.ndarray) -> None:
+        """Move colored-noise states one control period on (white noise has no state)."""
+        if self.scenario.obs_mode == "truth" or len(idx) == 0:
+            return
+        self._seeker_noise[idx] = self.seeker_sensor.advance_noise(self.rng, self._seeker_noise[idx])
+        self._gps_noise[idx] = self.gps_sensor.advance_noise(self.rng, self._gps_noise[idx])
+
+    # ------------------------------------------------------------------------------------------
+    # observations
+    # ------------------------------------------------------------------------------------------
+    def _navigation(self) -> np.ndarray:
+        """Each agent's own navigation state (B, N, 6) as the observation mode exposes it."""
+        if self.scenario.obs_mode == "measurement":
+            return self._gps
+        return self.chasers
+
+    def observe(self) -> np.ndarray:
+        """Observations ``(B, N, D)`` of every agent, built from what each agent may know."""
+        sc, lay = self.scenario, self.layout
+        B, N = self.batch_size, self.n
+        out = np.zeros((B, N, lay.size))
+        nav = self._navigation()
+        pos, vel = nav[..., :3], velocity(nav)
+        g, c = nav[..., GAMMA], nav[..., CHI]
+        s = out[..., : lay.self_dim]
+        s[..., 0:3] = pos / POSITION_SCALE
+        s[..., 3:6] = vel / SPEED_SCALE
+        s[..., 6] = nav[..., V] / SPEED_SCALE
+        s[..., 7], s[..., 8], s[..., 9], s[..., 10] = np.sin(g), np.cos(g), np.sin(c), np.cos(c)
+        s[..., 11:14] = self._offsets / POSITION_SCALE
+        s[..., 14] = (self.steps / sc.max_steps)[:, None]
+
+        A, b = self.topology_at(self.time)
+        pinned = b > 0  # (B, N)
+        t0 = lay.target_start
+        tgt = out[..., t0 : t0 + lay.target_dim]
+        if sc.obs_mode == "truth":
+            tgt[..., 0] = pinned
+            tgt[..., 1:4] = (self.target[:, None, :3] - pos) / POSITION_SCALE
+            tgt[..., 4:7] = (velocity(self.target)[:, None, :] - vel) / SPEED_SCALE
+            tgt[..., 7:10] = self.target_acceleration()[:, None, :] / ACCEL_SCALE
+        elif sc.obs_mode == "measurement":
+            tgt[..., 0] = pinned
+            tgt[..., 1] = self._seeker[..., 0] / POSITION_SCALE
+            tgt[..., 2] = self._seeker[..., 1] / np.pi
+            tgt[..., 3] = self._seeker[..., 2] / (np.pi / 2)
+        tgt *= pinned[..., None]
+
+        if N > 1:
+            linked = np.take_along_axis(A, self._others[None], axis=2) > 0  # (B, N, N-1)
+            nb = out[..., t0 + lay.target_dim :].reshape(B, N, N - 1, lay.neighbor_dim)
+            nb[..., 0] = linked
+            nb[..., 1:4] = (pos[:, self._others] - pos[:, :, None, :]) / POSITION_SCALE
+            nb[..., 4:7] = (vel[:, self._others] - vel[:, :, None, :]) / SPEED_SCALE
+            nb[..., 7:10] = self._rel_offsets
+            if sc.message_dim:
+                nb[..., 10:] = self.messages[:, self._others]
+            nb *= linked[..., None]
+        np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
+        return out
+
+    def state(self) -> np.ndarray:
+        """Global state ``(B, S)`` for centralised critics: every vehicle's position / L and
+        velocity / V (target first), the elapsed fraction, the adjacency and pinning in force."""
+        B = self.batch_size
+        vehicles = np.concatenate((self.target[:, None], self.chasers), axis=1)
+        A, b = self.topology_at(self.time)
+        parts = [
+            (vehicles[..., :3] / POSITION_SCALE).reshape(B, -1),
+            (velocity(vehicles) / SPEED_SCALE).reshape(B, -1),
+            (self.steps / self.scenario.max_steps)[:, None],
+            A.reshape(B, -1),
+            b,
+        ]
+        return np.clip(np.concatenate(parts, axis=1), -OBS_BOUND, OBS_BOUND)
+
+    @property
+    def state_dim(self) -> int:
+        return 6 * (self.n + 1) + 1 + self.n * self.n + self.n
+
+    # ------------------------------------------------------------------------------------------
+    # step
+    # ------------------------------------------------------------------------------------------
+    def slots(self) -> np.ndarray:
+        """Formation slot positions ``(B, N, 3)``: target position plus offsets (reward reference)."""
+        if self.scenario.reward.reference == "target":
+            return np.broadcast_to(self.target[:, None, :3], (self.batch_size, self.n, 3))
+        return self.target[:, None, :3] + self._offsets
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, StepInfo]:
+        """Advance every episode by one control period under ``actions`` ``(B, N, action_dim)``.
+
+        ``actions`` must already be checked for shape and finiteness (the envs do that); values
+        outside [-1, 1] are clipped and flagged. Returns ``(obs, rewards, terminated, truncated,
+        info)``; episodes that are done stay frozen until :meth:`reset`.
+        """
+        sc = self.scenario
+        clipped_actions = np.clip(actions, -1.0, 1.0)
+        action_clipped = np.any(clipped_actions != actions, axis=-1)
+        command = self.command_from_action(clipped_actions)
+        saturated = sc.chaser.saturate(command)
+        command_saturated = np.any(np.abs(saturated - command) > 1e-12, axis=-1)
+        target_cmd = self._target_command()
+
+        live = ~self.done
+        new_chasers = sc.chaser.step(self.chasers, saturated, sc.dt)
+        new_target = sc.target.step(self.target, target_cmd, sc.dt)
+        q = np.asarray(sc.noise.process_variance)
+        if np.any(q > 0):
+            # Euler-Maruyama increments whose covariance is Q dt, matching the filters' density Q
+            std = np.sqrt(q * sc.dt)
+            new_target[..., 3:] += self.rng.standard_normal(new_target[..., 3:].shape) * std
+            new_chasers[..., 3:] += self.rng.standard_normal(new_chasers[..., 3:].shape) * std
+            sc.target.project(new_target)
+            sc.chaser.project(new_chasers)
+        self.chasers[live] = new_chasers[live]
+        self.target[live] = new_target[live]
+        if sc.message_dim:
+            self.messages[live] = clipped_actions[live][..., ACTION_DIM:]
+        self.last_action[live] = clipped_actions[live]
+        self.steps[live] += 1
+        live_idx = np.flatnonzero(live)
+        self._advance_noise(live_idx)
+        self._measure(live_idx)
+
+        slot_error = self.chasers[..., :3] - self.slots()
+        distance = np.linalg.norm(slot_error, axis=-1)
+        distance_to_target = np.linalg.norm(self.chasers[..., :3] - self.target[:, None, :3], axis=-1)
+        crashed = (np.zeros_like(distance, dtype=bool) if sc.ground_altitude is None
+                   else self.chasers[..., 2] < sc.ground_altitude)
+        collided = np.zeros_like(crashed)
+        if sc.collision_radius is not None and self.n > 1:
+            gaps = np.linalg.norm(self.chasers[:, :, None, :3] - self.chasers[:, None, :, :3], axis=-1)
+            gaps[:, np.arange(self.n), np.arange(self.n)] = np.inf
+            collided = np.any(gaps < sc.collision_radius, axis=-1)
+        effort = np.sum(clipped_actions[..., :ACTION_DIM] ** 2, axis=-1)
+        rw = sc.reward
+        rewards = (-rw.distance_weight * distance / rw.distance_scale - rw.effort_weight * effort
+                   - rw.collision_penalty * collided - rw.ground_penalty * crashed)
+        if rw.team_weight:
+            rewards = (1 - rw.team_weight) * rewards + rw.team_weight * rewards.mean(axis=1, keepdims=True)
+        terminated = np.any(crashed | collided, axis=1) & live
+        truncated = (self.steps >= sc.max_steps) & live & ~terminated
+        rewards = np.where(live[:, None], rewards, 0.0)
+        self.done |= terminated | truncated
+        A, b = self.topology_at(self.time)
+        info = StepInfo(
+            distance_to_slot=distance, distance_to_target=distance_to_target, slot_error=slot_error,
+            action_clipped=action_clipped, command_saturated=command_saturated, collided=collided,
+            crashed=crashed, adjacency=A, pinning=b, effort=effort,
+        )
+        return self.observe(), rewards, terminated, truncated, info

@@ -15,7 +15,7 @@ from typing import Callable, Union
 import numpy as np
 
 from . import topology as topo
-from .dynamics import CONTROL_PERIOD, Model, VehicleModel, target_model
+from .dynamics import CONTROL_PERIOD, Model, VehicleModel, target_model, wrap_angle
 from .maneuvers import THESIS_INPUT, InputProgram
 from .sensors import (
     GPS_IMU_WHITE_VARIANCE,
@@ -295,6 +295,44 @@ class Scenario:
     @property
     def n_chasers(self) -> int:
         return len(self.initial.chasers)
+
+    def command_from_action(self, action: np.ndarray, course: np.ndarray) -> np.ndarray:
+        """Physical commands ``(..., 3)`` for normalised actions ``(..., >=3)`` in [-1, 1].
+
+        Mapping of :class:`ActionLimits`; for autopilot chasers the course command is
+        ``course + a_2 * course_change`` with ``course`` the chaser's current course.
+        """
+        lim = self.action_limits
+        lo, hi = lim.speed
+        a = np.asarray(action, dtype=float)[..., :3]
+        cmd = np.empty(a.shape)
+        cmd[..., 0] = lo + 0.5 * (a[..., 0] + 1.0) * (hi - lo)
+        if self.chaser.model is Model.AUTOPILOT:
+            cmd[..., 1] = a[..., 1] * lim.gamma
+            cmd[..., 2] = wrap_angle(course + a[..., 2] * lim.course_change)
+        else:
+            cmd[..., 1] = a[..., 1] * lim.a_h
+            cmd[..., 2] = a[..., 2] * lim.a_v
+        return cmd
+
+    def action_from_command(self, command: np.ndarray, course: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`command_from_action`, clipped to [-1, 1]; ``(..., 3)``.
+
+        ``course`` is the course the autopilot action is relative to: a policy passes its own
+        knowledge (estimate) of its current course.
+        """
+        lim = self.action_limits
+        lo, hi = lim.speed
+        command = np.asarray(command, dtype=float)
+        a = np.empty(command.shape[:-1] + (3,))
+        a[..., 0] = 2.0 * (command[..., 0] - lo) / (hi - lo) - 1.0
+        if self.chaser.model is Model.AUTOPILOT:
+            a[..., 1] = command[..., 1] / lim.gamma
+            a[..., 2] = wrap_angle(command[..., 2] - course) / lim.course_change
+        else:
+            a[..., 1] = command[..., 1] / lim.a_h
+            a[..., 2] = command[..., 2] / lim.a_v
+        return np.clip(a, -1.0, 1.0)
 
     def make_seeker(self) -> Seeker:
         """The seeker every pinned chaser measures the target with."""

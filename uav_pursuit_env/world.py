@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import topology as topo
-from .dynamics import CHI, GAMMA, STATE_DIM, V, Model, acceleration, velocity, wrap_angle
+from .dynamics import CHI, GAMMA, STATE_DIM, V, acceleration, velocity, wrap_angle
 from .maneuvers import PiecewiseConstant, random_schedule
 from .observations import (
     ACCEL_SCALE,
@@ -71,8 +71,6 @@ class PursuitWorld:
         self._offsets = np.asarray(scenario.offsets, dtype=float)  # (N, 3)
         self._rel_offsets = (self._offsets[self._others] - self._offsets[:, None, :]) / POSITION_SCALE
         self._topology_tables()
-        lim = scenario.action_limits
-        self._speed_lo, self._speed_hi = lim.speed
         self.rng = np.random.default_rng()
         # episode state
         self.steps = np.zeros(B, dtype=np.int64)
@@ -122,38 +120,13 @@ class PursuitWorld:
     # ------------------------------------------------------------------------------------------
     # actions <-> commands
     # ------------------------------------------------------------------------------------------
-    def command_from_action(self, action: np.ndarray, chasers: np.ndarray | None = None) -> np.ndarray:
-        """Physical command ``(..., 3)`` for normalised actions in [-1, 1] (see ``ActionLimits``)."""
-        chasers = self.chasers if chasers is None else chasers
-        lim = self.scenario.action_limits
-        a = action[..., :ACTION_DIM]
-        cmd = np.empty(a.shape)
-        cmd[..., 0] = self._speed_lo + 0.5 * (a[..., 0] + 1.0) * (self._speed_hi - self._speed_lo)
-        if self.scenario.chaser.model is Model.AUTOPILOT:
-            cmd[..., 1] = a[..., 1] * lim.gamma
-            cmd[..., 2] = wrap_angle(chasers[..., CHI] + a[..., 2] * lim.course_change)
-        else:
-            cmd[..., 1] = a[..., 1] * lim.a_h
-            cmd[..., 2] = a[..., 2] * lim.a_v
-        return cmd
+    def command_from_action(self, action: np.ndarray) -> np.ndarray:
+        """Physical commands ``(B, N, 3)`` for normalised actions, relative to the true courses."""
+        return self.scenario.command_from_action(action, self.chasers[..., CHI])
 
     def action_from_command(self, command: np.ndarray, course: np.ndarray) -> np.ndarray:
-        """Inverse of :meth:`command_from_action`, clipped to [-1, 1].
-
-        ``course`` is the chaser's current course chi (``(...,)``), which the autopilot action is
-        relative to; a policy passes its own knowledge of it.
-        """
-        lim = self.scenario.action_limits
-        command = np.asarray(command, dtype=float)
-        a = np.empty(command.shape[:-1] + (ACTION_DIM,))
-        a[..., 0] = 2.0 * (command[..., 0] - self._speed_lo) / (self._speed_hi - self._speed_lo) - 1.0
-        if self.scenario.chaser.model is Model.AUTOPILOT:
-            a[..., 1] = command[..., 1] / lim.gamma
-            a[..., 2] = wrap_angle(command[..., 2] - course) / lim.course_change
-        else:
-            a[..., 1] = command[..., 1] / lim.a_h
-            a[..., 2] = command[..., 2] / lim.a_v
-        return np.clip(a, -1.0, 1.0)
+        """See :meth:`Scenario.action_from_command`."""
+        return self.scenario.action_from_command(command, course)
 
     # ------------------------------------------------------------------------------------------
     # reset

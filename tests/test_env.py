@@ -1,0 +1,220 @@
+"""The PettingZoo ParallelEnv and the Gymnasium single-chaser env against their API contracts."""
+
+import subprocess
+import sys
+import warnings
+
+import gymnasium
+import numpy as np
+import pytest
+from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parallel_seed_test, seed_test
+from pettingzoo.test.state_test import test_state as pettingzoo_state_test
+
+import uav_pursuit_env
+from uav_pursuit_env import topology as topo
+
+MODES = ["truth", "measurement", "estimate"]
+
+
+def random_actions(env, rng):
+    return {a: rng.uniform(-1, 1, env.action_space(a).shape).astype(np.float32) for a in env.agents}
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_parallel_api(mode):
+    env = uav_pursuit_env.parallel_env(obs_mode=mode, message_dim=2)
+    parallel_api_test(env, num_cycles=1000)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_aec_api(mode):
+    api_test(uav_pursuit_env.env(obs_mode=mode, max_steps=200), num_cycles=200)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_pettingzoo_seed_tests(mode):
+    seed_test(lambda: uav_pursuit_env.env(obs_mode=mode), num_cycles=100)
+    parallel_seed_test(lambda: uav_pursuit_env.parallel_env(obs_mode=mode), num_cycles=100)
+
+
+def test_max_cycles():
+    max_cycles_test(uav_pursuit_env)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_state(mode):
+    pettingzoo_state_test(uav_pursuit_env.env(obs_mode=mode), num_cycles=100)
+
+
+def test_registries():
+    import pettingzoo
+
+    par = pettingzoo.make("parallel", "uav_pursuit_env/Pursuit-v0", obs_mode="truth")
+    assert isinstance(par, uav_pursuit_env.PursuitParallelEnv)
+    single = gymnasium.make("uav_pursuit_env/Pursuit-v0")
+    assert single.observation_space.shape == single.reset(seed=0)[0].shape
+
+
+def test_gymnasium_and_sb3_env_checkers():
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)  # no checker warning may pass silently
+        check_env(gymnasium.make("uav_pursuit_env/Pursuit-v0").unwrapped)
+    sb3_check_env(gymnasium.make("uav_pursuit_env/Pursuit-v0").unwrapped, warn=True)
+
+
+def rollout(seed, steps, mode):
+    env = uav_pursuit_env.parallel_env(obs_mode=mode)
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(seed + 1)
+    trace = [np.concatenate([obs[a] for a in env.possible_agents])]
+    for _ in range(steps):
+        if not env.agents:
+            obs, _ = env.reset()
+        obs, rew, term, trunc, info = env.step(random_actions(env, rng))
+        trace.append(np.concatenate([obs[a] for a in obs] + [np.array(list(rew.values()))]
+                                    + [np.array([info[a]["distance_to_slot"] for a in info])]))
+    return np.concatenate(trace)
+
+
+DETERMINISM_SNIPPET = """
+import sys, numpy as np
+sys.path.insert(0, {path!r})
+from test_env import rollout
+np.save(sys.argv[1], rollout(7, 500, {mode!r}))
+"""
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_same_seed_same_episode_across_processes(tmp_path, mode):
+    import os
+
+    here = os.path.dirname(__file__)
+    files = []
+    for k in range(2):
+        out = tmp_path / f"run{k}.npy"
+        subprocess.run([sys.executable, "-c", DETERMINISM_SNIPPET.format(path=here, mode=mode), str(out)], check=True)
+        files.append(np.load(out))
+    np.testing.assert_array_equal(files[0], files[1])
+    assert not np.array_equal(files[0], rollout(8, 500, mode))
+
+
+def test_unlinked_chaser_does_not_leak_into_observation():
+    # chain 0 -> 1 -> 2: agent 0 hears nobody, agent 1 hears 0, agent 2 hears 1.
+    env = uav_pursuit_env.parallel_env(topology=topo.thesis_chain_3(), obs_mode="truth")
+    env.reset(seed=3)
+    before = env.world.observe()[0].copy()
+    env.world.chasers[0, 2, :3] += 25.0  # agent 2 is heard by nobody
+    env.world.target[0, :3] += 40.0  # only agent 0 is pinned
+    after = env.world.observe()[0]
+    np.testing.assert_array_equal(before[1], after[1])  # agent 1 hears only agent 0
+    assert not np.array_equal(before[0], after[0])  # agent 0 sees the target move
+    assert not np.array_equal(before[2], after[2])  # agent 2 sees itself move
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_information_flow_under_noise(mode):
+    """Perturbing what agent i may not know leaves its observation bit-identical, in every mode."""
+    env = uav_pursuit_env.parallel_env(topology=topo.thesis_chain_3(), obs_mode=mode)
+    env2 = uav_pursuit_env.parallel_env(topology=topo.thesis_chain_3(), obs_mode=mode)
+    for e in (env, env2):
+        e.reset(seed=11)
+    env2.world.chasers[0, 2, :3] += 30.0
+    env2.world.target[0, :3] += 50.0
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        actions = random_actions(env, rng)
+        o1, *_ = env.step(actions)
+        o2, *_ = env2.step(actions)
+    np.testing.assert_array_equal(o1["chaser_1"], o2["chaser_1"])
+
+
+def test_bad_inputs_raise_clear_errors():
+    env = uav_pursuit_env.parallel_env()
+    env.reset(seed=0)
+    good = {a: np.zeros(3, np.float32) for a in env.agents}
+    with pytest.raises(ValueError, match="missing \\['chaser_2'\\]"):
+        env.step({a: good[a] for a in ["chaser_0", "chaser_1"]})
+    with pytest.raises(ValueError, match="unexpected \\['chaser_9'\\]"):
+        env.step({**good, "chaser_9": np.zeros(3)})
+    with pytest.raises(ValueError, match="shape \\(3,\\)"):
+        env.step({**good, "chaser_0": np.zeros(4)})
+    with pytest.raises(TypeError, match="numeric"):
+        env.step({**good, "chaser_0": np.array(["a", "b", "c"])})
+    for bad in (np.nan, np.inf, -np.inf):
+        with pytest.raises(ValueError, match="finite"):
+            env.step({**good, "chaser_1": np.array([0.0, bad, 0.0])})
+    with pytest.raises(TypeError, match="dict"):
+        env.step([np.zeros(3)] * 3)
+    state_before = env.state().copy()
+    obs, *_ = env.step(good)  # still usable after rejected steps; nothing was advanced
+    assert env.world.steps[0] == 1
+    assert not np.array_equal(state_before, env.state())
+    with pytest.raises(ValueError, match="unknown scenario"):
+        uav_pursuit_env.parallel_env("nope")
+    with pytest.raises(ValueError, match="obs_mode"):
+        uav_pursuit_env.parallel_env(obs_mode="psychic")
+    with pytest.raises(ValueError, match="agent 2 is not reachable"):
+        uav_pursuit_env.parallel_env(topology=topo.Topology(np.array([[0, 0, 0], [1, 0, 0], [0, 0, 0]]), np.array([1, 0, 0])))
+    with pytest.raises(TypeError, match="unknown scenario field"):
+        uav_pursuit_env.parallel_env(not_a_field=1)
+
+
+def test_rejected_step_leaves_state_unchanged():
+    env = uav_pursuit_env.parallel_env(obs_mode="measurement")
+    env.reset(seed=0)
+    snapshot = (env.world.chasers.copy(), env.world.target.copy(), env.world.steps.copy(), env.state().copy())
+    rng_state = env.world.rng.bit_generator.state
+    with pytest.raises(ValueError):
+        env.step({"chaser_0": np.zeros(3), "chaser_1": np.zeros(3), "chaser_2": np.array([0, np.nan, 0])})
+    np.testing.assert_array_equal(snapshot[0], env.world.chasers)
+    np.testing.assert_array_equal(snapshot[1], env.world.target)
+    np.testing.assert_array_equal(snapshot[2], env.world.steps)
+    assert env.world.rng.bit_generator.state == rng_state
+
+
+def test_out_of_range_actions_are_clipped_and_flagged():
+    env = uav_pursuit_env.parallel_env()
+    env.reset(seed=0)
+    _, _, _, _, info = env.step({"chaser_0": np.array([2.0, 0, 0]), "chaser_1": np.zeros(3), "chaser_2": np.zeros(3)})
+    assert info["chaser_0"]["action_clipped"] and not info["chaser_1"]["action_clipped"]
+
+
+def test_step_after_episode_end_raises():
+    env = uav_pursuit_env.parallel_env(max_steps=3)
+    env.reset(seed=0)
+    for _ in range(3):
+        _, _, _, trunc, _ = env.step({a: np.zeros(3) for a in env.agents})
+    assert all(trunc.values()) and env.agents == []
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step({a: np.zeros(3) for a in env.possible_agents})
+
+
+def test_messages_travel_along_links_only():
+    env = uav_pursuit_env.parallel_env(topology=topo.thesis_chain_3(), message_dim=2, obs_mode="truth")
+    env.reset(seed=0)
+    lay = env.layout
+    actions = {a: np.zeros(5, np.float32) for a in env.agents}
+    actions["chaser_0"][3:] = [0.5, -0.25]
+    actions["chaser_2"][3:] = [0.9, 0.9]
+    obs, *_ = env.step(actions)
+    _, _, nb1 = lay.split(obs["chaser_1"])
+    np.testing.assert_allclose(nb1[0, 10:], [0.5, -0.25])  # agent 1 hears agent 0 (slot 0)
+    np.testing.assert_array_equal(nb1[1], 0.0)  # agent 1 does not hear agent 2
+    _, _, nb0 = lay.split(obs["chaser_0"])
+    np.testing.assert_array_equal(nb0, 0.0)  # agent 0 hears nobody
+
+
+def test_switching_topology_changes_masks_in_time():
+    env = uav_pursuit_env.parallel_env(topology=topo.thesis_switching_3(), obs_mode="truth", max_steps=400)
+    env.reset(seed=0)
+    masks = []
+    for k in range(320):
+        obs, _, _, _, info = env.step({a: np.zeros(3) for a in env.agents})
+        masks.append(info["chaser_1"]["adjacency"].copy())
+    # G1 for t < 5 s, G2 on [5, 10), G3 on [10, 15): the adjacency in infos follows the schedule
+    np.testing.assert_array_equal(masks[50], topo.thesis_switching_3().at(2.55).adjacency)
+    np.testing.assert_array_equal(masks[150], topo.thesis_switching_3().at(7.55).adjacency)
+    np.testing.assert_array_equal(masks[250], topo.thesis_switching_3().at(12.55).adjacency)

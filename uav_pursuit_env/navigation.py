@@ -1,0 +1,241 @@
+"""Every chaser's filters as one batch: its own-state EKF (GPS+IMU) and its target EKF (seeker).
+
+:class:`NavigationFilters` is shared by the env's ``estimate`` mode (the env runs the filters and
+hands out estimates) and by the scripted policy in ``measurement`` mode (the policy runs them on
+the readings it observes), so both estimate the same way (Sections 3.2-3.4, 4.3):
+
+* own state -- :class:`~uav_pursuit_env.estimation.VehicleProcessModel` of the chaser (Eq. 2.1
+  with its own command) and GPS+IMU ``H = I6`` (Eq. 2.10); with colored GPS noise the state is
+  augmented with six shaping-filter states (Section 3.3, 12 states);
+* target -- the seeker's range/azimuth/elevation (Eq. 2.9; onboard: line of sight from the
+  chaser's estimated position, whose covariance is added to ``R``), and either the thesis's
+  known-input model (Eq. 3.16) or, by default, the unknown-input model (the input as random
+  walks, 9 states), with three shaping states for colored seeker noise (Section 3.3) and the
+  range-dependent ``R`` of Section 3.4 evaluated at the measured range.
+
+A target filter starts at the first measurement its chaser takes (while pinned): position from
+the inverted measurement, velocity from the chaser's own, with a wide prior.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import estimation as est
+from .dynamics import CHI, GAMMA, STATE_DIM, V, Model, target_model
+from .maneuvers import InputProgram
+from .scenarios import RandomTarget, Scenario
+from .sensors import seeker_h_inverse
+
+#: Default continuous-time process-noise densities of the filters on (v, gamma, chi) where the
+#: truth has none: small, covering the relative-course command mismatch and integration error.
+DEFAULT_CHASER_PROCESS_NOISE = (1e-2, 1e-4, 1e-4)
+DEFAULT_TARGET_PROCESS_NOISE = (1e-2, 1e-4, 1e-4)
+#: Random-walk densities of the unknown target input (v_c, a_h, a_v), sized for the random
+#: piecewise-constant maneuvers (jumps of a few m/s and m/s^2 every few seconds).
+DEFAULT_INPUT_NOISE = (1.0, 1.0, 0.1)
+#: Prior standard deviations of a target filter started from one measurement: speed (m/s),
+#: gamma, chi (rad), input v_c (m/s), a_h, a_v (m/s^2).
+TARGET_PRIOR_STD = (5.0, 0.3, 1.0, 5.0, 2.0, 1.0)
+
+
+def _density(truth: tuple[float, ...], default: tuple[float, ...]) -> tuple[float, ...]:
+    return tuple(max(t, d) for t, d in zip(truth, default))
+
+
+class NavigationFilters:
+    """Own-state and target EKFs of ``batch_shape = (B, N)`` chasers of ``scenario``.
+
+    Parameters
+    ----------
+    scenario:
+        The scenario (sensors, noise levels, vehicle models, control period).
+    batch_shape:
+        ``(B, N)``.
+    known_target_input:
+        Use the target's input program (the thesis's assumption, Eq. 3.16) instead of estimating
+        the input. Needs a deterministic program (not :class:`RandomTarget`).
+    input_noise:
+        Random-walk densities of the unknown input.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        batch_shape: tuple[int, int],
+        known_target_input: bool = False,
+        input_noise: tuple[float, float, float] = DEFAULT_INPUT_NOISE,
+    ) -> None:
+        sc = scenario
+        self.scenario = sc
+        self.batch_shape = tuple(batch_shape)
+        noise = sc.noise
+        q_chaser = _density(noise.process_variance, DEFAULT_CHASER_PROCESS_NOISE)
+        q_target = _density(noise.process_variance, DEFAULT_TARGET_PROCESS_NOISE)
+
+        own_process: est.ProcessModel = est.VehicleProcessModel(vehicle=sc.chaser, process_noise=q_chaser)
+        own_measure: est.MeasurementModel = est.GpsImuMeasurementModel(noise.gps_variance)
+        own_prior = np.array(noise.gps_variance)
+        if noise.gps == "colored":
+            # Section 3.3: six shaping-filter states; white part on top as the thesis's 0.75 sigma^2
+            own_process = est.ColoredNoiseAugmentedModel(own_process, noise.gps_bandwidth, noise.gps_variance)
+            own_measure = est.ColoredMeasurementModel(est.GpsImuMeasurementModel(0.75 * np.array(noise.gps_variance)))
+            own_prior = np.concatenate((own_prior, noise.gps_variance))
+
+        self.known_target_input = bool(known_target_input)
+        if self.known_target_input:
+            if isinstance(sc.target_program, RandomTarget):
+                raise ValueError("known_target_input needs a deterministic target program, not RandomTarget")
+            self._program: InputProgram | None = sc.target_program
+            target_process: est.ProcessModel = est.VehicleProcessModel(vehicle=sc.target, process_noise=q_target)
+        else:
+            self._program = None
+            vehicle = sc.target if sc.target.model is Model.ACCELERATION else target_model()
+            target_process = est.UnknownInputTargetModel(vehicle=vehicle, process_noise=q_target, input_noise=input_noise)
+        self._target_vehicle = target_process.vehicle
+        site = sc.seeker_site if sc.seeker == "ground" else (0.0, 0.0, 0.0)
+        seeker_var = np.array(noise.seeker_variance)
+        target_measure: est.MeasurementModel = est.SeekerMeasurementModel(seeker_var, site=site)
+        if noise.seeker == "colored":
+            target_process = est.ColoredNoiseAugmentedModel(target_process, noise.seeker_bandwidth, noise.seeker_variance)
+            target_measure = est.ColoredMeasurementModel(est.SeekerMeasurementModel(0.75 * seeker_var, site=site))
+        self._range_noise = sc.make_seeker().noise if noise.seeker == "range" else None
+
+        B, N = self.batch_shape
+        self.own = est.ContinuousDiscreteEKF(own_process, own_measure, np.zeros((B, N, own_process.dim)),
+                                             np.broadcast_to(np.eye(own_process.dim), (B, N, own_process.dim, own_process.dim)))
+        self.target = est.ContinuousDiscreteEKF(target_process, target_measure, np.zeros((B, N, target_process.dim)),
+                                                np.broadcast_to(np.eye(target_process.dim), (B, N, target_process.dim, target_process.dim)))
+        self._own_prior = np.diag(own_prior)
+        self.target_started = np.zeros((B, N), dtype=bool)
+        self._target_prior_var = np.array(TARGET_PRIOR_STD) ** 2
+        self._shaping_prior = np.array(noise.seeker_variance) if noise.seeker == "colored" else np.zeros(0)
+
+    # -- views -------------------------------------------------------------------------------
+    @property
+    def own_state(self) -> np.ndarray:
+        """Own vehicle estimates ``(B, N, 6)``."""
+        return self.own.state[..., :STATE_DIM]
+
+    @property
+    def own_covariance(self) -> np.ndarray:
+        return self.own.covariance[..., :STATE_DIM, :STATE_DIM]
+
+    @property
+    def target_state(self) -> np.ndarray:
+        """Target vehicle estimates ``(B, N, 6)`` (meaningful where :attr:`target_started`)."""
+        return self.target.state[..., :STATE_DIM]
+
+    @property
+    def target_covariance(self) -> np.ndarray:
+        return self.target.covariance[..., :STATE_DIM, :STATE_DIM]
+
+    def target_input(self, t: np.ndarray) -> np.ndarray:
+        """The target input ``(B, N, 3)`` the target filter uses at times ``t`` (B,)."""
+        if self._program is not None:
+            return np.asarray(self._program(t[:, None], self.target_state), dtype=float)
+        return self.target.state[..., STATE_DIM : STATE_DIM + 3]
+
+    def target_kinematics(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Estimated target position, velocity and acceleration, each ``(B, N, 3)`` (zeros where the
+        target filter has not started)."""
+        out = [np.zeros(self.batch_shape + (3,)) for _ in range(3)]
+        started = self.target_started
+        if np.any(started):
+            u = self.target_input(t)[started]
+            for k, value in enumerate(est.target_kinematics(self.target_state[started], u, self._target_vehicle)):
+                out[k][started] = value
+        return tuple(out)
+
+    # -- filtering ---------------------------------------------------------------------------
+    def reset(self, idx: np.ndarray, gps: np.ndarray, own_prior: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """Restart the filters of episodes ``idx``: own filters from the GPS readings ``(m, N, 6)``
+        (or ``own_prior = (means (m, N, 6), covariance (6, 6))``), target filters unstarted."""
+        n_own = self.own.state.shape[-1]
+        x = np.zeros((len(idx), self.batch_shape[1], n_own))
+        P = np.broadcast_to(self._own_prior, x.shape + (n_own,)).copy()
+        if own_prior is None:
+            x[..., :STATE_DIM] = gps
+        else:
+            x[..., :STATE_DIM] = own_prior[0]
+            P[..., :STATE_DIM, :STATE_DIM] = own_prior[1]
+        self.own.state[idx] = x
+        self.own.covariance[idx] = P
+        self.target_started[idx] = False
+
+    def start_target(self, mask: np.ndarray, seeker: np.ndarray,
+                     prior: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """Start target filters where ``mask`` (B, N): from the seeker readings ``(B, N, 3)`` and the
+        chasers' own estimates, or from ``prior = (mean (6|9,), covariance)`` if given."""
+        if not np.any(mask):
+            return
+        n = self.target.state.shape[-1]
+        x = np.zeros(self.batch_shape + (n,))
+        P = np.zeros(self.batch_shape + (n, n))
+        prior_var = self._target_prior_var if self._program is None else self._target_prior_var[:3]
+        for j, var_j in enumerate(prior_var):
+            P[..., 3 + j, 3 + j] = var_j
+        if prior is not None:
+            mean, cov = (np.asarray(p, dtype=float) for p in prior)
+            k = mean.shape[-1]
+            x[..., :k] = mean
+            P[..., :k, :k] = cov
+        else:
+            own = self.own_state
+            sensor = own[..., :3] if self.scenario.seeker == "onboard" else np.asarray(self.scenario.seeker_site)
+            x[..., :3] = sensor + seeker_h_inverse(seeker)
+            x[..., V] = own[..., V]
+            x[..., CHI] = own[..., CHI]
+            if self._program is None:
+                x[..., STATE_DIM] = own[..., V]  # input speed command
+            var = self.scenario.noise.seeker_variance
+            r = np.maximum(seeker[..., 0], 1.0)
+            pos_var = var[0] + r**2 * max(var[1], var[2])
+            if self.scenario.seeker == "onboard":
+                pos_var = pos_var + np.trace(self.own_covariance[..., :3, :3], axis1=-2, axis2=-1)
+            for j in range(3):
+                P[..., j, j] = pos_var
+        if self._shaping_prior.size:
+            m = self._shaping_prior.size
+            P[..., n - m :, n - m :] = np.diag(self._shaping_prior)
+        self.target.state[mask] = x[mask]
+        self.target.covariance[mask] = P[mask]
+        self.target_started |= mask
+
+    def predict(self, own_command: np.ndarray, t: np.ndarray) -> None:
+        """Propagate every filter over one control period; ``own_command`` ``(B, N, 3)``,
+        ``t`` (B,) the time at the start of the period (for a known target input)."""
+        dt = self.scenario.dt
+        self.own.predict(own_command, dt)
+        started = self.target_started
+        if not np.any(started):
+            return
+        # only running target filters are propagated (an unstarted one holds no estimate)
+        f = self.target
+        u = self.target_input(t)[started] if self._program is not None else None
+        f.state[started], f.covariance[started] = est.cd_ekf_predict(
+            f.state[started], f.covariance[started], lambda x: f.process.rhs(x, u),
+            lambda x: f.process.jacobian(x, u), f.process.noise, dt, f.substeps, f.process.angle_states,
+        )
+
+    def update(self, gps: np.ndarray, seeker: np.ndarray, pinned: np.ndarray,
+               episodes: np.ndarray | None = None,
+               target_prior: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """Fuse GPS+IMU readings ``(B, N, 6)`` into the own filters and seeker readings ``(B, N, 3)``
+        into the target filters of pinned chasers ``(B, N)``, starting those not yet running.
+        ``episodes`` (B,) restricts the update to some episodes (default: all)."""
+        valid = np.ones(self.batch_shape, dtype=bool) if episodes is None else np.repeat(
+            np.asarray(episodes, dtype=bool)[:, None], self.batch_shape[1], axis=1)
+        self.own.update(np.where(valid[..., None], gps, self.own_state), valid=valid)
+        pinned = pinned & valid
+        running = pinned & self.target_started
+        if np.any(running):
+            context = {}
+            if self.scenario.seeker == "onboard":
+                context["sensor_position"] = self.own_state[..., :3]
+                context["sensor_covariance"] = self.own_covariance[..., :3, :3]
+            if self._range_noise is not None:
+                variance = self._range_noise.variance(np.abs(seeker[..., 0]))
+                context["covariance"] = variance[..., :, None] * np.eye(3)
+            self.target.update(np.where(running[..., None], seeker, 0.0), valid=running, **context)
+        self.start_target(pinned & ~self.target_started, seeker, target_prior)

@@ -1,0 +1,236 @@
+"""Reference policies every user gets: the dissertation's controller and a random baseline.
+
+:class:`ScriptedPolicy` is the EKFs + backstepping-consensus controller of Chapters 3-4 acting
+on observations only, decentralised: agent i's action is computed from agent i's observation
+alone (which holds what its neighbours broadcast). It is batched: :meth:`ScriptedPolicy.act_batch`
+takes observations ``(B, N, D)`` from a vector env, :meth:`ScriptedPolicy.act` a PettingZoo dict.
+
+Per agent and step:
+
+1. decode its own navigation state, the target block (if pinned) and its neighbour slots;
+2. ``measurement`` mode: run its own EKFs (:class:`~uav_pursuit_env.navigation.NavigationFilters`)
+   on the GPS+IMU and seeker readings; ``truth``/``estimate`` modes use the observed values;
+3. update its distributed estimate of the target's velocity and acceleration from its own target
+   information (if pinned) and its neighbours' broadcasts (:func:`control.consensus_target_estimate`),
+   and broadcast it (``message_dim >= 6``: ``[v_hat / 40, a_hat / 10]``);
+4. command: one chaser -> Section 3.1's backstepping (Case 1 for autopilot chasers, Case 2 for
+   acceleration chasers); a team -> the consensus backstepping of Section 4.2 with formation offsets,
+   feeding forward its estimate (``controller.feedforward="estimate"``) or Eq. 4.7 literally
+   (``"thesis"``); the controller's autopilot bandwidths are the zero-order-hold equivalents of the
+   chaser's (:func:`control.zoh_bandwidth`);
+5. convert the physical command to a normalised action relative to its own course estimate.
+
+Graph weights are not observed (only the mask bits): the policy uses unit weights ``a_ij = b_i = 1``,
+which are the thesis's.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import control
+from .dynamics import CHI, GAMMA, STATE_DIM, V, Model, velocity
+from .navigation import NavigationFilters
+from .observations import ACCEL_SCALE, POSITION_SCALE, SPEED_SCALE, ObservationLayout
+from .scenarios import Scenario, make_scenario
+
+MESSAGE_DIM = 6
+MESSAGE_SPEED_SCALE = 40.0
+MESSAGE_ACCEL_SCALE = 10.0
+
+
+def _scenario_of(source: Any) -> Scenario:
+    if isinstance(source, Scenario):
+        return source
+    if isinstance(source, str):
+        return make_scenario(source)
+    scenario = getattr(getattr(source, "unwrapped", source), "scenario", None)
+    if isinstance(scenario, Scenario):
+        return scenario
+    raise TypeError(f"expected a Scenario, a preset name or an env with a .scenario, got {type(source).__name__}")
+
+
+def state_from_kinematics(position: np.ndarray, vel: np.ndarray) -> np.ndarray:
+    """Vehicle states ``(..., 6)`` from positions and inertial velocities (inverse of ``velocity``)."""
+    speed = np.linalg.norm(vel, axis=-1)
+    safe = np.where(speed > 0, speed, 1.0)
+    out = np.empty(position.shape[:-1] + (STATE_DIM,))
+    out[..., :3] = position
+    out[..., V] = speed
+    out[..., GAMMA] = np.arcsin(np.clip(vel[..., 2] / safe, -1.0, 1.0))
+    out[..., CHI] = np.arctan2(vel[..., 1], vel[..., 0])
+    return out
+
+
+class ScriptedPolicy:
+    """The dissertation's controller as a decentralised policy on observations (see module docs).
+
+    Parameters
+    ----------
+    source:
+        The env (or its :class:`Scenario`, or a preset name) the policy will act in.
+    known_target_input:
+        ``measurement`` mode: let the target EKF use the target's input program (the thesis's
+        assumption, Eq. 3.16) instead of estimating it.
+    target_prior, own_prior:
+        Optional filter initialisations for ``measurement`` mode, ``(mean, covariance)`` of the
+        target (used by every agent when it starts its target filter) and ``(means (N, 6),
+        covariance (6, 6))`` of the chasers (the dissertation's stated initial estimates);
+        by default the filters start from the first readings.
+    """
+
+    def __init__(
+        self,
+        source: Any,
+        known_target_input: bool = False,
+        target_prior: tuple[np.ndarray, np.ndarray] | None = None,
+        own_prior: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
+        sc = _scenario_of(source)
+        self.scenario = sc
+        self.n = sc.n_chasers
+        self.layout = ObservationLayout(self.n, sc.obs_mode, sc.message_dim)
+        self.agents = [f"chaser_{i}" for i in range(self.n)]
+        ctrl = sc.controller
+        self.cooperative = self.n > 1
+        if self.cooperative and sc.chaser.model is not Model.AUTOPILOT:
+            raise ValueError("the cooperative law (Section 4.2) is defined for autopilot chasers (Eq. 2.1) only")
+        self.shares = self.cooperative and ctrl.feedforward == "estimate"
+        if self.shares and sc.message_dim < MESSAGE_DIM:
+            raise ValueError(
+                f"feedforward='estimate' shares the target estimate over the broadcast channel: "
+                f"the scenario needs message_dim >= {MESSAGE_DIM}, got {sc.message_dim}"
+            )
+        self._c = control.zoh_bandwidth(np.asarray(sc.chaser.gains), sc.dt)
+        if self.cooperative:
+            self._gains = control.ConsensusGains(alpha=ctrl.alpha, lam=ctrl.lam, epsilon=ctrl.epsilon)
+        else:
+            self._gains = control.BacksteppingGains(alpha=ctrl.alpha, lam=ctrl.lam, epsilon=ctrl.epsilon)
+        self.known_target_input = known_target_input
+        self.target_prior = target_prior
+        self.own_prior = own_prior
+        self._batch: int | None = None
+
+    # -- public API --------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget all internal state (filters, estimates); episodes restarting are also detected
+        automatically from the observation's time entry."""
+        self._batch = None
+
+    def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Actions for a PettingZoo observation dict (all agents of one episode)."""
+        missing = [a for a in self.agents if a not in observations]
+        if missing:
+            raise ValueError(f"observations must hold every agent {self.agents}; missing {missing}")
+        obs = np.stack([np.asarray(observations[a], dtype=float) for a in self.agents])[None]
+        actions = self.act_batch(obs)[0]
+        return {a: actions[i].astype(np.float32) for i, a in enumerate(self.agents)}
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        """Actions ``(B, N, 3 + message_dim)`` for observations ``(B, N, D)``."""
+        obs = np.asarray(obs, dtype=float)
+        if obs.ndim != 3 or obs.shape[1:] != (self.n, self.layout.size):
+            raise ValueError(f"obs must have shape (B, {self.n}, {self.layout.size}), got {obs.shape}")
+        B = obs.shape[0]
+        if self._batch != B:
+            self._allocate(B)
+        own_obs, tgt, nb = self.layout.split(obs)
+        sc = self.scenario
+        t = own_obs[:, 0, 14] * sc.max_steps * sc.dt
+        fresh = own_obs[:, 0, 14] == 0.0
+        own_reading = self._decode_own(own_obs)
+        pinned = tgt[..., 0] > 0.5
+
+        if sc.obs_mode == "measurement":
+            own, ref_pos, ref_vel, ref_acc = self._filter(fresh, t, own_reading, tgt, pinned)
+        else:
+            own = own_reading
+            ref_pos = own[..., :3] + tgt[..., 1:4] * POSITION_SCALE
+            ref_vel = velocity(own) + tgt[..., 4:7] * SPEED_SCALE
+            ref_acc = tgt[..., 7:10] * ACCEL_SCALE
+        offset = own_obs[..., 11:14] * POSITION_SCALE
+        pin = pinned.astype(float)
+
+        if self.cooperative:
+            linked = nb[..., 0] > 0.5
+            # neighbour slots are relative to the observing agent's own *reading*
+            neighbors = state_from_kinematics(
+                own_reading[..., None, :3] + nb[..., 1:4] * POSITION_SCALE,
+                velocity(own_reading)[..., None, :] + nb[..., 4:7] * SPEED_SCALE,
+            )
+            neighbor_offsets = offset[..., None, :] + nb[..., 7:10] * POSITION_SCALE
+            weights = linked.astype(float)
+            if self.shares:
+                msg = nb[..., 10 : 10 + MESSAGE_DIM]
+                self._vel_hat[fresh] = 0.0
+                self._acc_hat[fresh] = 0.0
+                vel_hat, acc_hat = control.consensus_target_estimate(
+                    self._vel_hat, self._acc_hat, msg[..., :3] * MESSAGE_SPEED_SCALE,
+                    msg[..., 3:6] * MESSAGE_ACCEL_SCALE, weights, pin, ref_vel, ref_acc, sc.dt,
+                )
+                self._vel_hat, self._acc_hat = vel_hat, acc_hat
+                ff_vel, ff_acc = vel_hat, acc_hat
+            else:
+                ff_vel, ff_acc = pin[..., None] * ref_vel, pin[..., None] * ref_acc
+            command = control.consensus_autopilot(
+                own, neighbors, weights, pin, ref_pos, ref_vel, ref_acc, ff_vel, ff_acc, offset,
+                neighbor_offsets, self._gains, self._c, literal_bias=sc.controller.literal_bias,
+            )
+        else:
+            slot = ref_pos + offset
+            args = (own, slot, ref_vel, ref_acc, self._gains)
+            if sc.chaser.model is Model.AUTOPILOT:
+                command = control.backstepping_autopilot(*args, self._c)
+            else:
+                command = control.backstepping_acceleration(*args, self._c[..., 0])
+            # an unpinned single chaser has no reference: hold speed and course
+            hold = np.stack((own[..., V], np.zeros_like(own[..., V]), own[..., CHI]), axis=-1)
+            if sc.chaser.model is Model.ACCELERATION:
+                hold[..., 1:] = 0.0
+            command = np.where(pinned[..., None], command, hold)
+
+        actions = np.zeros((B, self.n, 3 + sc.message_dim))
+        actions[..., :3] = sc.action_from_command(command, own[..., CHI])
+        if self.shares:
+            actions[..., 3:6] = np.clip(self._vel_hat / MESSAGE_SPEED_SCALE, -1, 1)
+            actions[..., 6:9] = np.clip(self._acc_hat / MESSAGE_ACCEL_SCALE, -1, 1)
+        self._last_command = sc.chaser.saturate(sc.command_from_action(actions, own[..., CHI]))
+        return actions
+
+    # -- internals ---------------------------------------------------------------------------
+    def _allocate(self, B: int) -> None:
+        self._batch = B
+        self._vel_hat = np.zeros((B, self.n, 3))
+        self._acc_hat = np.zeros((B, self.n, 3))
+        self._last_command = np.zeros((B, self.n, 3))
+        self._filters = (NavigationFilters(self.scenario, (B, self.n), self.known_target_input)
+                         if self.scenario.obs_mode == "measurement" else None)
+        self._started = np.zeros(B, dtype=bool)
+
+    def _decode_own(self, own_obs: np.ndarray) -> np.ndarray:
+        state = np.empty(own_obs.shape[:-1] + (STATE_DIM,))
+        state[..., :3] = own_obs[..., 0:3] * POSITION_SCALE
+        state[..., V] = own_obs[..., 6] * SPEED_SCALE
+        state[..., GAMMA] = np.arctan2(own_obs[..., 7], own_obs[..., 8])
+        state[..., CHI] = np.arctan2(own_obs[..., 9], own_obs[..., 10])
+        return state
+
+    def _filter(self, fresh, t, gps, tgt, pinned):
+        """Measurement mode: own and target EKFs on the observed readings."""
+        f = self._filters
+        seeker = np.stack((tgt[..., 1] * POSITION_SCALE, tgt[..., 2] * np.pi, tgt[..., 3] * (np.pi / 2)), axis=-1)
+        restart = fresh | ~self._started
+        if not np.all(restart):
+            f.predict(self._last_command, t - self.scenario.dt)  # the period that just ended
+            f.update(gps, seeker, pinned, episodes=~restart, target_prior=self.target_prior)
+        idx = np.flatnonzero(restart)
+        if len(idx):
+            prior = None
+            if self.own_prior is not None:
+                prior = (np.broadcast_to(self.own_prior[0], (len(idx), self.n, STATE_DIM)), self.own_prior[1])
+            f.reset(idx, gps[idx], prior)
+            f.start_target(pinned & restart[:, None], seeker, self.target_prior)
+            self._started[idx] = True
+        return (f.own_state, *f.target_kinematics(t))

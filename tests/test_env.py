@@ -134,20 +134,21 @@ def test_information_flow_under_noise(mode):
 def test_bad_inputs_raise_clear_errors():
     env = uav_pursuit_env.parallel_env()
     env.reset(seed=0)
-    good = {a: np.zeros(3, np.float32) for a in env.agents}
+    dim = env.action_space("chaser_0").shape[0]
+    good = {a: np.zeros(dim, np.float32) for a in env.agents}
     with pytest.raises(ValueError, match="missing \\['chaser_2'\\]"):
         env.step({a: good[a] for a in ["chaser_0", "chaser_1"]})
     with pytest.raises(ValueError, match="unexpected \\['chaser_9'\\]"):
-        env.step({**good, "chaser_9": np.zeros(3)})
-    with pytest.raises(ValueError, match="shape \\(3,\\)"):
-        env.step({**good, "chaser_0": np.zeros(4)})
+        env.step({**good, "chaser_9": np.zeros(dim)})
+    with pytest.raises(ValueError, match=f"shape \\({dim},\\)"):
+        env.step({**good, "chaser_0": np.zeros(dim + 1)})
     with pytest.raises(TypeError, match="numeric"):
         env.step({**good, "chaser_0": np.array(["a", "b", "c"])})
     for bad in (np.nan, np.inf, -np.inf):
         with pytest.raises(ValueError, match="finite"):
-            env.step({**good, "chaser_1": np.array([0.0, bad, 0.0])})
+            env.step({**good, "chaser_1": np.r_[0.0, bad, np.zeros(dim - 2)]})
     with pytest.raises(TypeError, match="dict"):
-        env.step([np.zeros(3)] * 3)
+        env.step([np.zeros(dim)] * 3)
     state_before = env.state().copy()
     obs, *_ = env.step(good)  # still usable after rejected steps; nothing was advanced
     assert env.world.steps[0] == 1
@@ -168,7 +169,7 @@ def test_rejected_step_leaves_state_unchanged():
     snapshot = (env.world.chasers.copy(), env.world.target.copy(), env.world.steps.copy(), env.state().copy())
     rng_state = env.world.rng.bit_generator.state
     with pytest.raises(ValueError):
-        env.step({"chaser_0": np.zeros(3), "chaser_1": np.zeros(3), "chaser_2": np.array([0, np.nan, 0])})
+        env.step({"chaser_0": np.zeros(9), "chaser_1": np.zeros(9), "chaser_2": np.r_[0, np.nan, np.zeros(7)]})
     np.testing.assert_array_equal(snapshot[0], env.world.chasers)
     np.testing.assert_array_equal(snapshot[1], env.world.target)
     np.testing.assert_array_equal(snapshot[2], env.world.steps)
@@ -178,7 +179,7 @@ def test_rejected_step_leaves_state_unchanged():
 def test_out_of_range_actions_are_clipped_and_flagged():
     env = uav_pursuit_env.parallel_env()
     env.reset(seed=0)
-    _, _, _, _, info = env.step({"chaser_0": np.array([2.0, 0, 0]), "chaser_1": np.zeros(3), "chaser_2": np.zeros(3)})
+    _, _, _, _, info = env.step({"chaser_0": np.r_[2.0, np.zeros(8)], "chaser_1": np.zeros(9), "chaser_2": np.zeros(9)})
     assert info["chaser_0"]["action_clipped"] and not info["chaser_1"]["action_clipped"]
 
 
@@ -186,10 +187,10 @@ def test_step_after_episode_end_raises():
     env = uav_pursuit_env.parallel_env(max_steps=3)
     env.reset(seed=0)
     for _ in range(3):
-        _, _, _, trunc, _ = env.step({a: np.zeros(3) for a in env.agents})
+        _, _, _, trunc, _ = env.step({a: np.zeros(9) for a in env.agents})
     assert all(trunc.values()) and env.agents == []
     with pytest.raises(RuntimeError, match="reset"):
-        env.step({a: np.zeros(3) for a in env.possible_agents})
+        env.step({a: np.zeros(9) for a in env.possible_agents})
 
 
 def test_messages_travel_along_links_only():
@@ -212,7 +213,7 @@ def test_switching_topology_changes_masks_in_time():
     env.reset(seed=0)
     masks = []
     for k in range(320):
-        obs, _, _, _, info = env.step({a: np.zeros(3) for a in env.agents})
+        obs, _, _, _, info = env.step({a: np.zeros(9) for a in env.agents})
         masks.append(info["chaser_1"]["adjacency"].copy())
     # G1 for t < 5 s, G2 on [5, 10), G3 on [10, 15): the adjacency in infos follows the schedule
     np.testing.assert_array_equal(masks[50], topo.thesis_switching_3().at(2.55).adjacency)

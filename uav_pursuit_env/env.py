@@ -174,6 +174,12 @@ class PursuitParallelEnv(ParallelEnv):
                 "adjacency": adjacency,
                 "effort": float(info.effort[0, i]),
             }
+            if info.own_nees is not None:
+                out[a]["own_estimation_error"] = info.own_error[0, i].copy()
+                out[a]["own_nees"] = float(info.own_nees[0, i])
+                if np.isfinite(info.target_nees[0, i]):  # only agents holding a target estimate
+                    out[a]["target_estimation_error"] = info.target_error[0, i].copy()
+                    out[a]["target_nees"] = float(info.target_nees[0, i])
         return out
 
     def state(self) -> np.ndarray:

@@ -8,7 +8,7 @@ import gymnasium
 import numpy as np
 
 from .env import PursuitParallelEnv
-from .scenarios import Scenario
+from .config import Scenario
 
 
 class PursuitEnv(gymnasium.Env):

@@ -22,9 +22,9 @@ from __future__ import annotations
 import numpy as np
 
 from . import estimation as est
-from .dynamics import CHI, GAMMA, STATE_DIM, V, Model, target_model
+from .dynamics import CHI, STATE_DIM, V, Model, target_model
 from .maneuvers import InputProgram
-from .scenarios import RandomTarget, Scenario
+from .config import RandomTarget, Scenario
 from .sensors import seeker_h_inverse
 
 #: Default continuous-time process-noise densities of the filters on (v, gamma, chi) where the

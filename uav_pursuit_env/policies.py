@@ -34,7 +34,8 @@ from . import control
 from .dynamics import CHI, GAMMA, STATE_DIM, V, Model, velocity
 from .navigation import NavigationFilters
 from .observations import ACCEL_SCALE, POSITION_SCALE, SPEED_SCALE, ObservationLayout
-from .scenarios import Scenario, make_scenario
+from .config import Scenario
+from .scenarios import make_scenario
 
 MESSAGE_DIM = 6
 MESSAGE_SPEED_SCALE = 40.0

@@ -34,7 +34,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from . import topology as topo
-from .scenarios import Scenario
+from .config import Scenario
 
 TARGET_COLOR = "#d62728"
 LOS_COLOR = "#555555"

@@ -25,9 +25,18 @@ from .observations import (
     ObservationLayout,
     others_index,
 )
-from .scenarios import RandomTarget, Scenario
+from .estimation import nees
+from .navigation import NavigationFilters
+from .config import RandomTarget, Scenario
 
 ACTION_DIM = 3
+#: Scales of the 1-sigma entries in estimate-mode observations: position, speed, gamma, chi.
+_SIGMA_SCALE = np.array([POSITION_SCALE] * 3 + [SPEED_SCALE, 1.0, 1.0])
+
+
+def _sigma(covariance: np.ndarray) -> np.ndarray:
+    """Scaled 1-sigma ``(..., 6)`` of vehicle covariances ``(..., 6, 6)``."""
+    return np.sqrt(np.diagonal(covariance, axis1=-2, axis2=-1)) / _SIGMA_SCALE
 
 
 @dataclass
@@ -44,6 +53,11 @@ class StepInfo:
     adjacency: np.ndarray  # (B, N, N)
     pinning: np.ndarray  # (B, N)
     effort: np.ndarray  # (B, N)
+    # estimate mode only (None otherwise): errors true - estimate and their NEES
+    own_error: np.ndarray | None = None  # (B, N, 6), angles wrapped
+    own_nees: np.ndarray | None = None  # (B, N)
+    target_error: np.ndarray | None = None  # (B, N, 6), NaN where the agent has no target estimate
+    target_nees: np.ndarray | None = None  # (B, N), NaN likewise
 
 
 class PursuitWorld:
@@ -86,6 +100,7 @@ class PursuitWorld:
         self.gps_sensor = scenario.make_gps()
         self._seeker_noise = self.seeker_sensor.initial_noise_state(self.rng, (B, N))
         self._gps_noise = self.gps_sensor.initial_noise_state(self.rng, (B, N))
+        self.filters = NavigationFilters(scenario, (B, N)) if scenario.obs_mode == "estimate" else None
 
     # ------------------------------------------------------------------------------------------
     # topology
@@ -172,6 +187,12 @@ class PursuitWorld:
             self._seeker_noise[idx] = self.seeker_sensor.initial_noise_state(rng, (m, N))
             self._gps_noise[idx] = self.gps_sensor.initial_noise_state(rng, (m, N))
         self._measure(idx)
+        if self.filters is not None:
+            self.filters.reset(idx, self._gps[idx])
+            _, b = self.topology_at(self.time)
+            started = np.zeros((B, N), dtype=bool)
+            started[idx] = b[idx] > 0
+            self.filters.start_target(started, self._seeker)
         return self.observe()
 
     def _target_command(self) -> np.ndarray:
@@ -212,6 +233,8 @@ class PursuitWorld:
         """Each agent's own navigation state (B, N, 6) as the observation mode exposes it."""
         if self.scenario.obs_mode == "measurement":
             return self._gps
+        if self.scenario.obs_mode == "estimate":
+            return self.filters.own_state
         return self.chasers
 
     def observe(self) -> np.ndarray:
@@ -244,6 +267,16 @@ class PursuitWorld:
             tgt[..., 1] = self._seeker[..., 0] / POSITION_SCALE
             tgt[..., 2] = self._seeker[..., 1] / np.pi
             tgt[..., 3] = self._seeker[..., 2] / (np.pi / 2)
+        else:
+            f = self.filters
+            pinned = pinned & f.target_started
+            t_pos, t_vel, t_acc = f.target_kinematics(self.time)
+            tgt[..., 0] = pinned
+            tgt[..., 1:4] = (t_pos - pos) / POSITION_SCALE
+            tgt[..., 4:7] = (t_vel - vel) / SPEED_SCALE
+            tgt[..., 7:10] = t_acc / ACCEL_SCALE
+            tgt[..., 10:16] = _sigma(f.target_covariance)
+            s[..., 15:21] = _sigma(f.own_covariance)
         tgt *= pinned[..., None]
 
         if N > 1:
@@ -322,6 +355,10 @@ class PursuitWorld:
         live_idx = np.flatnonzero(live)
         self._advance_noise(live_idx)
         self._measure(live_idx)
+        A, b = self.topology_at(self.time)
+        if self.filters is not None:
+            self.filters.predict(saturated, self.time - sc.dt)
+            self.filters.update(self._gps, self._seeker, b > 0, episodes=live)
 
         slot_error = self.chasers[..., :3] - self.slots()
         distance = np.linalg.norm(slot_error, axis=-1)
@@ -343,10 +380,27 @@ class PursuitWorld:
         truncated = (self.steps >= sc.max_steps) & live & ~terminated
         rewards = np.where(live[:, None], rewards, 0.0)
         self.done |= terminated | truncated
-        A, b = self.topology_at(self.time)
         info = StepInfo(
             distance_to_slot=distance, distance_to_target=distance_to_target, slot_error=slot_error,
             action_clipped=action_clipped, command_saturated=command_saturated, collided=collided,
             crashed=crashed, adjacency=A, pinning=b, effort=effort,
         )
+        if self.filters is not None:
+            self._estimation_info(info)
         return self.observe(), rewards, terminated, truncated, info
+
+    def _estimation_info(self, info: StepInfo) -> None:
+        """Errors (truth - estimate) and NEES of the env-run filters (estimate mode)."""
+        f = self.filters
+        own_err = self.chasers - f.own_state
+        own_err[..., GAMMA:] = wrap_angle(own_err[..., GAMMA:])
+        info.own_error = own_err
+        info.own_nees = nees(own_err, f.own_covariance)
+        tgt_err = self.target[:, None, :] - f.target_state
+        tgt_err[..., GAMMA:] = wrap_angle(tgt_err[..., GAMMA:])
+        started = f.target_started
+        tgt_nees = np.full(started.shape, np.nan)
+        if np.any(started):
+            tgt_nees[started] = nees(tgt_err[started], f.target_covariance[started])
+        info.target_error = np.where(started[..., None], tgt_err, np.nan)
+        info.target_nees = tgt_nees

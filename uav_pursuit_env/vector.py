@@ -1,0 +1,330 @@
+"""Vector envs for RL throughput: B episodes of one :class:`~uav_pursuit_env.world.PursuitWorld`,
+with every chaser flattened into its own sub-env so that one policy is shared by all agents.
+
+Sub-env ``k = b * N + i`` is chaser ``i`` of episode ``b``, so ``num_envs = B * N``; observations are
+``(B * N, D)`` float32 and actions ``(B * N, A)``. An episode ends for all its N agents together,
+and finished episodes are reset automatically (:meth:`_FlatWorld.step`, shared by both views):
+
+* :class:`PursuitVecEnv` -- a Stable-Baselines3 ``VecEnv`` (SB3's same-step autoreset: the returned
+  observation is the new episode's first one, the last one is in ``infos[k]["terminal_observation"]``).
+* :class:`PursuitGymVectorEnv` -- a Gymnasium 1.x ``VectorEnv`` with ``AutoresetMode.NEXT_STEP``
+  (Gymnasium's default, which its observation wrappers require) or ``SAME_STEP``.
+
+Importing this module needs Stable-Baselines3 only for :class:`PursuitVecEnv`; ``import
+uav_pursuit_env`` does not import this module.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from .observations import OBS_BOUND, ObservationLayout
+from .scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
+from .world import PursuitWorld, StepInfo
+
+try:
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv as _SB3VecEnv
+except ImportError as _sb3_error:  # SB3 is the optional "rl" extra
+    _SB3_IMPORT_ERROR = _sb3_error  # the except clause unbinds _sb3_error
+
+    class _SB3VecEnv:  # type: ignore[no-redef]
+        """Stand-in base so that the Gymnasium view works without Stable-Baselines3."""
+
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            raise ImportError(
+                "PursuitVecEnv needs stable-baselines3: pip install 'uav-pursuit-env[rl]'"
+            ) from _SB3_IMPORT_ERROR
+
+
+def check_actions(actions: Any, shape: tuple[int, int]) -> np.ndarray:
+    """A batch of actions as a float64 array of ``shape``, or a clear error naming ``actions``."""
+    if isinstance(actions, (str, bytes)) or actions is None:
+        raise TypeError(f"actions must be a numeric array of shape {shape}, got {type(actions).__name__}")
+    try:
+        arr = np.asarray(actions)
+    except ValueError as exc:  # ragged nested sequences
+        raise ValueError(f"actions must be a numeric array of shape {shape}: {exc}") from None
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise TypeError(f"actions must be a real numeric array of shape {shape}, got dtype {arr.dtype}")
+    if arr.shape != shape:
+        raise ValueError(f"actions must have shape {shape} (num_envs, action_dim), got {arr.shape}")
+    arr = arr.astype(np.float64)
+    finite = np.isfinite(arr)
+    if not finite.all():
+        rows = np.flatnonzero(~finite.all(axis=1)).tolist()
+        raise ValueError(f"actions must be finite (NaN/inf actions are rejected), got non-finite rows {rows} "
+                         f"of an array of shape {shape}")
+    return arr
+
+
+@dataclass
+class Transition:
+    """One step of all ``B * N`` sub-envs, after any auto-reset.
+
+    ``obs`` (B*N, D) float32; ``rewards`` (B*N,) float64; ``terminated`` / ``truncated`` (B*N,) bool;
+    ``finished`` (B,) episodes that ended at this step. When any did, ``episode_return`` (B*N,) and
+    ``episode_length`` (B,) hold the returns and lengths so far (those of the finished episodes are
+    their final statistics) and, in same-step mode, ``final_obs`` (M*N, D) float32 the last
+    observations of the M finished episodes' agents, in sub-env order; otherwise these are None.
+    ``info`` is the world's :class:`StepInfo` of this step.
+    """
+
+    obs: np.ndarray
+    rewards: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    finished: np.ndarray
+    final_obs: np.ndarray | None
+    episode_return: np.ndarray | None
+    episode_length: np.ndarray | None
+    info: StepInfo
+
+
+class _FlatWorld:
+    """A :class:`PursuitWorld` of ``num_episodes`` episodes seen as ``B * N`` agent sub-envs.
+
+    The one stepping / auto-reset routine of both vector views. ``same_step`` selects the
+    autoreset rule: True resets episodes in the step that ends them (SB3, Gymnasium SAME_STEP);
+    False resets them in the following step, which the world leaves them frozen for (reward 0,
+    not done), and returns their first observation then (Gymnasium NEXT_STEP).
+    """
+
+    def __init__(self, scenario: str | Scenario, num_episodes: int, same_step: bool, overrides: dict) -> None:
+        if isinstance(num_episodes, bool) or not isinstance(num_episodes, (int, np.integer)) or num_episodes < 1:
+            raise ValueError(f"num_envs (episodes stepped together) must be a positive integer, got {num_episodes!r}")
+        self.scenario = make_scenario(scenario, **overrides)
+        self.world = PursuitWorld(self.scenario, batch_size=int(num_episodes))
+        self.num_episodes = B = self.world.batch_size
+        self.n_agents = N = self.world.n
+        self.num_envs = B * N
+        self.same_step = same_step
+        self.obs_dim = self.world.layout.size
+        self.action_shape = (self.num_envs, self.world.action_dim)
+        self.observation_space = gymnasium.spaces.Box(-OBS_BOUND, OBS_BOUND, (self.obs_dim,), np.float32)
+        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (self.world.action_dim,), np.float32)
+        self.returns = np.zeros((B, N))
+        self.pending = np.zeros(B, dtype=bool)  # next-step mode: episodes to reset at the next step
+        self.last_info: StepInfo | None = None
+
+    def _flat(self, obs: np.ndarray) -> np.ndarray:
+        return obs.reshape(-1, self.obs_dim).astype(np.float32)
+
+    def reset(self) -> np.ndarray:
+        """Start all B episodes; observations ``(B*N, D)`` float32."""
+        self.returns[:] = 0.0
+        self.pending[:] = False
+        self.last_info = None
+        return self._flat(self.world.reset())
+
+    def step(self, actions: np.ndarray) -> Transition:
+        """Step every episode under checked ``actions`` ``(B*N, A)`` and auto-reset (see class doc)."""
+        B, N = self.num_episodes, self.n_agents
+        obs, rewards, terminated, truncated, info = self.world.step(actions.reshape(B, N, -1))
+        self.last_info = info
+        self.returns += rewards
+        finished = terminated | truncated
+        final_obs = episode_return = episode_length = None
+        if finished.any():
+            episode_return = self.returns.reshape(-1).copy()
+            episode_length = self.world.steps.copy()
+            if self.same_step:
+                final_obs = self._flat(obs[finished])
+        if self.same_step:
+            to_reset = finished
+        else:
+            to_reset, self.pending = self.pending, finished
+        if to_reset.any():
+            obs = self.world.reset(to_reset)
+            self.returns[to_reset] = 0.0
+        return Transition(
+            obs=self._flat(obs), rewards=rewards.reshape(-1), terminated=np.repeat(terminated, N),
+            truncated=np.repeat(truncated, N), finished=finished, final_obs=final_obs,
+            episode_return=episode_return, episode_length=episode_length, info=info,
+        )
+
+
+class _Views:
+    """What every sub-env of a vector view shares: the world, its scenario and the batch sizes."""
+
+    _core: _FlatWorld
+
+    @property
+    def world(self) -> PursuitWorld:
+        return self._core.world
+
+    @property
+    def scenario(self) -> Scenario:
+        return self._core.scenario
+
+    @property
+    def layout(self) -> ObservationLayout:
+        return self._core.world.layout
+
+    @property
+    def num_episodes(self) -> int:
+        """B, the number of episodes stepped together (``num_envs = num_episodes * n_agents``)."""
+        return self._core.num_episodes
+
+    @property
+    def n_agents(self) -> int:
+        return self._core.n_agents
+
+    @property
+    def last_info(self) -> StepInfo | None:
+        """The world's per-step diagnostics ``(B, N, ...)`` of the last step (None after reset)."""
+        return self._core.last_info
+
+
+_NO_SEED = object()
+
+
+class PursuitVecEnv(_Views, _SB3VecEnv):
+    """Stable-Baselines3 ``VecEnv`` over B episodes with agents flattened into sub-envs (parameter sharing).
+
+    ``PursuitVecEnv(scenario, num_envs=B, seed=None, **overrides)``: ``scenario`` is a preset name
+    or a :class:`Scenario`, ``overrides`` any ``Scenario`` field (plus ``n_chasers``), as for the
+    ParallelEnv. **``num_envs`` is the number of episodes B; the VecEnv's ``num_envs`` attribute is
+    ``B * N``** (one sub-env per chaser, sub-env ``k = b * N + i``). Observations ``(B*N, D)``
+    float32, actions ``(B*N, A)`` in ``Box(-1, 1)``, rewards float32, dones bool.
+
+    Finished episodes are reset in the same step (SB3 semantics): all N agents of an episode are
+    done together, ``infos[k]["terminal_observation"]`` is the agent's last observation,
+    ``infos[k]["TimeLimit.truncated"]`` is ``truncated and not terminated`` and ``infos[k]["episode"]
+    = {"r": return, "l": length}``, so SB3 logs episode statistics without a Monitor; wrapping in
+    ``VecMonitor`` (which overwrites ``"episode"`` with its own, timed version) and ``VecNormalize``
+    works too. Infos carry nothing else; the per-step diagnostics are :attr:`last_info`.
+
+    Seeding: the sub-envs share one generator. ``seed(s)`` (or ``seed=s`` here) re-seeds it at the
+    next :meth:`reset` (SB3 convention), after which the batch of episodes -- auto-resets included --
+    is the same bit for bit for the same seed and actions. ``get_attr``/``set_attr``/``env_method``
+    act on this one object (every sub-env sees the same value); ``set_attr``/``env_method`` take all
+    indices only, as the sub-envs cannot differ.
+    """
+
+    def __init__(self, scenario: str | Scenario = DEFAULT_SCENARIO, num_envs: int = 1, seed: int | None = None,
+                 **overrides: Any) -> None:
+        self._core = _FlatWorld(scenario, num_envs, same_step=True, overrides=overrides)
+        self.render_mode = None  # read by VecEnv.__init__ through get_attr
+        self._next_seed: Any = _NO_SEED if seed is None else seed
+        self._actions: np.ndarray | None = None
+        super().__init__(self._core.num_envs, self._core.observation_space, self._core.action_space)
+
+    def reset(self) -> np.ndarray:
+        if self._next_seed is not _NO_SEED:
+            self.world.seed(self._next_seed)
+            self._next_seed = _NO_SEED
+        self._actions = None
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        return self._core.reset()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = check_actions(actions, self._core.action_shape)
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        if self._actions is None:
+            raise RuntimeError("step_wait() called without step_async(actions)")
+        actions, self._actions = self._actions, None
+        tr = self._core.step(actions)
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if tr.final_obs is not None:
+            N = self.n_agents
+            rows = np.flatnonzero(np.repeat(tr.finished, N)).tolist()
+            time_limit = (tr.truncated & ~tr.terminated).tolist()
+            for k, final in zip(rows, tr.final_obs):
+                infos[k]["terminal_observation"] = final
+                infos[k]["TimeLimit.truncated"] = time_limit[k]
+                infos[k]["episode"] = {"r": float(tr.episode_return[k]), "l": int(tr.episode_length[k // N])}
+        return tr.obs, tr.rewards.astype(np.float32), tr.terminated | tr.truncated, infos
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """Re-seed the shared generator at the next :meth:`reset` (``None``: OS entropy); returns
+        the seed once per sub-env."""
+        self._next_seed = seed
+        return [seed] * self.num_envs
+
+    def close(self) -> None:
+        self._actions = None
+
+    def _count_all(self, indices: Any, what: str) -> int:
+        idx = list(self._get_indices(indices))
+        if sorted(idx) != list(range(self.num_envs)):
+            raise ValueError(f"{what} acts on all sub-envs at once (they share one world); "
+                             f"indices must be None or all of range({self.num_envs}), got {indices!r}")
+        return len(idx)
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        return [getattr(self, attr_name)] * len(list(self._get_indices(indices)))
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        self._count_all(indices, "set_attr")
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any) -> list[Any]:
+        n = self._count_all(indices, "env_method")
+        return [getattr(self, method_name)(*method_args, **method_kwargs)] * n
+
+    def env_is_wrapped(self, wrapper_class: type[gymnasium.Wrapper], indices: Any = None) -> list[bool]:
+        return [False] * len(list(self._get_indices(indices)))
+
+
+class PursuitGymVectorEnv(_Views, gymnasium.vector.VectorEnv):
+    """Gymnasium 1.x ``VectorEnv`` over B episodes with agents flattened into sub-envs.
+
+    ``PursuitGymVectorEnv(scenario, num_envs=B, autoreset_mode=AutoresetMode.NEXT_STEP, **overrides)``:
+    as for :class:`PursuitVecEnv`, ``num_envs`` is the number of episodes B and the attribute
+    ``num_envs`` is ``B * N`` (sub-env ``k = b * N + i``); ``single_observation_space`` is
+    ``Box(-1000, 1000, (D,), float32)``, ``single_action_space`` ``Box(-1, 1, (A,), float32)``.
+    ``step`` returns ``(obs (B*N, D), rewards (B*N,) float64, terminations, truncations, infos)``.
+
+    Autoreset (``metadata["autoreset_mode"]``): ``NEXT_STEP`` (default; Gymnasium's observation
+    wrappers require it) -- the step after an episode ends returns its first observation with
+    reward 0 and both flags False, ignoring its actions; ``SAME_STEP`` -- the ending step already
+    returns the new observation and puts the last one in ``infos["final_obs"]`` (object array,
+    mask ``infos["_final_obs"]``). Infos carry nothing else (wrap in
+    ``gymnasium.wrappers.vector.RecordEpisodeStatistics`` for episode statistics); diagnostics are
+    in :attr:`last_info`. ``reset(seed=s)`` re-seeds the one shared generator.
+    """
+
+    def __init__(self, scenario: str | Scenario = DEFAULT_SCENARIO, num_envs: int = 1,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, **overrides: Any) -> None:
+        modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+        mode = next((m for m in modes if autoreset_mode in (m, m.value)), None)
+        if mode is None:
+            raise ValueError(f"autoreset_mode must be one of {modes} (or their values), got {autoreset_mode!r}")
+        self._core = _FlatWorld(scenario, num_envs, same_step=mode is AutoresetMode.SAME_STEP, overrides=overrides)
+        self.metadata = {"autoreset_mode": mode, "render_modes": []}
+        self.num_envs = self._core.num_envs
+        self.single_observation_space = self._core.observation_space
+        self.single_action_space = self._core.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._started = False
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if options:
+            raise ValueError(f"options are not supported (all episodes reset together), got {options!r}")
+        super().reset(seed=seed)
+        if seed is not None:
+            self.world.seed(seed)
+        self._started = True
+        return self._core.reset(), {}
+
+    def step(self, actions: np.ndarray):
+        if not self._started:
+            raise RuntimeError("step() called before reset()")
+        tr = self._core.step(check_actions(actions, self._core.action_shape))
+        infos: dict[str, Any] = {}
+        if tr.final_obs is not None:
+            mask = np.repeat(tr.finished, self.n_agents)
+            final = np.full(self.num_envs, None, dtype=object)
+            for k, row in zip(np.flatnonzero(mask).tolist(), tr.final_obs):
+                final[k] = row
+            infos["final_obs"], infos["_final_obs"] = final, mask
+        return tr.obs, tr.rewards, tr.terminated, tr.truncated, infos

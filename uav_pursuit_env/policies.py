@@ -197,8 +197,15 @@ class ScriptedPolicy:
         if self.shares:
             actions[..., 3:6] = np.clip(self._vel_hat / MESSAGE_SPEED_SCALE, -1, 1)
             actions[..., 6:9] = np.clip(self._acc_hat / MESSAGE_ACCEL_SCALE, -1, 1)
-        self._last_command = sc.chaser.saturate(sc.command_from_action(actions, own[..., CHI]))
+        self._course = own[..., CHI]
+        self.applied(actions)
         return actions
+
+    def applied(self, actions: np.ndarray) -> None:
+        """Tell the policy which actions ``(B, N, A)`` were actually sent after its last
+        :meth:`act_batch` (residual RL corrects them), so its own-state EKF predicts with them."""
+        own_course = self._course
+        self._last_command = self.scenario.chaser.saturate(self.scenario.command_from_action(actions, own_course))
 
     # -- internals ---------------------------------------------------------------------------
     def _allocate(self, B: int) -> None:

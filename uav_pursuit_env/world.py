@@ -101,6 +101,13 @@ class PursuitWorld:
         self._seeker_noise = self.seeker_sensor.initial_noise_state(self.rng, (B, N))
         self._gps_noise = self.gps_sensor.initial_noise_state(self.rng, (B, N))
         self.filters = NavigationFilters(scenario, (B, N)) if scenario.obs_mode == "estimate" else None
+        self._obs = np.zeros((B, N, self.layout.size))  # the latest observations
+        if scenario.residual:
+            from .policies import ScriptedPolicy  # residual RL: the reference policy acts inside the world
+
+            self._reference: ScriptedPolicy | None = ScriptedPolicy(scenario)
+        else:
+            self._reference = None
 
     # ------------------------------------------------------------------------------------------
     # topology
@@ -290,6 +297,7 @@ class PursuitWorld:
                 nb[..., 10:] = self.messages[:, self._others]
             nb *= linked[..., None]
         np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
+        self._obs = out
         return out
 
     def state(self) -> np.ndarray:
@@ -330,6 +338,14 @@ class PursuitWorld:
         sc = self.scenario
         clipped_actions = np.clip(actions, -1.0, 1.0)
         action_clipped = np.any(clipped_actions != actions, axis=-1)
+        if self._reference is not None:
+            # residual mode: the action is a bounded correction of the scripted policy's command;
+            # the broadcast channel carries the scripted policy's messages
+            applied = self._reference.act_batch(self._obs)
+            applied[..., :ACTION_DIM] = np.clip(
+                applied[..., :ACTION_DIM] + sc.residual_scale * clipped_actions[..., :ACTION_DIM], -1.0, 1.0)
+            self._reference.applied(applied)
+            clipped_actions = applied
         command = self.command_from_action(clipped_actions)
         saturated = sc.chaser.saturate(command)
         command_saturated = np.any(np.abs(saturated - command) > 1e-12, axis=-1)

@@ -162,7 +162,7 @@ class ControllerConfig:
     velocity forward). ``literal_bias`` adds Eq. 4.4's ``b_i v_gr`` terms.
     """
 
-    alpha: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    alpha: tuple[float, float, float] = (2.0, 2.0, 2.0)
     lam: tuple[float, float, float] = (5.0, 5.0, 5.0)
     epsilon: float = 1e-3
     feedforward: str = "estimate"

@@ -1,0 +1,135 @@
+"""The scripted reference policy: it acts on observations only and tracks."""
+
+import dataclasses
+
+import gymnasium
+import numpy as np
+import pytest
+
+import uav_pursuit_env
+from uav_pursuit_env import control
+from uav_pursuit_env.dynamics import CHI, acceleration, velocity
+from uav_pursuit_env.maneuvers import THESIS_INPUT
+from uav_pursuit_env.policies import ScriptedPolicy
+from uav_pursuit_env.scenarios import make_scenario
+from uav_pursuit_env.world import PursuitWorld
+
+
+def run_batch(scenario, batch, seed):
+    """Distances to slot (T, B, N) of the scripted policy over whole episodes of a batch."""
+    world = PursuitWorld(scenario, batch)
+    world.seed(seed)
+    policy = ScriptedPolicy(scenario)
+    obs = world.reset()
+    distances = []
+    for _ in range(scenario.max_steps):
+        obs, _, _, _, info = world.step(policy.act_batch(obs))
+        distances.append(info.distance_to_slot)
+    return np.array(distances)
+
+
+# Bound for measurement mode, from the noise levels: the distance to the slot is the norm of the
+# own-position error (GPS+IMU, sigma 1 m per axis) plus the target-position error (seeker sigma_r
+# = 1 m and 0.01 rad * 15 m = 0.15 m across, seen from the chaser's own uncertain position), each at
+# most ~1 m per axis after filtering. The expected norm of a 3-D error of 1 m per axis is
+# ~1.6 m; two independent ones ~2.2 m. So a mean last-quarter distance above 2.5 m would mean the
+# controller or a filter is not doing its job; truth mode must be far below it.
+MEASUREMENT_BOUND = 2.5
+
+
+@pytest.mark.parametrize("mode, bound", [("measurement", MEASUREMENT_BOUND), ("estimate", MEASUREMENT_BOUND), ("truth", 0.25)])
+def test_scripted_policy_tracks_on_default_scenario(mode, bound):
+    scenario = make_scenario("cooperative", obs_mode=mode)
+    d = run_batch(scenario, batch=6, seed=2024)
+    last_quarter = d[3 * len(d) // 4 :].mean(axis=0)  # (B, N)
+    assert np.all(np.isfinite(last_quarter))
+    assert last_quarter.max() < bound, last_quarter
+    assert d[0].mean() > 10 * last_quarter.mean()  # it did have to close in
+
+
+def test_truth_mode_matches_core_controller_trajectory():
+    """The policy through the env reproduces the core law run on the true states directly."""
+    scenario = make_scenario(
+        "cooperative", obs_mode="truth", target_program=THESIS_INPUT,
+        initial=dataclasses.replace(make_scenario("cooperative").initial, position_spread=0.0,
+                                    speed_spread=0.0, gamma_spread=0.0, chi_spread=0.0),
+        max_steps=400,
+    )
+    env = uav_pursuit_env.parallel_env(scenario)
+    policy = ScriptedPolicy(env)
+    obs, _ = env.reset(seed=0)
+
+    chasers = np.array(scenario.initial.chasers)
+    target = np.array(scenario.initial.target)
+    A, b = scenario.topology.adjacency, scenario.topology.pinning
+    offsets = np.array(scenario.offsets)
+    c = control.zoh_bandwidth(np.array(scenario.chaser.gains), scenario.dt)
+    ctrl = scenario.controller
+    gains = control.ConsensusGains(alpha=ctrl.alpha, lam=ctrl.lam, epsilon=ctrl.epsilon)
+    vel_hat = np.zeros((3, 3))
+    acc_hat = np.zeros((3, 3))
+    worst = 0.0
+    for k in range(scenario.max_steps):
+        t = k * scenario.dt
+        u_r = THESIS_INPUT(t, target)
+        ref_vel = velocity(target)
+        ref_acc = acceleration(target, scenario.target.rhs(target, u_r))
+        vel_hat, acc_hat = control.team_target_estimate(vel_hat, acc_hat, A, b, ref_vel, ref_acc, scenario.dt)
+        command = control.team_consensus_autopilot(
+            chasers, A, b, target[:3], ref_vel, ref_acc, offsets, gains, c,
+            feedforward="estimate", ff_vel=vel_hat, ff_acc=acc_hat,
+        )
+        action = scenario.action_from_command(command, chasers[:, CHI])
+        applied = scenario.chaser.saturate(scenario.command_from_action(action, chasers[:, CHI]))
+        chasers = scenario.chaser.step(chasers, applied, scenario.dt)
+        target = scenario.target.step(target, u_r, scenario.dt)
+
+        obs, _, _, _, _ = env.step(policy.act(obs))
+        worst = max(worst, np.abs(env.world.chasers[0] - chasers).max())
+    assert worst < 1e-6, worst
+    slots = target[:3] + offsets
+    assert np.linalg.norm(chasers[:, :3] - slots, axis=1).max() < 0.1  # and the core law converged
+
+
+def test_single_chaser_gym_env_tracks():
+    env = gymnasium.make("uav_pursuit_env/Pursuit-v0")
+    policy = ScriptedPolicy(env)
+    for seed in (1, 2):
+        obs, _ = env.reset(seed=seed)
+        d = []
+        done = False
+        while not done:
+            action = policy.act({"chaser_0": obs})["chaser_0"]
+            obs, reward, term, trunc, info = env.step(action)
+            d.append(info["distance_to_slot"])
+            done = term or trunc
+        assert np.mean(d[3 * len(d) // 4 :]) < 0.25, seed
+
+
+def test_decentralised_agents_do_not_read_others_observations():
+    """Agent i's action depends on agent i's observation only."""
+    scenario = make_scenario("cooperative", obs_mode="truth")
+    world = PursuitWorld(scenario, 1)
+    world.seed(0)
+    obs = world.reset()
+    base = ScriptedPolicy(scenario).act_batch(obs)
+    perturbed = obs.copy()
+    perturbed[0, 1] += 0.01  # change only what agent 1 sees
+    moved = ScriptedPolicy(scenario).act_batch(perturbed)
+    np.testing.assert_array_equal(base[0, [0, 2]], moved[0, [0, 2]])
+    assert not np.array_equal(base[0, 1], moved[0, 1])
+
+
+def test_policy_input_errors():
+    with pytest.raises(ValueError, match="message_dim >= 6"):
+        ScriptedPolicy(make_scenario("cooperative", message_dim=0))
+    policy = ScriptedPolicy(make_scenario("cooperative"))
+    with pytest.raises(ValueError, match="obs must have shape"):
+        policy.act_batch(np.zeros((1, 3, 5)))
+    with pytest.raises(ValueError, match="missing"):
+        policy.act({"chaser_0": np.zeros(policy.layout.size)})
+    with pytest.raises(TypeError, match="Scenario"):
+        ScriptedPolicy(42)
+    # the thesis's literal feedforward needs no channel
+    ScriptedPolicy(make_scenario("cooperative", message_dim=0,
+                                 controller=dataclasses.replace(make_scenario("cooperative").controller, feedforward="thesis")))

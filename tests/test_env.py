@@ -7,7 +7,7 @@ import warnings
 import gymnasium
 import numpy as np
 import pytest
-from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parallel_seed_test, seed_test
+from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parallel_seed_test, render_test, seed_test
 from pettingzoo.test.state_test import test_state as pettingzoo_state_test
 
 import uav_pursuit_env
@@ -44,6 +44,11 @@ def test_max_cycles():
 @pytest.mark.parametrize("mode", MODES)
 def test_state(mode):
     pettingzoo_state_test(uav_pursuit_env.env(obs_mode=mode), num_cycles=100)
+
+
+def test_render(monkeypatch):
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    render_test(lambda render_mode: uav_pursuit_env.env(render_mode=render_mode, max_steps=20))
 
 
 def test_registries():

@@ -1,0 +1,513 @@
+"""Throughput benchmark of uav-pursuit-env against mpe2 and VMAS (issue 6).
+
+Run ``python benchmarks/throughput.py`` (about 2-4 minutes) or ``--quick`` (about 1 minute);
+``--json out.json`` also writes every figure. See ``benchmarks/README.md`` for what each column
+means. Sections:
+
+1. ``parallel`` -- the PettingZoo ParallelEnv (3 chasers) in truth / measurement / estimate modes,
+   and mpe2 ``simple_tag`` (3 adversaries + 1 good agent, continuous actions, parallel API).
+2. ``batched`` -- PursuitVecEnv (SB3 VecEnv, auto-reset) and the bare PursuitWorld at
+   B = 1, 64, 1024 episodes of 3 chasers, measurement and estimate modes, and VMAS
+   ``simple_tag`` with 1024 CPU envs.
+3. ``training`` -- SB3 PPO ``learn()`` with PursuitVecEnv vs the SuperSuit path
+   (``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1(num_cpus=0)``), same sub-env count.
+4. ``scaling`` -- the bare world's cost per step as N grows (B fixed) and as B grows (N = 3),
+   with log-log slopes.
+
+Method: every action is drawn before timing (a pool cycled through); the first steps after
+construction (the memory pass and a calibration run) are warm-up and not timed; each case is then
+timed ``--reps`` times over a step count sized to the section budget, and the median rate is
+reported. Episodes that end are reset inside the timed loop (ParallelEnv / mpe2: ``reset()`` when
+``env.agents`` is empty; PursuitVecEnv: its own auto-reset; PursuitWorld: ``reset(done)``; VMAS:
+``reset()`` when all envs are done, ``reset_at(i)`` otherwise), so their cost is included; the
+``resets`` column counts them and ``reset ms`` gives the cost of one full reset, measured apart.
+Memory: ``peak MiB`` is the tracemalloc peak (Python and NumPy allocations, *not* torch tensors)
+over construction + reset + the warm-up steps; ``RSS MiB`` is the growth of the process's
+resident set over the same span (Linux /proc; rough, the allocator keeps freed pages).
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import itertools
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+import tracemalloc
+import warnings
+from dataclasses import asdict, dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from uav_pursuit_env.env import parallel_env
+from uav_pursuit_env.scenarios import make_scenario
+from uav_pursuit_env.world import PursuitWorld
+
+SCENARIO = "cooperative"
+POOL = 16  # pre-drawn action sets cycled through
+MPE_MAX_CYCLES = 25  # mpe2's default episode length
+VMAS_MAX_STEPS = 100  # BenchMARL's episode length for VMAS simple_tag
+
+TARGETS = {
+    "parallel_measurement_vs_mpe2": 5.0,
+    "parallel_estimate_vs_mpe2": 3.0,
+    "batched1024_measurement_vs_vmas": 10.0,
+    "batched1024_estimate_vs_vmas": 3.0,
+    "ppo_pursuitvecenv_vs_supersuit": 2.0,
+}
+
+
+@dataclass
+class Result:
+    section: str
+    name: str
+    mode: str
+    B: int  # episodes stepped per call
+    N: int  # agents per episode
+    env_steps_per_s: float = float("nan")
+    agent_steps_per_s: float = float("nan")
+    ms_per_call: float = float("nan")
+    cpu_env_steps_per_s: float = float("nan")  # per second of this process's CPU time (all threads)
+    spread: tuple[float, float] = (float("nan"), float("nan"))  # min/max env-steps/s over reps
+    peak_mib: float = float("nan")
+    rss_mib: float = float("nan")
+    reset_ms: float = float("nan")
+    resets: int = 0
+    timed_calls: int = 0
+    note: str = ""
+
+
+@dataclass
+class Case:
+    """A benchmark case: ``make(counter)`` builds and resets the env and returns ``(step, reset)``;
+    ``step()`` advances B episodes by one step (resetting ended ones and counting them in
+    ``counter["resets"]``), ``reset()`` resets every episode (timed apart, for ``reset ms``)."""
+
+    section: str
+    name: str
+    mode: str
+    B: int
+    N: int
+    make: Callable[[dict], tuple[Callable[[], None], Callable[[], None]]]
+    note: str = ""
+
+
+# ------------------------------------------------------------------------------------------------
+# measurement
+# ------------------------------------------------------------------------------------------------
+def _rss_mib() -> float:
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return float("nan")
+
+
+def run_case(case: Case, budget: float, reps: int, mem_steps: int) -> Result:
+    """Memory pass (also warm-up), calibration, then ``reps`` timed repetitions; median rate."""
+    counter = {"resets": 0}
+    gc.collect()
+    rss0 = _rss_mib()
+    tracemalloc.start()
+    step, reset = case.make(counter)
+    for _ in range(mem_steps):
+        step()
+    peak = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    rss1 = _rss_mib()
+
+    # calibration (untimed warm-up): how many calls fit the budget
+    k, t0 = 0, time.perf_counter()
+    while k < 2 or (time.perf_counter() - t0 < min(0.3, 0.15 * budget) and k < 1000):
+        step()
+        k += 1
+    per_call = (time.perf_counter() - t0) / k
+    n = max(2, int(budget / reps / per_call))
+    counter["resets"] = 0
+    rates, cpu_rates = [], []
+    for _ in range(reps):
+        t, c = time.perf_counter(), time.process_time()
+        for _ in range(n):
+            step()
+        rates.append(n / (time.perf_counter() - t))
+        cpu_rates.append(n / max(time.process_time() - c, 1e-9))
+    resets = counter["resets"]
+    t_reset = []
+    for _ in range(3 if per_call < 0.05 else 1):
+        t = time.perf_counter()
+        reset()
+        t_reset.append(time.perf_counter() - t)
+    rate = statistics.median(rates)
+    return Result(
+        case.section, case.name, case.mode, case.B, case.N,
+        env_steps_per_s=rate * case.B, agent_steps_per_s=rate * case.B * case.N, ms_per_call=1e3 / rate,
+        cpu_env_steps_per_s=statistics.median(cpu_rates) * case.B, spread=(min(rates) * case.B, max(rates) * case.B),
+        peak_mib=peak, rss_mib=rss1 - rss0,
+        reset_ms=1e3 * statistics.median(t_reset), resets=resets, timed_calls=n * reps, note=case.note,
+    )
+
+
+# ------------------------------------------------------------------------------------------------
+# cases: this package
+# ------------------------------------------------------------------------------------------------
+def parallel_case(mode: str) -> Case:
+    def make(counter):
+        env = parallel_env(SCENARIO, obs_mode=mode)
+        env.reset(seed=0)
+        rng = np.random.default_rng(0)
+        dim = env.world.action_dim
+        pool = itertools.cycle([{a: rng.uniform(-1, 1, dim).astype(np.float32) for a in env.possible_agents}
+                                for _ in range(POOL)])
+
+        def step():
+            if not env.agents:
+                env.reset()
+                counter["resets"] += 1
+            env.step(next(pool))
+
+        return step, env.reset
+
+    return Case("parallel", "uav ParallelEnv", mode, 1, 3, make)
+
+
+def vecenv_case(mode: str, B: int, section: str = "batched") -> Case:
+    from uav_pursuit_env.vector import PursuitVecEnv
+
+    def make(counter):
+        venv = PursuitVecEnv(SCENARIO, num_envs=B, seed=0, obs_mode=mode)
+        venv.reset()
+        rng = np.random.default_rng(0)
+        pool = itertools.cycle(list(rng.uniform(-1, 1, (POOL, venv.num_envs) + venv.action_space.shape).astype(np.float32)))
+
+        def step():
+            _, _, dones, _ = venv.step(next(pool))
+            if dones.any():
+                counter["resets"] += int(dones.sum()) // venv.n_agents  # auto-reset inside step
+
+        return step, venv.reset
+
+    return Case(section, "uav PursuitVecEnv", mode, B, 3, make)
+
+
+def world_case(mode: str, B: int, N: int = 3, section: str = "batched") -> Case:
+    def make(counter):
+        world = PursuitWorld(make_scenario(SCENARIO, obs_mode=mode, n_chasers=N), batch_size=B)
+        world.seed(0)
+        world.reset()
+        rng = np.random.default_rng(0)
+        pool = itertools.cycle(list(rng.uniform(-1, 1, (min(POOL, 4),) + (B, N, world.action_dim))))
+
+        def step():
+            world.step(next(pool))
+            if world.done.any():
+                counter["resets"] += int(world.done.sum())
+                world.reset(world.done.copy())
+
+        return step, world.reset
+
+    return Case(section, "uav PursuitWorld", mode, B, N, make)
+
+
+# ------------------------------------------------------------------------------------------------
+# cases: peers
+# ------------------------------------------------------------------------------------------------
+def mpe2_case() -> Case:
+    from mpe2 import simple_tag_v3
+
+    def make(counter):
+        env = simple_tag_v3.parallel_env(num_good=1, num_adversaries=3, num_obstacles=2,
+                                         continuous_actions=True, max_cycles=MPE_MAX_CYCLES)
+        env.reset(seed=0)
+        rng = np.random.default_rng(0)
+        pool = itertools.cycle([
+            {a: rng.uniform(0, 1, env.action_space(a).shape).astype(np.float32) for a in env.possible_agents}
+            for _ in range(POOL)])
+
+        def step():
+            if not env.agents:
+                env.reset()
+                counter["resets"] += 1
+            env.step(next(pool))
+
+        return step, env.reset
+
+    return Case("parallel", "mpe2 simple_tag", "-", 1, 4, make, note=f"max_cycles={MPE_MAX_CYCLES}")
+
+
+def vmas_case(B: int) -> Case:
+    import torch
+    import vmas
+
+    def make(counter):
+        env = vmas.make_env("simple_tag", num_envs=B, device="cpu", continuous_actions=True,
+                            max_steps=VMAS_MAX_STEPS, seed=0, num_good_agents=1, num_adversaries=3, num_landmarks=2)
+        env.reset()
+        gen = torch.Generator().manual_seed(0)
+        pool = itertools.cycle([
+            [(torch.rand((B, env.get_agent_action_size(a)), generator=gen) * 2 - 1) * a.u_range for a in env.agents]
+            for _ in range(POOL)])
+
+        def step():
+            _, _, dones, _ = env.step(next(pool))
+            if dones.any():
+                if dones.all():
+                    env.reset()
+                    counter["resets"] += B
+                else:
+                    for i in torch.nonzero(dones).flatten().tolist():
+                        env.reset_at(i)
+                        counter["resets"] += 1
+
+        return step, env.reset
+
+    return Case("batched", "VMAS simple_tag", "-", B, 4, make,
+                note=f"cpu, torch threads={torch.get_num_threads()}, max_steps={VMAS_MAX_STEPS}")
+
+
+# ------------------------------------------------------------------------------------------------
+# training throughput
+# ------------------------------------------------------------------------------------------------
+def training(B: int, n_steps: int, rollouts: int, reps: int, threads: int) -> list[Result]:
+    """SB3 PPO ``learn()`` throughput with B episodes x 3 agents = 3B sub-envs on both paths.
+
+    Torch runs with ``threads`` threads here (default 1: a small MLP gains nothing from more, and on a
+    loaded machine torch's thread pool makes ``learn()`` several times slower and noisier)."""
+    import supersuit as ss
+    import torch
+    from stable_baselines3 import PPO
+
+    from uav_pursuit_env.vector import PursuitVecEnv
+
+    def ours():
+        return PursuitVecEnv(SCENARIO, num_envs=B, seed=0)
+
+    def supersuit():
+        vec = ss.pettingzoo_env_to_vec_env_v1(parallel_env(SCENARIO))
+        return ss.concat_vec_envs_v1(vec, B, num_cpus=0, base_class="stable_baselines3")
+
+    out = []
+    previous_threads = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    for name, make in (("PPO + PursuitVecEnv", ours), ("PPO + SuperSuit", supersuit)):
+        venv = make()
+        n_envs = venv.num_envs
+        per_rollout = n_envs * n_steps
+        torch.manual_seed(0)  # PPO(seed=...) would call venv.seed(), which SuperSuit's ConcatVecEnv lacks
+        model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=per_rollout // 4, n_epochs=4,
+                    device="cpu", verbose=0)
+        model.learn(per_rollout)  # warm-up: first rollout and update, torch initialisation
+        rates, cpu_rates = [], []
+        for _ in range(reps):
+            before = model.num_timesteps
+            t, c = time.perf_counter(), time.process_time()
+            model.learn(rollouts * per_rollout, reset_num_timesteps=False)
+            rates.append((model.num_timesteps - before) / (time.perf_counter() - t))
+            cpu_rates.append((model.num_timesteps - before) / (time.process_time() - c))
+        venv.close()
+        rate = statistics.median(rates)  # agent transitions (SB3 timesteps) per second
+        out.append(Result("training", name, "measurement", B, 3, env_steps_per_s=rate / 3, agent_steps_per_s=rate,
+                          ms_per_call=1e3 * n_envs / rate, cpu_env_steps_per_s=statistics.median(cpu_rates) / 3,
+                          spread=(min(rates) / 3, max(rates) / 3),
+                          timed_calls=rollouts * n_steps * reps,
+                          note=f"{n_envs} sub-envs, n_steps={n_steps}, batch={per_rollout // 4}, n_epochs=4, "
+                               f"torch threads={threads}"))
+    torch.set_num_threads(previous_threads)
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# scaling
+# ------------------------------------------------------------------------------------------------
+def slope(x: list[float], y: list[float]) -> float:
+    """Least-squares slope of log y against log x."""
+    return float(np.polyfit(np.log(x), np.log(y), 1)[0])
+
+
+def scaling(modes: list[str], ns: list[int], bs: list[int], b_fixed: int, budget: float, reps: int) -> dict[str, Any]:
+    rows, fits = [], {}
+    for mode in modes:
+        for axis, values in (("N", ns), ("B", bs)):
+            times = []
+            for v in values:
+                B, N = (b_fixed, v) if axis == "N" else (v, 3)
+                r = run_case(world_case(mode, B, N, section="scaling"), budget, reps, mem_steps=2)
+                times.append(r.ms_per_call)
+                rows.append({"mode": mode, "axis": axis, "B": B, "N": N, "ms_per_step": r.ms_per_call,
+                             "us_per_agent_step": 1e3 * r.ms_per_call / (B * N), "peak_mib": r.peak_mib})
+                print(f"  scaling {mode:11s} B={B:5d} N={N:4d}: {r.ms_per_call:9.3f} ms/step  "
+                      f"{1e3 * r.ms_per_call / (B * N):8.3f} us/agent-step", flush=True)
+            fits[f"{mode}_{axis}"] = {"slope": slope(values, times),
+                                      "slope_last_two": slope(values[-2:], times[-2:])}
+    return {"rows": rows, "fits": fits}
+
+
+# ------------------------------------------------------------------------------------------------
+# report
+# ------------------------------------------------------------------------------------------------
+def fmt(x: float, width: int, prec: int = 0) -> str:
+    if x != x:  # NaN
+        return "-".rjust(width)
+    return f"{x:{width},.{prec}f}"
+
+
+def print_table(results: list[Result]) -> None:
+    head = (f"{'section':9s} {'env':20s} {'mode':11s} {'B':>5s} {'N':>3s} {'env-steps/s':>12s} "
+            f"{'agent-steps/s':>14s} {'ms/call':>9s} {'env-st/cpu-s':>12s} {'min..max env-steps/s':>23s} {'peak MiB':>9s} "
+            f"{'RSS MiB':>8s} {'reset ms':>9s} {'resets':>6s}  note")
+    print(head)
+    print("-" * len(head))
+    for r in results:
+        print(f"{r.section:9s} {r.name:20s} {r.mode:11s} {r.B:5d} {r.N:3d} {fmt(r.env_steps_per_s, 12)} "
+              f"{fmt(r.agent_steps_per_s, 14)} {fmt(r.ms_per_call, 9, 3)} {fmt(r.cpu_env_steps_per_s, 12)} "
+              f"{fmt(r.spread[0], 11)}..{fmt(r.spread[1], 10)} {fmt(r.peak_mib, 9, 1)} {fmt(r.rss_mib, 8, 1)} "
+              f"{fmt(r.reset_ms, 9, 2)} {r.resets:6d}  {r.note}")
+
+
+def find(results: list[Result], name: str, mode: str, B: int | None = None) -> Result | None:
+    for r in results:
+        if r.name == name and r.mode == mode and (B is None or r.B == B):
+            return r
+    return None
+
+
+def ratios(results: list[Result]) -> dict[str, dict[str, Any]]:
+    def ratio(key, num, den, attr):
+        if num is None or den is None:
+            return key, {"ratio": None, "target": TARGETS[key], "met": None, "why": "peer or case missing"}
+        value = getattr(num, attr) / getattr(den, attr)
+        cpu = num.cpu_env_steps_per_s * num.N / (den.cpu_env_steps_per_s * den.N) if attr == "agent_steps_per_s" \
+            else num.cpu_env_steps_per_s / den.cpu_env_steps_per_s
+        return key, {"ratio": value, "cpu_ratio": cpu, "target": TARGETS[key], "met": bool(value >= TARGETS[key]),
+                     "unit": attr}
+
+    mpe, vm = find(results, "mpe2 simple_tag", "-"), find(results, "VMAS simple_tag", "-", 1024)
+    pairs = [
+        ratio("parallel_measurement_vs_mpe2", find(results, "uav ParallelEnv", "measurement"), mpe, "env_steps_per_s"),
+        ratio("parallel_estimate_vs_mpe2", find(results, "uav ParallelEnv", "estimate"), mpe, "env_steps_per_s"),
+        ratio("batched1024_measurement_vs_vmas", find(results, "uav PursuitVecEnv", "measurement", 1024), vm,
+              "agent_steps_per_s"),
+        ratio("batched1024_estimate_vs_vmas", find(results, "uav PursuitVecEnv", "estimate", 1024), vm,
+              "agent_steps_per_s"),
+        ratio("ppo_pursuitvecenv_vs_supersuit", find(results, "PPO + PursuitVecEnv", "measurement"),
+              find(results, "PPO + SuperSuit", "measurement"), "env_steps_per_s"),
+    ]
+    return dict(pairs)
+
+
+def print_ratios(rat: dict[str, dict[str, Any]]) -> None:
+    print("\nRatios against peers (same run):")
+    for key, r in rat.items():
+        if r["ratio"] is None:
+            print(f"  {key:34s}      n/a   target >= {r['target']:.0f}x   ({r['why']})")
+        else:
+            verdict = "MET" if r["met"] else "NOT MET"
+            print(f"  {key:34s} {r['ratio']:8.2f}x  target >= {r['target']:.0f}x   {verdict:7s}  ({r['unit']}; "
+                  f"per CPU-second {r['cpu_ratio']:.2f}x)")
+
+
+def print_scaling(sc: dict[str, Any]) -> None:
+    print("\nScaling of the bare PursuitWorld step (ms per step of B episodes):")
+    for mode in sorted({row["mode"] for row in sc["rows"]}):
+        for axis in ("N", "B"):
+            rows = [r for r in sc["rows"] if r["mode"] == mode and r["axis"] == axis]
+            if not rows:
+                continue
+            fit = sc["fits"][f"{mode}_{axis}"]
+            cells = "  ".join(f"{axis}={r[axis]}: {r['ms_per_step']:.3f}" for r in rows)
+            print(f"  {mode:11s} vs {axis} ({'B' if axis == 'N' else 'N'}={rows[0]['B' if axis == 'N' else 'N']}): "
+                  f"{cells}   slope {fit['slope']:.2f} (last two points {fit['slope_last_two']:.2f})")
+
+
+def have(module: str) -> bool:
+    try:
+        __import__(module)
+        return True
+    except ImportError as exc:
+        print(f"[skip] {module} is not installed ({exc}); pip install 'uav-pursuit-env[bench]'", flush=True)
+        return False
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="about 1 minute instead of about 2-4")
+    p.add_argument("--json", metavar="PATH", help="also write all figures as JSON")
+    p.add_argument("--budget", type=float, help="seconds of timed stepping per case (default 3, quick 0.5)")
+    p.add_argument("--reps", type=int, help="timed repetitions per case, median reported (default 5, quick 3)")
+    p.add_argument("--sections", default="parallel,batched,training,scaling",
+                   help="comma-separated subset of parallel,batched,training,scaling")
+    p.add_argument("--torch-threads", type=int,
+                   help="torch threads for VMAS and PPO (default: torch's own for VMAS, 1 for PPO)")
+    args = p.parse_args(argv)
+    budget = args.budget or (0.5 if args.quick else 3.0)
+    reps = args.reps or (3 if args.quick else 5)
+    mem_steps = 3
+    sections = set(args.sections.split(","))
+    warnings.filterwarnings("ignore")
+    if args.torch_threads:
+        import torch
+
+        torch.set_num_threads(args.torch_threads)
+    t_start = time.perf_counter()
+    meta = {"python": sys.version.split()[0], "numpy": np.__version__, "platform": platform.platform(),
+            "cpus": os.cpu_count(), "loadavg_start": os.getloadavg(), "budget_s": budget, "reps": reps,
+            "quick": args.quick}
+    print(f"uav-pursuit-env throughput: budget {budget:.1f} s x median of {reps} reps per case; "
+          f"numpy {np.__version__}, {os.cpu_count()} cpus, load {os.getloadavg()[0]:.2f}", flush=True)
+
+    cases: list[Case] = []
+    if "parallel" in sections:
+        cases += [parallel_case(m) for m in ("truth", "measurement", "estimate")]
+        if have("mpe2"):
+            cases.append(mpe2_case())
+    if "batched" in sections:
+        for mode in ("measurement", "estimate"):
+            for B in (1, 64, 1024):
+                cases.append(vecenv_case(mode, B))
+                cases.append(world_case(mode, B))
+        if have("vmas"):
+            cases.append(vmas_case(1024))
+    results = []
+    for case in cases:
+        r = run_case(case, budget, reps, mem_steps)
+        results.append(r)
+        print(f"  {case.section:8s} {case.name:18s} {case.mode:11s} B={case.B:5d}: "
+              f"{r.env_steps_per_s:12,.0f} env-steps/s  {r.agent_steps_per_s:13,.0f} agent-steps/s", flush=True)
+    if "training" in sections:
+        if have("stable_baselines3") and have("supersuit"):
+            tr = training(B=4 if args.quick else 16, n_steps=32 if args.quick else 64,
+                          rollouts=1 if args.quick else 2, reps=2 if args.quick else 3, threads=args.torch_threads or 1)
+            results += tr
+            for r in tr:
+                print(f"  training {r.name:20s}: {r.env_steps_per_s:10,.0f} env-steps/s "
+                      f"({r.agent_steps_per_s:,.0f} agent transitions/s)", flush=True)
+    sc = None
+    if "scaling" in sections:
+        sb = 0.2 if args.quick else 1.0
+        sc = scaling(["measurement"] if args.quick else ["measurement", "estimate"],
+                     ns=[3, 10, 30, 100], bs=[1, 16, 64, 256, 1024], b_fixed=64, budget=sb, reps=3)
+
+    print()
+    print_table(results)
+    rat = ratios(results)
+    print_ratios(rat)
+    if sc is not None:
+        print_scaling(sc)
+    elapsed = time.perf_counter() - t_start
+    meta["elapsed_s"] = elapsed
+    meta["loadavg_end"] = os.getloadavg()
+    print(f"\ntotal {elapsed:.0f} s; load average at end {os.getloadavg()[0]:.2f}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"meta": meta, "results": [asdict(r) for r in results], "ratios": rat, "scaling": sc,
+                       "targets": TARGETS}, f, indent=2)
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

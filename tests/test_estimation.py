@@ -805,3 +805,40 @@ def test_onboard_seeker_breakdown_as_range_goes_to_zero():
             assert cov >= 0.9
             near = approach & (ranges < 5.0)
             assert np.mean(nees_runs[near] > q99) > 0.1
+
+
+def run_relative_course_chaser(runs, seed, relative_course, steps=STEPS):
+    """A chaser flying the env's relative course command chi_c = chi + delta (held over the period)."""
+    rng = np.random.default_rng(seed)
+    vehicle = VehicleModel("autopilot", gains=(10.0, 10.0, 10.0), substeps=1)
+    q = np.array([est.THESIS_PROCESS_NOISE[0], est.THESIS_PROCESS_NOISE[1], 0.0])  # no course noise in the truth
+    P0 = np.array([1.0, 1.0, 1.0, 1.0, 1e-2, 1e-2])
+    truth = np.tile(THESIS_CHASER_X0, (runs, 1))
+    x0 = truth + rng.standard_normal((runs, 6)) * np.sqrt(P0)
+    model = est.VehicleProcessModel(vehicle=vehicle, process_noise=(q[0], q[1], 1e-8), relative_course=relative_course)
+    ekf = est.ContinuousDiscreteEKF(model, est.GpsImuMeasurementModel(), x0, np.diag(P0), substeps=4)
+    r_std = np.sqrt(est.THESIS_GPS_IMU_VARIANCES)
+    nees_runs = []
+    for k in range(steps):
+        delta = 0.3 * np.sin(0.2 * k * T)
+        u_true = np.column_stack((np.full(runs, 11.0), np.full(runs, 0.1), truth[:, CHI] + delta))
+        u_believed = np.column_stack((u_true[:, :2], ekf.state[:, CHI] + delta))
+        truth = propagate_truth(rng, vehicle, truth, u_true, q)
+        ekf.predict(u_believed, T)
+        z = truth + rng.standard_normal((runs, 6)) * r_std
+        z[:, CHI] = wrap_angle(z[:, CHI])
+        ekf.update(z)
+        nees_runs.append(est.nees(state_error(truth, ekf.state), ekf.covariance))
+    return np.array(nees_runs)
+
+
+def test_relative_course_command_needs_its_own_jacobian():
+    """With the env's relative course command a course error does not decay through the autopilot:
+    the filter that models it so is consistent, the one with d chidot/d chi = -c3 is not."""
+    right = coverage(run_relative_course_chaser(100, seed=3, relative_course=True), 6)[0]
+    wrong, wrong_mean = coverage(run_relative_course_chaser(100, seed=3, relative_course=False), 6)
+    print(f"relative-course chaser NEES coverage {right:.3f}; with the absolute-command Jacobian {wrong:.3f}")
+    assert right >= 0.9
+    assert wrong < 0.5 and wrong_mean[-1] > 2 * 6
+    with pytest.raises(ValueError, match="relative_course"):
+        est.VehicleProcessModel(vehicle=target_model(), relative_course=True)

@@ -325,16 +325,27 @@ class VehicleProcessModel:
     The Jacobian is :meth:`VehicleModel.jacobian`, which keeps every term (ERRATA: ``F_rd2`` of
     Eq. 3.16 drops ``d(a_v/v)/dv`` etc.). ``process_noise`` is the continuous-time density
     ``Q = diag(q_v, q_gamma, q_chi)`` entering through ``G = [0_3; I_3]`` (Eq. 3.19).
+
+    ``relative_course=True`` is for an autopilot chaser whose course command is issued *relative
+    to its current course* (the env's action ``chi_c = chi + delta``, fixed over the period): then
+    ``chi(t_k + T) = chi(t_k) + delta (1 - e^{-c3 T})`` whatever ``chi(t_k)`` is, so a course error
+    does not decay through the autopilot. The filter is given ``chi_c = chi_hat + delta`` (the
+    believed command: its mean prediction is then exact) and the Jacobian's ``d chidot / d chi``
+    is 0 instead of ``-c3``; with ``-c3`` the covariance would shrink to ``q / (2 c3)`` and the
+    filter would stop listening to its course measurements.
     """
 
     vehicle: VehicleModel = field(default_factory=target_model)
     process_noise: tuple[float, float, float] = THESIS_PROCESS_NOISE
+    relative_course: bool = False
     _gqg: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.vehicle, VehicleModel):
             raise TypeError(f"vehicle must be a dynamics.VehicleModel, got {type(self.vehicle).__name__}")
         q = _positive_vector("process_noise", self.process_noise, 3, allow_zero=True)
+        if self.relative_course and self.vehicle.model is not Model.AUTOPILOT:
+            raise ValueError("relative_course applies to autopilot vehicles (Eq. 2.1) only")
         object.__setattr__(self, "_gqg", _vehicle_noise_block(q, STATE_DIM))
 
     dim = STATE_DIM
@@ -349,7 +360,10 @@ class VehicleProcessModel:
     def jacobian(self, state: np.ndarray, command: np.ndarray | None) -> np.ndarray:
         if command is None:
             raise ValueError("command must be given: this model's input is known")
-        return self.vehicle.jacobian(state, np.asarray(command, dtype=float))
+        jac = self.vehicle.jacobian(state, np.asarray(command, dtype=float))
+        if self.relative_course:
+            jac[..., CHI, CHI] = 0.0
+        return jac
 
     def noise(self, state: np.ndarray) -> np.ndarray:
         return self._gqg

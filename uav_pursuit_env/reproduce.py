@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m uav_pursuit_env.reproduce --all [--runs K] [--out DIR] [--jobs J] [--seed S]
+    python -m uav_pursuit_env.reproduce --all [--runs K] [--out DIR] [--jobs J] [--seed S] [--backend ray [--address A]]
     python -m uav_pursuit_env.reproduce --case thesis_3_2_white --case thesis_4_3_fixed
 
 Every case is a preset of :mod:`uav_pursuit_env.scenarios` (``THESIS_CASES``), run end to end
@@ -47,18 +47,18 @@ import os
 import sys
 import time
 import zlib
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
+from .backends import BACKENDS, run_tasks
 from .config import Scenario
 from .dynamics import CHI, GAMMA, STATE_DIM, V, velocity, wrap_angle
 from .estimation import DerivativeFilter, chi2_band, nees
 from .policies import ScriptedPolicy
-from .scenarios import PRESETS, THESIS_CASES, THESIS_PRIORS, EstimatorPrior, make_scenario
+from .scenarios import THESIS_CASES, THESIS_PRIORS, EstimatorPrior, make_scenario
 from .world import PursuitWorld
 
 __all__ = ["CaseInfo", "CASES", "Trace", "simulate", "run_case", "write_tables", "main"]
@@ -731,10 +731,14 @@ def _cost(name: str, runs: int) -> float:
 
 
 def reproduce(names: list[str], runs: int, out: str | os.PathLike, seed: int = 0, jobs: int = 1,
-              progress: bool = True, command: str = "", steps: int | None = None) -> dict[str, Any]:
-    """Run ``names`` (largest first, over ``jobs`` processes), write figures and tables; return the results.
+              progress: bool = True, command: str = "", steps: int | None = None,
+              backend: str = "local", address: str | None = None) -> dict[str, Any]:
+    """Run ``names`` (largest first, over ``jobs`` workers of ``backend``), write figures and tables;
+    return the results.
 
-    ``steps`` shortens every case's horizon (tests); default: the preset's ``max_steps``.
+    ``steps`` shortens every case's horizon (tests); default: the preset's ``max_steps``. Each case
+    is seeded from ``seed`` and its name alone, so every backend gives the same numbers
+    (:func:`uav_pursuit_env.backends.run_tasks`; ``backend="ray"`` with ``address`` joins a cluster).
     """
     unknown = sorted(set(names) - set(CASES))
     if unknown:
@@ -752,18 +756,12 @@ def reproduce(names: list[str], runs: int, out: str | os.PathLike, seed: int = 0
         elif progress:
             print(f"[{len(done)}/{len(order)}] {name}", file=sys.stderr)
 
-    if jobs > 1 and len(order) > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(run_case, n, runs, out, seed, steps): n for n in order}
-            for fut in as_completed(futures):
-                finished(futures[fut], fut.result())
-    else:
-        for n in order:
-            finished(n, run_case(n, runs, out, seed, steps))
+    run_tasks(run_case, [(n, runs, out, seed, steps) for n in order], backend, jobs, address,
+              on_result=lambda i, res: finished(order[i], res))
     if bar is not None:
         bar.close()
     results = {
-        "meta": {"runs": runs, "seed": seed, "jobs": jobs, "wall_time_s": time.perf_counter() - start,
+        "meta": {"runs": runs, "seed": seed, "jobs": jobs, "backend": backend, "wall_time_s": time.perf_counter() - start,
                  "command": command, "confidence": CONFIDENCE, "steady_window_s": STEADY_WINDOW},
         "cases": {n: done[n] for n in names},
     }
@@ -782,6 +780,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="worker processes (default min(2, cores))")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--backend", choices=BACKENDS, default="local",
+                   help="local processes (default) or Ray tasks (needs the ray extra)")
+    p.add_argument("--address", default=None,
+                   help="with --backend ray: join this Ray cluster ('auto', 'ray://host:10001'); default: a local instance")
     return p
 
 
@@ -793,7 +795,8 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("--jobs must be a positive integer")
     names = list(CASES) if args.all else list(dict.fromkeys(args.case))
     argv_text = " ".join(sys.argv[1:] if argv is None else argv)
-    results = reproduce(names, args.runs, args.out, args.seed, args.jobs, not args.no_progress, argv_text)
+    results = reproduce(names, args.runs, args.out, args.seed, args.jobs, not args.no_progress, argv_text,
+                        backend=args.backend, address=args.address)
     print(f"wrote {len(names)} case(s) to {Path(args.out).resolve()} in {results['meta']['wall_time_s']:.0f} s")
     return 0
 

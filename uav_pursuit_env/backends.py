@@ -1,0 +1,74 @@
+"""Where independent tasks run: in this process, over local worker processes, or on a Ray cluster.
+
+The Monte Carlo harnesses (``python -m uav_pursuit_env.reproduce``, ``python -m baselines.evaluate``)
+hand :func:`run_tasks` a picklable function and one argument tuple per task. Every task is
+deterministic in its arguments (seeds travel with them), so all backends return the same results,
+in the order given; only the wall-clock differs.
+
+* ``"local"`` -- ``jobs == 1``: one after the other in this process; ``jobs > 1``: a
+  ``ProcessPoolExecutor`` with ``jobs`` workers.
+* ``"ray"`` -- each task is a Ray task (``ray.remote``): ``address=None`` starts a local Ray
+  instance with ``jobs`` CPUs (or joins the one already initialised); ``address="auto"`` or
+  ``"ray://host:10001"`` joins an existing cluster (``ray start --head`` on the head node).
+  Needs the ``ray`` extra.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any, Callable, Iterable, Sequence
+
+BACKENDS = ("local", "ray")
+
+
+def run_tasks(
+    fn: Callable[..., Any],
+    tasks: Sequence[tuple],
+    backend: str = "local",
+    jobs: int = 1,
+    address: str | None = None,
+    on_result: Callable[[int, Any], None] | None = None,
+) -> list[Any]:
+    """``[fn(*args) for args in tasks]``, computed on ``backend``; ``on_result(index, result)`` is
+    called as each task finishes (for progress bars)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+    results: list[Any] = [None] * len(tasks)
+
+    def done(i: int, value: Any) -> None:
+        results[i] = value
+        if on_result is not None:
+            on_result(i, value)
+
+    if backend == "ray":
+        _run_ray(fn, tasks, jobs, address, done)
+    elif jobs > 1 and len(tasks) > 1:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            futures = {pool.submit(fn, *args): i for i, args in enumerate(tasks)}
+            for fut in as_completed(futures):
+                done(futures[fut], fut.result())
+    else:
+        for i, args in enumerate(tasks):
+            done(i, fn(*args))
+    return results
+
+
+def _run_ray(fn: Callable[..., Any], tasks: Iterable[tuple], jobs: int, address: str | None,
+             done: Callable[[int, Any], None]) -> None:
+    try:
+        import ray
+    except ImportError as err:  # pragma: no cover - depends on the installed extras
+        raise ImportError("the ray backend needs Ray: pip install 'uav-pursuit-env[ray]'") from err
+    if not ray.is_initialized():
+        if address is None:
+            ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
+    remote = ray.remote(fn)
+    pending = {remote.remote(*args): i for i, args in enumerate(tasks)}
+    while pending:
+        ready, _ = ray.wait(list(pending), num_returns=1)
+        for ref in ready:
+            done(pending.pop(ref), ray.get(ref))

@@ -15,7 +15,7 @@ import numpy as np
 
 from . import topology as topo
 from .dynamics import CONTROL_PERIOD, Model, VehicleModel, target_model, wrap_angle
-from .maneuvers import THESIS_INPUT, InputProgram
+from .maneuvers import THESIS_INPUT, EvasiveTarget, InputProgram, SingerTarget
 from .sensors import (
     GPS_IMU_WHITE_VARIANCE,
     SEEKER_WHITE_VARIANCE,
@@ -35,11 +35,31 @@ TopologyLike = Union[topo.Topology, topo.SwitchingTopology]
 
 
 
+def _float_array(values, name: str, what: str) -> np.ndarray:
+    """``values`` as a float array, or a clear error naming ``name`` (``what`` is the expectation)."""
+    if isinstance(values, (str, bytes)) or values is None:
+        raise TypeError(f"{name} must be {what}, got {type(values).__name__}")
+    try:
+        arr = np.asarray(values)
+        if arr.dtype.kind not in "biuf":
+            raise TypeError(f"{name} must be {what}, got dtype {arr.dtype}")
+        return arr.astype(float)
+    except ValueError:  # ragged nested sequences
+        raise ValueError(f"{name} must be {what}, got {values!r}") from None
+
+
 def _as_tuple(values, n: int, name: str) -> tuple[float, ...]:
-    arr = np.asarray(values, dtype=float).reshape(-1)
+    arr = _float_array(values, name, f"{n} finite numbers").reshape(-1)
     if arr.shape != (n,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be {n} finite numbers, got {values!r}")
     return tuple(float(a) for a in arr)
+
+
+def _real(name: str, value) -> float:
+    """A real number (not a bool), or a ``TypeError`` naming ``name``; returns it as a float."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+    return float(value)
 
 
 @dataclass(frozen=True)
@@ -114,12 +134,12 @@ class RewardConfig:
         if self.reference not in ("slot", "target"):
             raise ValueError(f"reward.reference must be 'slot' or 'target', got {self.reference!r}")
         for name in ("distance_weight", "effort_weight", "collision_penalty", "ground_penalty"):
-            value = getattr(self, name)
+            value = _real(f"reward.{name}", getattr(self, name))
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"reward.{name} must be finite and non-negative, got {value!r}")
-        if not (np.isfinite(self.distance_scale) and self.distance_scale > 0):
+        if not (np.isfinite(_real("reward.distance_scale", self.distance_scale)) and self.distance_scale > 0):
             raise ValueError(f"reward.distance_scale must be positive, got {self.distance_scale!r}")
-        if not 0 <= self.team_weight <= 1:
+        if not 0 <= _real("reward.team_weight", self.team_weight) <= 1:
             raise ValueError(f"reward.team_weight must lie in [0, 1], got {self.team_weight!r}")
 
 
@@ -141,6 +161,12 @@ class ActionLimits:
     a_v: float = 20.0
 
     def __post_init__(self) -> None:
+        speed = _float_array(self.speed, "action_limits.speed", "two numbers (low, high)")
+        if speed.shape != (2,) or not np.all(np.isfinite(speed)):
+            raise ValueError(f"action_limits.speed must be two finite numbers (low, high), got {self.speed!r}")
+        for name in ("gamma", "course_change", "a_h", "a_v"):
+            if not np.isfinite(_real(f"action_limits.{name}", getattr(self, name))):
+                raise ValueError(f"action_limits.{name} must be finite, got {getattr(self, name)!r}")
         lo, hi = self.speed
         if not 0 < lo < hi:
             raise ValueError(f"action_limits.speed must satisfy 0 < low < high, got {self.speed!r}")
@@ -176,6 +202,11 @@ class ControllerConfig:
             object.__setattr__(self, name, values)
         if self.feedforward not in ("estimate", "thesis"):
             raise ValueError(f"controller.feedforward must be 'estimate' or 'thesis', got {self.feedforward!r}")
+        epsilon = _real("controller.epsilon", self.epsilon)
+        if not (np.isfinite(epsilon) and epsilon > 0):
+            raise ValueError(f"controller.epsilon must be a finite positive number, got {self.epsilon!r}")
+        if not isinstance(self.literal_bias, (bool, np.bool_)):
+            raise TypeError(f"controller.literal_bias must be a bool, got {type(self.literal_bias).__name__}")
 
 
 @dataclass(frozen=True)
@@ -197,12 +228,12 @@ class InitialConditions:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "target", _as_tuple(self.target, 6, "initial.target"))
-        chasers = np.asarray(self.chasers, dtype=float)
+        chasers = _float_array(self.chasers, "initial.chasers", "a finite (N, 6) array")
         if chasers.ndim != 2 or chasers.shape[1] != 6 or not np.all(np.isfinite(chasers)):
             raise ValueError(f"initial.chasers must be a finite (N, 6) array, got shape {chasers.shape}")
         object.__setattr__(self, "chasers", tuple(tuple(float(v) for v in row) for row in chasers))
         for name in ("position_spread", "speed_spread", "gamma_spread", "chi_spread"):
-            if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+            if not (np.isfinite(_real(f"initial.{name}", getattr(self, name))) and getattr(self, name) >= 0):
                 raise ValueError(f"initial.{name} must be finite and non-negative")
 
 
@@ -215,8 +246,176 @@ class RandomTarget:
     max_a_h: float = 2.0
     max_a_v: float = 0.5
 
+    def __post_init__(self) -> None:
+        if not (np.isfinite(_real("RandomTarget.segment", self.segment)) and self.segment > 0):
+            raise ValueError(f"RandomTarget.segment must be a finite positive time, got {self.segment!r}")
+        speed = _float_array(self.speed_range, "RandomTarget.speed_range", "two numbers (low, high)")
+        if speed.shape != (2,) or not (np.all(np.isfinite(speed)) and 0 < speed[0] <= speed[1]):
+            raise ValueError(f"RandomTarget.speed_range must satisfy 0 < low <= high, got {self.speed_range!r}")
+        for name in ("max_a_h", "max_a_v"):
+            if not (np.isfinite(_real(f"RandomTarget.{name}", getattr(self, name))) and getattr(self, name) >= 0):
+                raise ValueError(f"RandomTarget.{name} must be finite and non-negative, got {getattr(self, name)!r}")
 
-TargetProgram = Union[InputProgram, RandomTarget]
+
+TargetProgram = Union[InputProgram, RandomTarget, EvasiveTarget, SingerTarget]
+
+
+def _probability(name: str, value) -> float:
+    """A probability in [0, 1], or a clear error naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a probability (a number in [0, 1]), got {type(value).__name__}")
+    if not (np.isfinite(value) and 0.0 <= value <= 1.0):
+        raise ValueError(f"{name} must be a probability in [0, 1], got {value!r}")
+    return float(value)
+
+
+def _optional_positive(name: str, value, upper: float = np.inf) -> float | None:
+    """``None`` or a finite number in ``(0, upper]``."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be None or a positive number, got {type(value).__name__}")
+    if not (np.isfinite(value) and 0.0 < value <= upper):
+        bound = "" if upper == np.inf else f" and at most {upper:g}"
+        raise ValueError(f"{name} must be None or a finite positive number{bound}, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class LinkFaults:
+    """Faults of the chaser-to-chaser radio links (beyond the thesis, which assumes perfect links).
+
+    Every control period each chaser broadcasts a packet -- its navigation state as the observation
+    mode exposes it (truth, GPS+IMU reading or own-EKF estimate) and its message -- and a receiver
+    ``i`` gets the packet of ``j`` only if the graph in force links them (``A[i, j] > 0``) and:
+
+    * ``loss``: it is not lost, i.i.d. per link and period with this probability;
+    * ``burst_start``, ``burst_end``, ``burst_loss``: Gilbert-Elliott bursty loss -- each link is a
+      two-state Markov chain, good -> bad with probability ``burst_start`` per period and bad ->
+      good with ``burst_end``; a packet is lost with ``loss`` in the good and ``burst_loss`` in the
+      bad state (mean burst ``1 / burst_end`` periods, stationary bad fraction
+      ``burst_start / (burst_start + burst_end)``); off while ``burst_start = 0``;
+    * ``delay``: it arrives ``delay`` control periods after it was sent (the packet of period k is
+      the candidate for delivery at period k + delay; earlier there is nothing to deliver);
+    * ``comm_range``: the chasers are at most this far apart (m, true positions); ``None`` = no limit;
+    * radios: neither chaser's radio has failed -- ``radio_failures`` lists ``(agent, time_s)``
+      pairs (that chaser neither sends nor receives from ``time_s`` on), and each chaser's radio
+      also fails with probability ``radio_failure_probability`` per episode, at a uniform random
+      time within the episode.
+
+    A receiver keeps the last packet it got from each chaser; observations show it with its
+    **age** (seconds since the information in it was produced) for at most ``max_age`` seconds,
+    after which the slot is empty (mask 0). Losses are decided at delivery time.
+    """
+
+    loss: float = 0.0
+    burst_start: float = 0.0
+    burst_end: float = 1.0
+    burst_loss: float = 1.0
+    delay: int = 0
+    comm_range: float | None = None
+    radio_failures: tuple[tuple[int, float], ...] = ()
+    radio_failure_probability: float = 0.0
+    max_age: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ("loss", "burst_start", "burst_loss", "radio_failure_probability"):
+            object.__setattr__(self, name, _probability(f"faults.links.{name}", getattr(self, name)))
+        end = _probability("faults.links.burst_end", self.burst_end)
+        if end == 0.0:
+            raise ValueError("faults.links.burst_end must be > 0 (a burst that never ends), got 0")
+        object.__setattr__(self, "burst_end", end)
+        if isinstance(self.delay, bool) or not isinstance(self.delay, (int, np.integer)) or self.delay < 0:
+            raise ValueError(f"faults.links.delay must be a non-negative integer number of control periods, got {self.delay!r}")
+        object.__setattr__(self, "delay", int(self.delay))
+        object.__setattr__(self, "comm_range", _optional_positive("faults.links.comm_range", self.comm_range))
+        max_age = _optional_positive("faults.links.max_age", self.max_age)
+        if max_age is None:
+            raise ValueError("faults.links.max_age must be a finite positive number of seconds, got None")
+        object.__setattr__(self, "max_age", max_age)
+        failures = []
+        for entry in self.radio_failures:
+            try:
+                agent, time = entry
+            except (TypeError, ValueError):
+                raise ValueError(f"faults.links.radio_failures entries must be (agent, time_s) pairs, got {entry!r}") from None
+            if isinstance(agent, bool) or not isinstance(agent, (int, np.integer)) or agent < 0:
+                raise ValueError(f"faults.links.radio_failures: agent must be a non-negative integer, got {agent!r}")
+            if isinstance(time, bool) or not isinstance(time, (int, float, np.integer, np.floating)) \
+                    or not (np.isfinite(time) and time >= 0):
+                raise ValueError(f"faults.links.radio_failures: time must be a finite number of seconds >= 0, got {time!r}")
+            failures.append((int(agent), float(time)))
+        object.__setattr__(self, "radio_failures", tuple(failures))
+
+
+@dataclass(frozen=True)
+class SensorFaults:
+    """Faults of the seekers and GPS receivers (beyond the thesis's Gaussian sensors).
+
+    Seeker (range, azimuth, elevation of the target):
+
+    * ``dropout``: the reading is missing, i.i.d. per chaser and period with this probability;
+    * ``field_of_view``: half-angle (rad) of the onboard seeker's cone about the chaser's velocity
+      (its body axis); a target outside it is not measured. ``None`` = all-round;
+    * ``max_range``: a target farther than this (m) is not measured. ``None`` = no limit;
+    * ``outlier``, ``outlier_scale``: glint -- with probability ``outlier`` a reading carries extra
+      heavy-tailed noise, ``outlier_scale`` times the nominal 1-sigma times a Student-t variate
+      with :data:`~uav_pursuit_env.sensor_faults.GLINT_DOF` degrees of freedom (infinite variance);
+    * ``bias``: constant bias added to [range (m), azimuth, elevation (rad)].
+
+    A missing reading is all zeros in ``measurement`` observations and flagged by
+    ``target.measured = 0``.
+
+    GPS: outages as a two-state Markov chain per chaser -- an outage starts with probability
+    ``gps_outage_start`` per period and ends with ``gps_outage_end`` (mean ``1 / gps_outage_end``
+    periods). During an outage the position fix is missing (``self.gps_valid = 0``): the receiver
+    coasts, its position dead-reckoned from the last fix with the measured velocity, while speed
+    and attitude (air data, IMU) are still measured.
+    """
+
+    dropout: float = 0.0
+    field_of_view: float | None = None
+    max_range: float | None = None
+    outlier: float = 0.0
+    outlier_scale: float = 20.0
+    bias: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gps_outage_start: float = 0.0
+    gps_outage_end: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("dropout", "outlier", "gps_outage_start"):
+            object.__setattr__(self, name, _probability(f"faults.sensors.{name}", getattr(self, name)))
+        end = _probability("faults.sensors.gps_outage_end", self.gps_outage_end)
+        if end == 0.0:
+            raise ValueError("faults.sensors.gps_outage_end must be > 0 (an outage that never ends), got 0")
+        object.__setattr__(self, "gps_outage_end", end)
+        object.__setattr__(self, "field_of_view", _optional_positive("faults.sensors.field_of_view", self.field_of_view, np.pi))
+        object.__setattr__(self, "max_range", _optional_positive("faults.sensors.max_range", self.max_range))
+        scale = _optional_positive("faults.sensors.outlier_scale", self.outlier_scale)
+        if scale is None:
+            raise ValueError("faults.sensors.outlier_scale must be a finite positive number, got None")
+        object.__setattr__(self, "outlier_scale", scale)
+        object.__setattr__(self, "bias", _as_tuple(self.bias, 3, "faults.sensors.bias"))
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """Communication and sensor faults of a scenario; ``None`` parts are fault-free.
+
+    With ``links`` set, every neighbour slot of the observation gains an ``age`` entry; with
+    ``sensors`` set, the self block gains ``gps_valid`` and the target block ``measured``. A
+    ``FaultConfig()`` with both parts ``None`` is the fault-free scenario exactly (same layout,
+    same random draws).
+    """
+
+    links: LinkFaults | None = None
+    sensors: SensorFaults | None = None
+
+    def __post_init__(self) -> None:
+        if self.links is not None and not isinstance(self.links, LinkFaults):
+            raise TypeError(f"faults.links must be a LinkFaults or None, got {type(self.links).__name__}")
+        if self.sensors is not None and not isinstance(self.sensors, SensorFaults):
+            raise TypeError(f"faults.sensors must be a SensorFaults or None, got {type(self.sensors).__name__}")
 
 
 @dataclass(frozen=True)
@@ -245,8 +444,16 @@ class Scenario:
     message_dim: int = 0
     residual: bool = False
     residual_scale: float = 0.25
+    faults: FaultConfig | None = None
 
     def __post_init__(self) -> None:
+        for name in ("name", "description"):
+            if not isinstance(getattr(self, name), str):
+                raise TypeError(f"{name} must be a str, got {type(getattr(self, name)).__name__}")
+        for name, kind in (("noise", NoiseConfig), ("reward", RewardConfig), ("action_limits", ActionLimits),
+                           ("controller", ControllerConfig)):
+            if not isinstance(getattr(self, name), kind):
+                raise TypeError(f"{name} must be a {kind.__name__}, got {type(getattr(self, name)).__name__}")
         if not isinstance(self.initial, InitialConditions):
             raise TypeError(f"initial must be an InitialConditions, got {type(self.initial).__name__}")
         if not isinstance(self.topology, (topo.Topology, topo.SwitchingTopology)):
@@ -256,7 +463,7 @@ class Scenario:
         n = len(self.initial.chasers)
         if self.topology.n_agents != n:
             raise ValueError(f"topology has {self.topology.n_agents} agents but initial.chasers has {n}")
-        offsets = np.zeros((n, 3)) if self.offsets is None else np.asarray(self.offsets, dtype=float)
+        offsets = np.zeros((n, 3)) if self.offsets is None else _float_array(self.offsets, "offsets", f"a finite ({n}, 3) array")
         if offsets.shape != (n, 3) or not np.all(np.isfinite(offsets)):
             raise ValueError(f"offsets must be a finite ({n}, 3) array, got shape {offsets.shape}")
         object.__setattr__(self, "offsets", tuple(tuple(float(v) for v in row) for row in offsets))
@@ -265,24 +472,59 @@ class Scenario:
         if self.seeker not in SEEKER_MODES:
             raise ValueError(f"seeker must be one of {SEEKER_MODES}, got {self.seeker!r}")
         object.__setattr__(self, "seeker_site", _as_tuple(self.seeker_site, 3, "seeker_site"))
-        if not (isinstance(self.dt, (int, float)) and np.isfinite(self.dt) and self.dt > 0):
+        if isinstance(self.dt, bool) or not (isinstance(self.dt, (int, float)) and np.isfinite(self.dt) and self.dt > 0):
             raise ValueError(f"dt must be a finite positive number of seconds, got {self.dt!r}")
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, (int, np.integer)) or self.max_steps < 1:
             raise ValueError(f"max_steps must be a positive integer, got {self.max_steps!r}")
-        for name in ("collision_radius",):
-            value = getattr(self, name)
-            if value is not None and not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be None or a positive number, got {value!r}")
-        if self.ground_altitude is not None and not np.isfinite(self.ground_altitude):
+        if self.collision_radius is not None and not (np.isfinite(_real("collision_radius", self.collision_radius))
+                                                      and self.collision_radius > 0):
+            raise ValueError(f"collision_radius must be None or a positive number, got {self.collision_radius!r}")
+        if self.ground_altitude is not None and not np.isfinite(_real("ground_altitude", self.ground_altitude)):
             raise ValueError(f"ground_altitude must be None or finite, got {self.ground_altitude!r}")
         if isinstance(self.message_dim, bool) or not isinstance(self.message_dim, (int, np.integer)) or self.message_dim < 0:
             raise ValueError(f"message_dim must be a non-negative integer, got {self.message_dim!r}")
-        if not (np.isfinite(self.residual_scale) and self.residual_scale > 0):
+        if not isinstance(self.residual, (bool, np.bool_)):
+            raise TypeError(f"residual must be a bool, got {type(self.residual).__name__}")
+        if not (np.isfinite(_real("residual_scale", self.residual_scale)) and self.residual_scale > 0):
             raise ValueError(f"residual_scale must be positive, got {self.residual_scale!r}")
         if not isinstance(self.chaser, VehicleModel) or not isinstance(self.target, VehicleModel):
             raise TypeError("chaser and target must be VehicleModel instances")
-        if not (isinstance(self.target_program, RandomTarget) or callable(self.target_program)):
-            raise TypeError("target_program must be an input program (callable) or a RandomTarget")
+        if not (isinstance(self.target_program, (RandomTarget, EvasiveTarget, SingerTarget))
+                or callable(self.target_program)):
+            raise TypeError("target_program must be an input program (callable), a RandomTarget, "
+                            "an EvasiveTarget or a SingerTarget")
+        if isinstance(self.target_program, (EvasiveTarget, SingerTarget)) and self.target.model is not Model.ACCELERATION:
+            raise ValueError(f"{type(self.target_program).__name__} commands [v_c, a_h, a_v]: the target must be "
+                             f"an acceleration-model vehicle (Eq. 2.6), got {self.target.model.value!r}")
+        self._check_faults(n)
+
+    def _check_faults(self, n: int) -> None:
+        faults = self.faults
+        if faults is None:
+            return
+        if not isinstance(faults, FaultConfig):
+            raise TypeError(f"faults must be a FaultConfig or None, got {type(faults).__name__}")
+        if faults.links is not None:
+            bad = [agent for agent, _ in faults.links.radio_failures if agent >= n]
+            if bad:
+                raise ValueError(f"faults.links.radio_failures names agents {bad}, but the scenario has {n} chasers")
+        if faults.sensors is not None:
+            if self.obs_mode == "truth":
+                raise ValueError("faults.sensors needs obs_mode 'measurement' or 'estimate' "
+                                 "(truth mode has perfect sensors)")
+            if faults.sensors.field_of_view is not None and self.seeker != "onboard":
+                raise ValueError("faults.sensors.field_of_view needs an onboard seeker (seeker='onboard'); "
+                                 "a ground site has no body axis")
+
+    @property
+    def link_faults(self) -> LinkFaults | None:
+        """The link faults in force, or ``None``."""
+        return None if self.faults is None else self.faults.links
+
+    @property
+    def sensor_faults(self) -> SensorFaults | None:
+        """The sensor faults in force, or ``None``."""
+        return None if self.faults is None else self.faults.sensors
 
     @property
     def n_chasers(self) -> int:

@@ -71,6 +71,14 @@ class PursuitParallelEnv(ParallelEnv):
     Terminated for all agents when a chaser hits the ground (``ground_altitude``) or two chasers
     come closer than ``collision_radius`` (each when enabled); truncated at ``max_steps``.
 
+    ## Faults
+    ``faults=FaultConfig(links=LinkFaults(...), sensors=SensorFaults(...))`` (see
+    :mod:`uav_pursuit_env.config`): lossy, delayed, range-limited links and failing radios add an
+    ``age`` entry to every neighbour slot and ``infos["delivered_adjacency"]`` (the links that
+    delivered this period); seeker dropouts, field-of-view and range limits, glint outliers, bias
+    and GPS outages add the ``gps_valid`` / ``measured`` flags and ``infos["seeker_measured"]``,
+    ``infos["gps_valid"]`` (estimate mode: ``infos["seeker_rejected"]``, the env's outlier gate).
+
     ## Arguments
     ``scenario`` (preset name or ``Scenario``), ``render_mode`` (``"human"``, ``"rgb_array"``),
     ``max_cycles`` (alias of ``max_steps``), and any ``Scenario`` field as a keyword override,
@@ -160,6 +168,7 @@ class PursuitParallelEnv(ParallelEnv):
 
     def _infos(self, info: StepInfo) -> dict[str, dict[str, Any]]:
         adjacency = info.adjacency[0].copy()
+        delivered = None if info.delivered is None else info.delivered[0].copy()
         out = {}
         for i, a in enumerate(self.agents):
             out[a] = {
@@ -180,6 +189,13 @@ class PursuitParallelEnv(ParallelEnv):
                 if np.isfinite(info.target_nees[0, i]):  # only agents holding a target estimate
                     out[a]["target_estimation_error"] = info.target_error[0, i].copy()
                     out[a]["target_nees"] = float(info.target_nees[0, i])
+            if delivered is not None:  # link faults: the links that delivered this period
+                out[a]["delivered_adjacency"] = delivered
+            if info.seeker_measured is not None:  # sensor faults
+                out[a]["seeker_measured"] = bool(info.seeker_measured[0, i])
+                out[a]["gps_valid"] = bool(info.gps_valid[0, i])
+                if info.seeker_rejected is not None:
+                    out[a]["seeker_rejected"] = bool(info.seeker_rejected[0, i])
         return out
 
     def state(self) -> np.ndarray:

@@ -15,11 +15,30 @@ the readings it observes), so both estimate the same way (Sections 3.2-3.4, 4.3)
 
 A target filter starts at the first measurement its chaser takes (while pinned): position from
 the inverted measurement, velocity from the chaser's own, with a wide prior.
+
+Robustness options (beyond the thesis, for :class:`~uav_pursuit_env.config.SensorFaults`; all off
+by default, which leaves the filters exactly as above):
+
+* missing measurements -- :meth:`NavigationFilters.update` takes ``seeker_valid`` (no reading: the
+  target filter only predicts) and ``gps_valid`` (no position fix: the own filter fuses speed and
+  attitude alone, the rows ``v, gamma, chi`` of Eq. 2.10);
+* outlier gating (``outlier_gate``) -- a seeker reading whose normalised innovation squared
+  ``y^T S^-1 y`` (:func:`~uav_pursuit_env.estimation.nis`) exceeds the chi-square quantile
+  ``chi2.ppf(outlier_gate, 3)`` is rejected (the filter keeps its prediction); after
+  ``max_rejections`` consecutive rejections the track is taken as lost and the filter restarts
+  from the reading;
+* covariance repair (``repair``) -- a filter whose state or covariance is no longer finite, or
+  whose covariance is no longer positive definite, restarts (own: from the GPS reading with the
+  prior covariance; target: from its next reading, this period's if it has one) and is counted in
+  ``repairs``.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+from scipy import stats
 
 from . import estimation as est
 from .dynamics import CHI, STATE_DIM, V, Model, target_model
@@ -39,8 +58,45 @@ DEFAULT_INPUT_NOISE = (1.0, 1.0, 0.1)
 TARGET_PRIOR_STD = (5.0, 0.3, 1.0, 5.0, 2.0, 1.0)
 
 
+#: Components of a GPS+IMU reading that remain during a GPS outage (speed, gamma, chi).
+IMU_COMPONENTS = (3, 4, 5)
+
+
 def _density(truth: tuple[float, ...], default: tuple[float, ...]) -> tuple[float, ...]:
     return tuple(max(t, d) for t, d in zip(truth, default))
+
+
+@dataclass(frozen=True)
+class ComponentSubset:
+    """The measurement model of some components of ``base``'s measurement (rows of ``z, H`` and
+    the block of ``R``), e.g. GPS+IMU without the position fix."""
+
+    base: est.MeasurementModel
+    components: tuple[int, ...]
+
+    @property
+    def dim(self) -> int:
+        return len(self.components)
+
+    @property
+    def angle_components(self) -> tuple[int, ...]:
+        return tuple(k for k, c in enumerate(self.components) if c in self.base.angle_components)
+
+    def predict(self, state: np.ndarray, **context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        z, H, R = self.base.predict(state, **context)
+        rows = list(self.components)
+        return z[..., rows], H[..., rows, :], R[..., rows, :][..., :, rows]
+
+
+def _unhealthy(state: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+    """Batch mask of filters whose state or covariance is not finite or not positive definite."""
+    finite = np.all(np.isfinite(state), axis=-1) & np.all(np.isfinite(covariance), axis=(-2, -1))
+    safe = np.where(finite[..., None, None], covariance, np.eye(covariance.shape[-1]))
+    try:
+        np.linalg.cholesky(safe)  # the cheap test; only a failure needs the per-filter eigenvalues
+    except np.linalg.LinAlgError:
+        return ~finite | (np.linalg.eigvalsh(safe)[..., 0] <= 0)
+    return ~finite
 
 
 class NavigationFilters:
@@ -57,6 +113,14 @@ class NavigationFilters:
         the input. Needs a deterministic program (not :class:`RandomTarget`).
     input_noise:
         Random-walk densities of the unknown input.
+    outlier_gate:
+        ``None`` (no gating) or the chi-square probability of the seeker-innovation gate, e.g.
+        0.999 (see the module docstring).
+    max_rejections:
+        Consecutive gated readings after which a target track is restarted.
+    repair:
+        Restart filters whose covariance stops being finite and positive definite (counted in
+        :attr:`repairs`).
     """
 
     def __init__(
@@ -65,7 +129,24 @@ class NavigationFilters:
         batch_shape: tuple[int, int],
         known_target_input: bool = False,
         input_noise: tuple[float, float, float] = DEFAULT_INPUT_NOISE,
+        outlier_gate: float | None = None,
+        max_rejections: int = 20,
+        repair: bool = False,
     ) -> None:
+        if not isinstance(scenario, Scenario):
+            raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+        try:
+            shape = tuple(batch_shape)
+        except TypeError:
+            shape = ()
+        if len(shape) != 2 or not all(isinstance(k, (int, np.integer)) and not isinstance(k, bool) and k >= 1
+                                      for k in shape) or shape[1] != scenario.n_chasers:
+            raise ValueError(f"batch_shape must be (B, {scenario.n_chasers}) with B >= 1, got {batch_shape!r}")
+        if outlier_gate is not None and not (isinstance(outlier_gate, (float, int)) and not isinstance(outlier_gate, bool)
+                                             and 0.0 < outlier_gate < 1.0):
+            raise ValueError(f"outlier_gate must be None or a probability in (0, 1), got {outlier_gate!r}")
+        if isinstance(max_rejections, bool) or not isinstance(max_rejections, (int, np.integer)) or max_rejections < 1:
+            raise ValueError(f"max_rejections must be a positive integer, got {max_rejections!r}")
         sc = scenario
         self.scenario = sc
         self.batch_shape = tuple(batch_shape)
@@ -84,8 +165,9 @@ class NavigationFilters:
 
         self.known_target_input = bool(known_target_input)
         if self.known_target_input:
-            if isinstance(sc.target_program, RandomTarget):
-                raise ValueError("known_target_input needs a deterministic target program, not RandomTarget")
+            if isinstance(sc.target_program, RandomTarget) or not callable(sc.target_program):
+                raise ValueError("known_target_input needs a deterministic input program of (t, state), "
+                                 f"not a {type(sc.target_program).__name__}")
             self._program: InputProgram | None = sc.target_program
             target_process: est.ProcessModel = est.VehicleProcessModel(vehicle=sc.target, process_noise=q_target)
         else:
@@ -107,6 +189,17 @@ class NavigationFilters:
         self.target = est.ContinuousDiscreteEKF(target_process, target_measure, np.zeros((B, N, target_process.dim)),
                                                 np.broadcast_to(np.eye(target_process.dim), (B, N, target_process.dim, target_process.dim)))
         self._own_prior = np.diag(own_prior)
+        self._own_imu = est.ContinuousDiscreteEKF(own_process, ComponentSubset(own_measure, IMU_COMPONENTS),
+                                                  self.own.state, self.own.covariance)
+        self.outlier_gate = outlier_gate
+        self._gate = None if outlier_gate is None else float(stats.chi2.ppf(outlier_gate, target_measure.dim))
+        self.max_rejections = int(max_rejections)
+        self.repair = bool(repair)
+        #: Readings rejected by the gate in the last update ``(B, N)``, and consecutive rejections.
+        self.rejected = np.zeros((B, N), dtype=bool)
+        self._consecutive = np.zeros((B, N), dtype=np.int64)
+        #: Number of filter restarts by the covariance repair.
+        self.repairs = 0
         self.target_started = np.zeros((B, N), dtype=bool)
         self._target_prior_var = np.array(TARGET_PRIOR_STD) ** 2
         self._shaping_prior = np.array(noise.seeker_variance) if noise.seeker == "colored" else np.zeros(0)
@@ -162,6 +255,8 @@ class NavigationFilters:
         self.own.state[idx] = x
         self.own.covariance[idx] = P
         self.target_started[idx] = False
+        self.rejected[idx] = False
+        self._consecutive[idx] = 0
 
     def start_target(self, mask: np.ndarray, seeker: np.ndarray,
                      prior: tuple[np.ndarray, np.ndarray] | None = None) -> None:
@@ -220,14 +315,33 @@ class NavigationFilters:
 
     def update(self, gps: np.ndarray, seeker: np.ndarray, pinned: np.ndarray,
                episodes: np.ndarray | None = None,
-               target_prior: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+               target_prior: tuple[np.ndarray, np.ndarray] | None = None,
+               gps_valid: np.ndarray | None = None,
+               seeker_valid: np.ndarray | None = None) -> None:
         """Fuse GPS+IMU readings ``(B, N, 6)`` into the own filters and seeker readings ``(B, N, 3)``
         into the target filters of pinned chasers ``(B, N)``, starting those not yet running.
-        ``episodes`` (B,) restricts the update to some episodes (default: all)."""
+        ``episodes`` (B,) restricts the update to some episodes (default: all). ``gps_valid``
+        ``(B, N)``: where false there is no position fix (speed and attitude are fused alone);
+        ``seeker_valid`` ``(B, N)``: where false there is no seeker reading (default: all valid)."""
         valid = np.ones(self.batch_shape, dtype=bool) if episodes is None else np.repeat(
             np.asarray(episodes, dtype=bool)[:, None], self.batch_shape[1], axis=1)
-        self.own.update(np.where(valid[..., None], gps, self.own_state), valid=valid)
+        if self.repair:
+            self._repair(gps)  # before a broken covariance reaches a linear solve
+        if gps_valid is None:
+            self.own.update(np.where(valid[..., None], gps, self.own_state), valid=valid)
+        else:
+            fix = valid & gps_valid
+            self.own.update(np.where(fix[..., None], gps, self.own_state), valid=fix)
+            imu_only = valid & ~gps_valid
+            if np.any(imu_only):
+                imu = self._own_imu
+                imu.state, imu.covariance = self.own.state, self.own.covariance
+                rows = list(IMU_COMPONENTS)
+                imu.update(np.where(imu_only[..., None], gps[..., rows], self.own_state[..., rows]), valid=imu_only)
+                self.own.state, self.own.covariance = imu.state, imu.covariance
         pinned = pinned & valid
+        if seeker_valid is not None:
+            pinned = pinned & seeker_valid
         running = pinned & self.target_started
         if np.any(running):
             context = {}
@@ -237,5 +351,44 @@ class NavigationFilters:
             if self._range_noise is not None:
                 variance = self._range_noise.variance(np.abs(seeker[..., 0]))
                 context["covariance"] = variance[..., :, None] * np.eye(3)
-            self.target.update(np.where(running[..., None], seeker, 0.0), valid=running, **context)
+            if self._gate is None:
+                self.target.update(np.where(running[..., None], seeker, 0.0), valid=running, **context)
+            else:
+                self._gated_update(seeker, running, context)
         self.start_target(pinned & ~self.target_started, seeker, target_prior)
+        if self.repair:
+            self._repair(gps)
+
+    def _gated_update(self, seeker: np.ndarray, running: np.ndarray, context: dict) -> None:
+        """Target update that rejects readings failing the chi-square innovation gate."""
+        f = self.target
+        prior_state, prior_cov = f.state.copy(), f.covariance.copy()
+        result = f.update(np.where(running[..., None], seeker, 0.0), valid=running, **context)
+        nis = est.nis(result.innovation, result.innovation_covariance)
+        reject = running & ~(nis <= self._gate)  # a non-finite NIS is rejected too
+        f.state = np.where(reject[..., None], prior_state, f.state)
+        f.covariance = np.where(reject[..., None, None], prior_cov, f.covariance)
+        self.rejected = reject
+        self._consecutive = np.where(reject, self._consecutive + 1, np.where(running, 0, self._consecutive))
+        lost = self._consecutive >= self.max_rejections
+        if np.any(lost):
+            # the track is lost: restart from the reading (start_target runs next)
+            self.target_started &= ~lost
+            self._consecutive[lost] = 0
+
+    def _repair(self, gps: np.ndarray) -> None:
+        """Restart filters whose estimate is no longer finite and positive definite."""
+        own_bad = _unhealthy(self.own.state, self.own.covariance)
+        target_bad = self.target_started & _unhealthy(self.target.state, self.target.covariance)
+        if np.any(own_bad):
+            n_own = self.own.state.shape[-1]
+            x = np.zeros(own_bad.shape + (n_own,))
+            x[..., :STATE_DIM] = gps
+            self.own.state = np.where(own_bad[..., None], x, self.own.state)
+            self.own.covariance = np.where(own_bad[..., None, None], self._own_prior, self.own.covariance)
+        if np.any(target_bad):
+            n_target = self.target.state.shape[-1]
+            self.target.state = np.where(target_bad[..., None], 0.0, self.target.state)
+            self.target.covariance = np.where(target_bad[..., None, None], np.eye(n_target), self.target.covariance)
+        self.target_started &= ~target_bad
+        self.repairs += int(np.count_nonzero(own_bad) + np.count_nonzero(target_bad))

@@ -19,7 +19,14 @@ Every agent's observation is one flat float64 vector made of three kinds of bloc
     relative formation offset / L, then ``message_dim`` components of the message that chaser
     broadcast with its last action. All zeros while not linked.
 
-Scales: L = 100 m, V = 20 m/s, A = 5 m/s^2. Values are clipped to +-``OBS_BOUND`` (far beyond
+Fault entries (only when the scenario configures the corresponding faults, so a fault-free layout
+is unchanged): with link faults every neighbour slot shows the last packet received from that
+chaser, ends with ``age`` -- seconds since the packet was sent (0 = fresh) -- and its mask bit
+means "a packet no older than ``max_age`` is held". With sensor faults the self block ends with ``gps_valid`` (1 while the
+position fix is fresh, 0 during a GPS outage) and the target block with ``measured`` (1 when the
+seeker took a reading this period; in ``measurement`` mode a missing reading is all zeros).
+
+Scales: L = 100 m, V = 20 m/s, A = 5 m/s^2, ages in seconds. Values are clipped to +-``OBS_BOUND`` (far beyond
 anything a 100 km flight produces) so that they always lie in the observation space.
 """
 
@@ -32,6 +39,7 @@ import numpy as np
 POSITION_SCALE = 100.0
 SPEED_SCALE = 20.0
 ACCEL_SCALE = 5.0
+AGE_SCALE = 1.0
 OBS_BOUND = 1000.0
 
 SELF_FIELDS = ("position", "velocity", "speed", "sin_gamma", "cos_gamma", "sin_chi", "cos_chi", "offset", "time")
@@ -41,23 +49,50 @@ SIGMA_WIDTH = 6
 
 @dataclass(frozen=True)
 class ObservationLayout:
-    """Slices of the observation vector for ``n_chasers`` agents in ``obs_mode``."""
+    """Slices of the observation vector for ``n_chasers`` agents in ``obs_mode``.
+
+    ``neighbor_ages`` adds the neighbour slots' ``age`` entry, ``sensor_flags`` the ``gps_valid`` and
+    ``measured`` flags (see the module docstring); :meth:`for_scenario` sets them from a scenario.
+    """
 
     n_chasers: int
     obs_mode: str
     message_dim: int = 0
+    neighbor_ages: bool = False
+    sensor_flags: bool = False
+
+    @classmethod
+    def for_scenario(cls, scenario) -> "ObservationLayout":
+        """The layout of a :class:`~uav_pursuit_env.config.Scenario`'s observations."""
+        return cls(scenario.n_chasers, scenario.obs_mode, scenario.message_dim,
+                   neighbor_ages=scenario.link_faults is not None, sensor_flags=scenario.sensor_faults is not None)
 
     @property
     def self_dim(self) -> int:
-        return sum(SELF_WIDTHS) + (SIGMA_WIDTH if self.obs_mode == "estimate" else 0)
+        return sum(SELF_WIDTHS) + (SIGMA_WIDTH if self.obs_mode == "estimate" else 0) + int(self.sensor_flags)
 
     @property
     def target_dim(self) -> int:
-        return {"truth": 10, "measurement": 4, "estimate": 16}[self.obs_mode]
+        return {"truth": 10, "measurement": 4, "estimate": 16}[self.obs_mode] + int(self.sensor_flags)
 
     @property
     def neighbor_dim(self) -> int:
-        return 10 + self.message_dim
+        return 10 + self.message_dim + int(self.neighbor_ages)
+
+    @property
+    def gps_valid_index(self) -> int:
+        """Index of ``self.gps_valid`` (with ``sensor_flags``)."""
+        return self.self_dim - 1
+
+    @property
+    def measured_index(self) -> int:
+        """Index of ``target.measured`` within the target block (with ``sensor_flags``)."""
+        return self.target_dim - 1
+
+    @property
+    def age_index(self) -> int:
+        """Index of ``age`` within a neighbour slot (with ``neighbor_ages``)."""
+        return self.neighbor_dim - 1
 
     @property
     def n_neighbors(self) -> int:
@@ -101,6 +136,9 @@ class ObservationLayout:
         if self.obs_mode == "estimate":
             rows.append(("self.sigma", start, start + SIGMA_WIDTH, "own EKF 1-sigma: position / L, speed / V, gamma, chi"))
             start += SIGMA_WIDTH
+        if self.sensor_flags:
+            rows.append(("self.gps_valid", start, start + 1, "1 while the GPS fix is fresh, 0 during an outage"))
+            start += 1
         target_rows = {
             "truth": [("mask", 1, "1 while pinned (b_i > 0)"), ("rel_position", 3, "target - own position, / L"),
                       ("rel_velocity", 3, "target - own velocity, / V"), ("acceleration", 3, "target acceleration / A")],
@@ -111,13 +149,19 @@ class ObservationLayout:
                          ("acceleration", 3, "estimated target acceleration / A"),
                          ("sigma", 6, "target EKF 1-sigma: position / L, speed / V, gamma, chi")],
         }[self.obs_mode]
+        if self.sensor_flags:
+            target_rows = target_rows + [("measured", 1, "1 when the seeker took a reading this period")]
         for name, width, meaning in target_rows:
             rows.append((f"target.{name}", start, start + width, meaning))
             start += width
-        neighbor_rows = [("mask", 1, "1 while the graph links this chaser"), ("rel_position", 3, "neighbour - own position, / L"),
+        mask = ("1 while a packet from this chaser (at most max_age old) is held" if self.neighbor_ages
+                else "1 while the graph links this chaser")
+        neighbor_rows = [("mask", 1, mask), ("rel_position", 3, "neighbour - own position, / L"),
                          ("rel_velocity", 3, "neighbour - own velocity, / V"), ("rel_offset", 3, "neighbour - own formation offset, / L")]
         if self.message_dim:
             neighbor_rows.append(("message", self.message_dim, "the neighbour's last broadcast"))
+        if self.neighbor_ages:
+            neighbor_rows.append(("age", 1, "age of the held packet, s"))
         for k in range(self.n_neighbors):
             for name, width, meaning in neighbor_rows:
                 rows.append((f"neighbor_{k}.{name}", start, start + width, meaning))

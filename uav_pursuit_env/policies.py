@@ -22,6 +22,25 @@ Per agent and step:
 
 Graph weights are not observed (only the mask bits): the policy uses unit weights ``a_ij = b_i = 1``,
 which are the thesis's.
+
+Under faults (beyond the thesis; :class:`~uav_pursuit_env.config.FaultConfig`) the same law runs on
+what is left:
+
+* stale neighbours -- with link faults a slot holds the last packet received and its age ``tau``:
+  the neighbour's position is extrapolated to now, ``p_j + v_j tau``, and its broadcast target
+  estimate likewise, ``v_hat_j + tau a_hat_j``, before the consensus step, and weighted
+  ``a_ij = exp(-(tau / STALE_AGE)^2)`` (an extrapolation's error grows like ``tau^2``; a slot
+  empty for longer than ``max_age`` has weight 0); an unpinned agent that holds no packet at all
+  lets its acceleration estimate decay (time constant :data:`BLIND_DECAY`) instead of integrating it;
+* missing and wild readings -- with sensor faults the EKFs predict through periods without a seeker
+  reading or GPS fix (the ``measured`` / ``gps_valid`` flags) and gate outliers by a chi-square test
+  on the innovation (``outlier_gate``, default 0.999 when the scenario has sensor faults, off
+  otherwise); an agent without a target estimate acts as unpinned, and a pinned agent whose
+  seeker has seen nothing for :data:`REACQUIRE_AFTER` seconds (field of view, range) flies at its
+  target estimate instead of its slot until it measures again;
+* collision avoidance (``collision_avoidance = R``, off by default) -- a repulsive velocity
+  ``k (R - d_ij) (p_i - p_j) / d_ij`` from every heard neighbour closer than ``R`` is added to the
+  position loop's feedforward (Eq. 4.7's ``u_i``), ``k = avoidance_gain``.
 """
 
 from __future__ import annotations
@@ -33,13 +52,21 @@ import numpy as np
 from . import control
 from .dynamics import CHI, GAMMA, STATE_DIM, V, Model, velocity
 from .navigation import NavigationFilters
-from .observations import ACCEL_SCALE, POSITION_SCALE, SPEED_SCALE, ObservationLayout
+from .observations import ACCEL_SCALE, AGE_SCALE, POSITION_SCALE, SPEED_SCALE, ObservationLayout
 from .config import Scenario
 from .scenarios import make_scenario
 
 MESSAGE_DIM = 6
 MESSAGE_SPEED_SCALE = 40.0
 MESSAGE_ACCEL_SCALE = 10.0
+#: Chi-square probability of the outlier gate the policy's EKFs use under sensor faults.
+OUTLIER_GATE = 0.999
+#: Time constant (s) with which an agent that hears nobody forgets its target-acceleration estimate.
+BLIND_DECAY = 1.0
+#: Age (s) at which a neighbour's packet weighs exp(-1) in the consensus sums.
+STALE_AGE = 0.5
+#: Seconds without a seeker reading after which a pinned agent flies at its target estimate.
+REACQUIRE_AFTER = 0.5
 
 
 def _scenario_of(source: Any) -> Scenario:
@@ -51,6 +78,30 @@ def _scenario_of(source: Any) -> Scenario:
     if isinstance(scenario, Scenario):
         return scenario
     raise TypeError(f"expected a Scenario, a preset name or an env with a .scenario, got {type(source).__name__}")
+
+
+def _positive(name: str, value: Any) -> float:
+    """A finite positive number, or a ``ValueError`` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not (np.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be a finite positive number, got {value!r}")
+    return float(value)
+
+
+def _check_prior(name: str, prior: Any, sizes: tuple[int, ...]) -> Any:
+    """``None`` or a finite ``(mean (..., k), covariance (..., k, k))`` pair with ``k`` in ``sizes``
+    (leading axes broadcast over episodes and agents); else a clear error naming ``name``."""
+    if prior is None:
+        return None
+    try:
+        mean, cov = (np.asarray(p, dtype=float) for p in prior)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be None or a (mean, covariance) pair of finite arrays, got {prior!r}") from None
+    k = mean.shape[-1] if mean.ndim else -1
+    if k not in sizes or cov.shape[-2:] != (k, k) or not (np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))):
+        raise ValueError(f"{name} must be a finite (mean (..., k), covariance (..., k, k)) pair with k in {sizes}, "
+                         f"got shapes {mean.shape}, {cov.shape}")
+    return prior
 
 
 def state_from_kinematics(position: np.ndarray, vel: np.ndarray) -> np.ndarray:
@@ -80,6 +131,14 @@ class ScriptedPolicy:
         target (used by every agent when it starts its target filter) and ``(means (N, 6),
         covariance (6, 6))`` of the chasers (the dissertation's stated initial estimates);
         by default the filters start from the first readings.
+    outlier_gate:
+        ``measurement`` mode: chi-square probability of the target EKF's innovation gate, ``None``
+        for no gating, or ``"auto"`` (default): :data:`OUTLIER_GATE` when the scenario has sensor
+        faults, else none (so fault-free runs are the dissertation's filters exactly).
+    collision_avoidance:
+        ``None`` (off) or the radius ``R`` (m) inside which heard neighbours repel (module docs).
+    avoidance_gain:
+        ``k`` (1/s) of the repulsion.
     """
 
     def __init__(
@@ -88,11 +147,24 @@ class ScriptedPolicy:
         known_target_input: bool = False,
         target_prior: tuple[np.ndarray, np.ndarray] | None = None,
         own_prior: tuple[np.ndarray, np.ndarray] | None = None,
+        outlier_gate: float | str | None = "auto",
+        collision_avoidance: float | None = None,
+        avoidance_gain: float = 2.0,
     ) -> None:
         sc = _scenario_of(source)
         self.scenario = sc
         self.n = sc.n_chasers
-        self.layout = ObservationLayout(self.n, sc.obs_mode, sc.message_dim)
+        self.layout = ObservationLayout.for_scenario(sc)
+        if isinstance(outlier_gate, str):
+            if outlier_gate != "auto":
+                raise ValueError(f"outlier_gate must be 'auto', None or a probability in (0, 1), got {outlier_gate!r}")
+            outlier_gate = OUTLIER_GATE if sc.sensor_faults is not None else None
+        elif outlier_gate is not None and (isinstance(outlier_gate, bool) or not isinstance(outlier_gate, (int, float))
+                                           or not 0.0 < outlier_gate < 1.0):
+            raise ValueError(f"outlier_gate must be 'auto', None or a probability in (0, 1), got {outlier_gate!r}")
+        self.outlier_gate = outlier_gate
+        self.collision_avoidance = None if collision_avoidance is None else _positive("collision_avoidance", collision_avoidance)
+        self.avoidance_gain = _positive("avoidance_gain", avoidance_gain)
         self.agents = [f"chaser_{i}" for i in range(self.n)]
         ctrl = sc.controller
         self.cooperative = self.n > 1
@@ -109,9 +181,11 @@ class ScriptedPolicy:
             self._gains = control.ConsensusGains(alpha=ctrl.alpha, lam=ctrl.lam, epsilon=ctrl.epsilon)
         else:
             self._gains = control.BacksteppingGains(alpha=ctrl.alpha, lam=ctrl.lam, epsilon=ctrl.epsilon)
+        if not isinstance(known_target_input, (bool, np.bool_)):
+            raise TypeError(f"known_target_input must be a bool, got {type(known_target_input).__name__}")
         self.known_target_input = known_target_input
-        self.target_prior = target_prior
-        self.own_prior = own_prior
+        self.target_prior = _check_prior("target_prior", target_prior, (STATE_DIM, STATE_DIM + 3))
+        self.own_prior = _check_prior("own_prior", own_prior, (STATE_DIM,))
         self._batch: int | None = None
 
     # -- public API --------------------------------------------------------------------------
@@ -134,6 +208,8 @@ class ScriptedPolicy:
         obs = np.asarray(obs, dtype=float)
         if obs.ndim != 3 or obs.shape[1:] != (self.n, self.layout.size):
             raise ValueError(f"obs must have shape (B, {self.n}, {self.layout.size}), got {obs.shape}")
+        if not np.all(np.isfinite(obs)):
+            raise ValueError("obs must be finite (observations never hold NaN/inf)")
         B = obs.shape[0]
         if self._batch != B:
             self._allocate(B)
@@ -143,9 +219,13 @@ class ScriptedPolicy:
         fresh = own_obs[:, 0, 14] == 0.0
         own_reading = self._decode_own(own_obs)
         pinned = tgt[..., 0] > 0.5
+        lay = self.layout
+        measured = tgt[..., lay.measured_index] > 0.5 if lay.sensor_flags else None
+        gps_fresh = own_obs[..., lay.gps_valid_index] > 0.5 if lay.sensor_flags else None
 
         if sc.obs_mode == "measurement":
-            own, ref_pos, ref_vel, ref_acc = self._filter(fresh, t, own_reading, tgt, pinned)
+            own, ref_pos, ref_vel, ref_acc = self._filter(fresh, t, own_reading, tgt, pinned, measured, gps_fresh)
+            pinned = pinned & self._filters.target_started  # no target estimate yet: act as unpinned
         else:
             own = own_reading
             ref_pos = own[..., :3] + tgt[..., 1:4] * POSITION_SCALE
@@ -153,28 +233,47 @@ class ScriptedPolicy:
             ref_acc = tgt[..., 7:10] * ACCEL_SCALE
         offset = own_obs[..., 11:14] * POSITION_SCALE
         pin = pinned.astype(float)
+        if measured is not None:
+            # a pinned agent whose seeker has not seen the target for REACQUIRE_AFTER seconds
+            # flies at its target estimate (offset 0), which brings the target into its seeker's view
+            self._unseen = np.where(fresh[:, None] | measured, 0.0, self._unseen + sc.dt)
+            blindfolded = pinned & (self._unseen > REACQUIRE_AFTER)
+            offset = np.where(blindfolded[..., None], 0.0, offset)
 
         if self.cooperative:
             linked = nb[..., 0] > 0.5
             # neighbour slots are relative to the observing agent's own *reading*
-            neighbors = state_from_kinematics(
-                own_reading[..., None, :3] + nb[..., 1:4] * POSITION_SCALE,
-                velocity(own_reading)[..., None, :] + nb[..., 4:7] * SPEED_SCALE,
-            )
+            nb_pos = own_reading[..., None, :3] + nb[..., 1:4] * POSITION_SCALE
+            nb_vel = velocity(own_reading)[..., None, :] + nb[..., 4:7] * SPEED_SCALE
+            age = nb[..., lay.age_index] * AGE_SCALE if lay.neighbor_ages else None
+            if age is not None:
+                nb_pos = nb_pos + age[..., None] * nb_vel  # a stale packet, extrapolated to now
+            neighbors = state_from_kinematics(nb_pos, nb_vel)
             neighbor_offsets = offset[..., None, :] + nb[..., 7:10] * POSITION_SCALE
             weights = linked.astype(float)
+            if age is not None:
+                weights = weights * np.exp(-((age / STALE_AGE) ** 2))  # trust fades with the packet's age
             if self.shares:
                 msg = nb[..., 10 : 10 + MESSAGE_DIM]
+                msg_vel, msg_acc = msg[..., :3] * MESSAGE_SPEED_SCALE, msg[..., 3:6] * MESSAGE_ACCEL_SCALE
+                if age is not None:
+                    msg_vel = msg_vel + age[..., None] * msg_acc
                 self._vel_hat[fresh] = 0.0
                 self._acc_hat[fresh] = 0.0
                 vel_hat, acc_hat = control.consensus_target_estimate(
-                    self._vel_hat, self._acc_hat, msg[..., :3] * MESSAGE_SPEED_SCALE,
-                    msg[..., 3:6] * MESSAGE_ACCEL_SCALE, weights, pin, ref_vel, ref_acc, sc.dt,
+                    self._vel_hat, self._acc_hat, msg_vel, msg_acc, weights, pin, ref_vel, ref_acc, sc.dt,
                 )
+                if age is not None:
+                    # an agent cut off from everyone (radio failure, out of range) dead-reckons its
+                    # estimate with a decaying acceleration rather than integrating a stale one
+                    blind = (pin == 0) & ~np.any(linked, axis=-1)
+                    acc_hat = np.where(blind[..., None], acc_hat * np.exp(-sc.dt / BLIND_DECAY), acc_hat)
                 self._vel_hat, self._acc_hat = vel_hat, acc_hat
                 ff_vel, ff_acc = vel_hat, acc_hat
             else:
                 ff_vel, ff_acc = pin[..., None] * ref_vel, pin[..., None] * ref_acc
+            if self.collision_avoidance is not None:
+                ff_vel = ff_vel + self._repulsion(own[..., :3], nb_pos, linked)
             command = control.consensus_autopilot(
                 own, neighbors, weights, pin, ref_pos, ref_vel, ref_acc, ff_vel, ff_acc, offset,
                 neighbor_offsets, self._gains, self._c, literal_bias=sc.controller.literal_bias,
@@ -201,6 +300,15 @@ class ScriptedPolicy:
         self.applied(actions)
         return actions
 
+    def _repulsion(self, position: np.ndarray, neighbor_positions: np.ndarray, linked: np.ndarray) -> np.ndarray:
+        """Collision-avoidance velocity ``(..., 3)``: ``k (R - d) (p_i - p_j) / d`` summed over the
+        heard neighbours closer than ``R`` (bounded by ``k R`` each, also as ``d -> 0``)."""
+        gap = position[..., None, :] - neighbor_positions
+        d = np.linalg.norm(gap, axis=-1)
+        radius = self.collision_avoidance
+        push = np.where(linked & (d < radius), self.avoidance_gain * (radius - d) / np.maximum(d, 1e-6), 0.0)
+        return np.sum(push[..., None] * gap, axis=-2)
+
     def applied(self, actions: np.ndarray) -> None:
         """Tell the policy which actions ``(B, N, A)`` were actually sent after its last
         :meth:`act_batch` (residual RL corrects them), so its own-state EKF predicts with them."""
@@ -213,9 +321,13 @@ class ScriptedPolicy:
         self._vel_hat = np.zeros((B, self.n, 3))
         self._acc_hat = np.zeros((B, self.n, 3))
         self._last_command = np.zeros((B, self.n, 3))
-        self._filters = (NavigationFilters(self.scenario, (B, self.n), self.known_target_input)
-                         if self.scenario.obs_mode == "measurement" else None)
+        sc = self.scenario
+        faulty = sc.link_faults is not None or sc.sensor_faults is not None
+        self._filters = (NavigationFilters(sc, (B, self.n), self.known_target_input, outlier_gate=self.outlier_gate,
+                                           repair=faulty)
+                         if sc.obs_mode == "measurement" else None)
         self._started = np.zeros(B, dtype=bool)
+        self._unseen = np.zeros((B, self.n))  # seconds since each agent's seeker last measured
 
     def _decode_own(self, own_obs: np.ndarray) -> np.ndarray:
         state = np.empty(own_obs.shape[:-1] + (STATE_DIM,))
@@ -225,20 +337,25 @@ class ScriptedPolicy:
         state[..., CHI] = np.arctan2(own_obs[..., 9], own_obs[..., 10])
         return state
 
-    def _filter(self, fresh, t, gps, tgt, pinned):
-        """Measurement mode: own and target EKFs on the observed readings."""
+    def _filter(self, fresh, t, gps, tgt, pinned, measured=None, gps_fresh=None):
+        """Measurement mode: own and target EKFs on the observed readings (``measured``,
+        ``gps_fresh``: which readings exist, under sensor faults)."""
         f = self._filters
         seeker = np.stack((tgt[..., 1] * POSITION_SCALE, tgt[..., 2] * np.pi, tgt[..., 3] * (np.pi / 2)), axis=-1)
         restart = fresh | ~self._started
         if not np.all(restart):
             f.predict(self._last_command, t - self.scenario.dt)  # the period that just ended
-            f.update(gps, seeker, pinned, episodes=~restart, target_prior=self.target_prior)
+            f.update(gps, seeker, pinned, episodes=~restart, target_prior=self.target_prior,
+                     gps_valid=gps_fresh, seeker_valid=measured)
         idx = np.flatnonzero(restart)
         if len(idx):
             prior = None
             if self.own_prior is not None:
                 prior = (np.broadcast_to(self.own_prior[0], (len(idx), self.n, STATE_DIM)), self.own_prior[1])
             f.reset(idx, gps[idx], prior)
-            f.start_target(pinned & restart[:, None], seeker, self.target_prior)
+            start = pinned & restart[:, None]
+            if measured is not None:
+                start &= measured
+            f.start_target(start, seeker, self.target_prior)
             self._started[idx] = True
         return (f.own_state, *f.target_kinematics(t))

@@ -6,6 +6,13 @@ clocks, and turns them into observations ``(B, N, D)``, rewards ``(B, N)`` and t
 The PettingZoo env is this world with ``B = 1``; the vector envs use larger B. All randomness comes
 from one ``np.random.Generator`` owned by the world and seeded at reset, so the same seed gives
 the same episodes, bit for bit.
+
+Faults (:class:`~uav_pursuit_env.config.FaultConfig`, beyond the thesis) are batched processes of
+their own modules -- :class:`~uav_pursuit_env.links.LinkChannel` (the radio links the neighbour
+slots are filled from) and :class:`~uav_pursuit_env.sensor_faults.SensorFaultProcess` (applied to
+each period's readings) -- and the evasive and Singer targets of :mod:`.maneuvers` are driven here.
+None of them exists, or draws a random number, unless the scenario configures it, so fault-free
+scenarios step exactly as without them.
 """
 
 from __future__ import annotations
@@ -16,9 +23,11 @@ import numpy as np
 
 from . import topology as topo
 from .dynamics import CHI, GAMMA, STATE_DIM, V, acceleration, velocity, wrap_angle
-from .maneuvers import PiecewiseConstant, random_schedule
+from .links import LinkChannel
+from .maneuvers import EvasiveTarget, PiecewiseConstant, SingerTarget, random_schedule
 from .observations import (
     ACCEL_SCALE,
+    AGE_SCALE,
     OBS_BOUND,
     POSITION_SCALE,
     SPEED_SCALE,
@@ -28,8 +37,11 @@ from .observations import (
 from .estimation import nees
 from .navigation import NavigationFilters
 from .config import RandomTarget, Scenario
+from .sensor_faults import SensorFaultProcess
 
 ACTION_DIM = 3
+#: Chi-square probability of the env-run target filters' outlier gate under sensor faults.
+OUTLIER_GATE = 0.999
 #: Scales of the 1-sigma entries in estimate-mode observations: position, speed, gamma, chi.
 _SIGMA_SCALE = np.array([POSITION_SCALE] * 3 + [SPEED_SCALE, 1.0, 1.0])
 
@@ -58,6 +70,12 @@ class StepInfo:
     own_nees: np.ndarray | None = None  # (B, N)
     target_error: np.ndarray | None = None  # (B, N, 6), NaN where the agent has no target estimate
     target_nees: np.ndarray | None = None  # (B, N), NaN likewise
+    # link faults only: the links that delivered a packet this period (row i: whom i heard)
+    delivered: np.ndarray | None = None  # (B, N, N) bool
+    # sensor faults only: which readings exist, and (estimate mode) which the env's gate rejected
+    seeker_measured: np.ndarray | None = None  # (B, N) bool
+    gps_valid: np.ndarray | None = None  # (B, N) bool
+    seeker_rejected: np.ndarray | None = None  # (B, N) bool
 
 
 class PursuitWorld:
@@ -79,7 +97,7 @@ class PursuitWorld:
         self.scenario = scenario
         self.batch_size = B = int(batch_size)
         self.n = N = scenario.n_chasers
-        self.layout = ObservationLayout(N, scenario.obs_mode, scenario.message_dim)
+        self.layout = ObservationLayout.for_scenario(scenario)
         self.action_dim = ACTION_DIM + scenario.message_dim
         self._others = others_index(N)
         self._offsets = np.asarray(scenario.offsets, dtype=float)  # (N, 3)
@@ -100,7 +118,20 @@ class PursuitWorld:
         self.gps_sensor = scenario.make_gps()
         self._seeker_noise = self.seeker_sensor.initial_noise_state(self.rng, (B, N))
         self._gps_noise = self.gps_sensor.initial_noise_state(self.rng, (B, N))
-        self.filters = NavigationFilters(scenario, (B, N)) if scenario.obs_mode == "estimate" else None
+        link_faults, sensor_faults = scenario.link_faults, scenario.sensor_faults
+        self.links = (LinkChannel(link_faults, B, N, STATE_DIM + scenario.message_dim, scenario.dt)
+                      if link_faults is not None and N > 1 else None)
+        self.sensor_faults = (SensorFaultProcess(sensor_faults, B, N, self.seeker_sensor, scenario.dt)
+                              if sensor_faults is not None else None)
+        if scenario.obs_mode == "estimate":
+            # repair: a filter whose covariance lost definiteness (possible in hard geometries,
+            # e.g. a ground seeker right below the target) would put NaN 1-sigmas into the
+            # observations; it restarts instead (a no-op for every healthy filter)
+            gate = OUTLIER_GATE if sensor_faults is not None else None
+            self.filters: NavigationFilters | None = NavigationFilters(scenario, (B, N), outlier_gate=gate, repair=True)
+        else:
+            self.filters = None
+        self._singer = np.zeros((B, 3)) if isinstance(scenario.target_program, SingerTarget) else None
         self._obs = np.zeros((B, N, self.layout.size))  # the latest observations
         if scenario.residual:
             from .policies import ScriptedPolicy  # residual RL: the reference policy acts inside the world
@@ -155,13 +186,24 @@ class PursuitWorld:
     # ------------------------------------------------------------------------------------------
     def seed(self, seed: int | None) -> None:
         """Re-seed the world's generator (``None``: fresh OS entropy)."""
+        if seed is not None:
+            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+                raise TypeError(f"seed must be None or a non-negative integer, got {type(seed).__name__}")
+            if seed < 0:
+                raise ValueError(f"seed must be None or a non-negative integer, got {seed!r}")
         self.rng = np.random.default_rng(seed)
 
     def reset(self, mask: np.ndarray | None = None) -> np.ndarray:
         """Start new episodes where ``mask`` (B,) is true (all by default); returns all observations."""
         sc = self.scenario
         B, N = self.batch_size, self.n
-        mask = np.ones(B, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        if mask is None:
+            mask = np.ones(B, dtype=bool)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (B,) or mask.dtype.kind not in "biu":
+                raise ValueError(f"mask must be a boolean array of shape ({B},), got {mask.dtype} {mask.shape}")
+            mask = mask.astype(bool)
         idx = np.flatnonzero(mask)
         m = len(idx)
         if m == 0:
@@ -186,6 +228,8 @@ class PursuitWorld:
             self._target_schedule[idx] = random_schedule(
                 rng, n_seg, prog.speed_range, prog.max_a_h, prog.max_a_v, batch=(m,)
             )
+        if self._singer is not None:
+            self._singer[idx] = sc.target_program.initial_state(rng, (m,))
         self.steps[idx] = 0
         self.messages[idx] = 0.0
         self.last_action[idx] = 0.0
@@ -194,20 +238,33 @@ class PursuitWorld:
             self._seeker_noise[idx] = self.seeker_sensor.initial_noise_state(rng, (m, N))
             self._gps_noise[idx] = self.gps_sensor.initial_noise_state(rng, (m, N))
         self._measure(idx)
+        if self.sensor_faults is not None:
+            self.sensor_faults.reset(idx, self._gps[idx])
+            self._apply_sensor_faults(idx)
         if self.filters is not None:
             self.filters.reset(idx, self._gps[idx])
             _, b = self.topology_at(self.time)
             started = np.zeros((B, N), dtype=bool)
             started[idx] = b[idx] > 0
+            if self.sensor_faults is not None:
+                started &= self.sensor_faults.seeker_valid
             self.filters.start_target(started, self._seeker)
+        if self.links is not None:
+            self.links.reset(idx, rng, sc.max_steps * sc.dt)
+            self._transmit(idx)
         return self.observe()
 
     def _target_command(self) -> np.ndarray:
         sc = self.scenario
-        if isinstance(sc.target_program, RandomTarget):
-            program = PiecewiseConstant(self._target_schedule, sc.target_program.segment)
+        prog = sc.target_program
+        if isinstance(prog, RandomTarget):
+            program = PiecewiseConstant(self._target_schedule, prog.segment)
             return program(self.time, self.target)
-        return np.asarray(sc.target_program(self.time, self.target), dtype=float)
+        if isinstance(prog, EvasiveTarget):
+            return prog.command(self.target, self.chasers)
+        if isinstance(prog, SingerTarget):
+            return prog.command(self._singer, self.target)
+        return np.asarray(prog(self.time, self.target), dtype=float)
 
     def target_acceleration(self) -> np.ndarray:
         """True target acceleration ``(B, 3)`` under the current input."""
@@ -225,6 +282,24 @@ class PursuitWorld:
         self._gps[idx] = self.gps_sensor.measure(chasers, self.rng, self._gps_noise[idx])
         self._seeker[idx] = self.seeker_sensor.measure(self.target[idx][:, None, :], chasers, self.rng,
                                                         self._seeker_noise[idx])
+
+    def _apply_sensor_faults(self, idx: np.ndarray) -> None:
+        """Sensor faults on this period's readings of episodes ``idx``."""
+        if len(idx) == 0:
+            return
+        self._seeker[idx], self._gps[idx] = self.sensor_faults.apply(
+            idx, self.rng, self.target[idx], self.chasers[idx], self._seeker[idx], self._gps[idx])
+
+    def _transmit(self, idx: np.ndarray) -> None:
+        """Every chaser of episodes ``idx`` broadcasts its navigation state and message (link faults)."""
+        if len(idx) == 0:
+            return
+        nav = self._navigation()[idx]
+        packets = np.concatenate((nav[..., :3], velocity(nav), self.messages[idx]), axis=-1)
+        steps = self.steps[idx]
+        stamps = np.broadcast_to(steps[:, None], (len(idx), self.n))
+        A, _ = self.topology_at(self.time[idx])
+        self.links.transmit(idx, self.rng, steps, packets, stamps, A, self.chasers[idx, :, :3])
 
     def _advance_noise(self, idx: np.ndarray) -> None:
         """Move colored-noise states one control period on (white noise has no state)."""
@@ -259,6 +334,9 @@ class PursuitWorld:
         s[..., 7], s[..., 8], s[..., 9], s[..., 10] = np.sin(g), np.cos(g), np.sin(c), np.cos(c)
         s[..., 11:14] = self._offsets / POSITION_SCALE
         s[..., 14] = (self.steps / sc.max_steps)[:, None]
+        faults = self.sensor_faults
+        if faults is not None:
+            s[..., lay.gps_valid_index] = faults.gps_valid
 
         A, b = self.topology_at(self.time)
         pinned = b > 0  # (B, N)
@@ -284,17 +362,30 @@ class PursuitWorld:
             tgt[..., 7:10] = t_acc / ACCEL_SCALE
             tgt[..., 10:16] = _sigma(f.target_covariance)
             s[..., 15:21] = _sigma(f.own_covariance)
+        if faults is not None:
+            tgt[..., lay.measured_index] = faults.seeker_valid
         tgt *= pinned[..., None]
 
         if N > 1:
-            linked = np.take_along_axis(A, self._others[None], axis=2) > 0  # (B, N, N-1)
             nb = out[..., t0 + lay.target_dim :].reshape(B, N, N - 1, lay.neighbor_dim)
-            nb[..., 0] = linked
-            nb[..., 1:4] = (pos[:, self._others] - pos[:, :, None, :]) / POSITION_SCALE
-            nb[..., 4:7] = (vel[:, self._others] - vel[:, :, None, :]) / SPEED_SCALE
-            nb[..., 7:10] = self._rel_offsets
-            if sc.message_dim:
-                nb[..., 10:] = self.messages[:, self._others]
+            if self.links is None:
+                linked = np.take_along_axis(A, self._others[None], axis=2) > 0  # (B, N, N-1)
+                nb[..., 0] = linked
+                nb[..., 1:4] = (pos[:, self._others] - pos[:, :, None, :]) / POSITION_SCALE
+                nb[..., 4:7] = (vel[:, self._others] - vel[:, :, None, :]) / SPEED_SCALE
+                nb[..., 7:10] = self._rel_offsets
+                if sc.message_dim:
+                    nb[..., 10 : 10 + sc.message_dim] = self.messages[:, self._others]
+            else:
+                # the last packet delivered from each chaser, relative to the agent's state now
+                held = self.links.held
+                linked = self.links.held_mask(self.steps)
+                nb[..., 0] = linked
+                nb[..., 1:4] = (held[..., :3] - pos[:, :, None, :]) / POSITION_SCALE
+                nb[..., 4:7] = (held[..., 3:6] - vel[:, :, None, :]) / SPEED_SCALE
+                nb[..., 7:10] = self._rel_offsets
+                nb[..., 10 : 10 + sc.message_dim] = held[..., STATE_DIM:]
+                nb[..., lay.age_index] = self.links.ages(self.steps) / AGE_SCALE
             nb *= linked[..., None]
         np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
         self._obs = out
@@ -336,6 +427,7 @@ class PursuitWorld:
         info)``; episodes that are done stay frozen until :meth:`reset`.
         """
         sc = self.scenario
+        actions = self._check_actions(actions)
         clipped_actions = np.clip(actions, -1.0, 1.0)
         action_clipped = np.any(clipped_actions != actions, axis=-1)
         if self._reference is not None:
@@ -371,10 +463,21 @@ class PursuitWorld:
         live_idx = np.flatnonzero(live)
         self._advance_noise(live_idx)
         self._measure(live_idx)
+        faults = self.sensor_faults
+        if faults is not None:
+            self._apply_sensor_faults(live_idx)
         A, b = self.topology_at(self.time)
         if self.filters is not None:
             self.filters.predict(saturated, self.time - sc.dt)
-            self.filters.update(self._gps, self._seeker, b > 0, episodes=live)
+            if faults is None:
+                self.filters.update(self._gps, self._seeker, b > 0, episodes=live)
+            else:
+                self.filters.update(self._gps, self._seeker, b > 0, episodes=live,
+                                    gps_valid=faults.gps_valid, seeker_valid=faults.seeker_valid)
+        if self.links is not None:
+            self._transmit(live_idx)
+        if self._singer is not None:
+            self._singer[live_idx] = sc.target_program.step(self.rng, self._singer[live_idx], sc.dt)
 
         slot_error = self.chasers[..., :3] - self.slots()
         distance = np.linalg.norm(slot_error, axis=-1)
@@ -403,7 +506,31 @@ class PursuitWorld:
         )
         if self.filters is not None:
             self._estimation_info(info)
+        if self.links is not None:
+            info.delivered = self.links.delivered.copy()
+        if faults is not None:
+            info.seeker_measured = faults.seeker_valid.copy()
+            info.gps_valid = faults.gps_valid.copy()
+            if self.filters is not None:
+                info.seeker_rejected = self.filters.rejected.copy()
         return self.observe(), rewards, terminated, truncated, info
+
+    def _check_actions(self, actions: np.ndarray) -> np.ndarray:
+        """``actions`` as given if they are a finite real ``(B, N, action_dim)`` array, else a clear error."""
+        shape = (self.batch_size, self.n, self.action_dim)
+        if isinstance(actions, (str, bytes)) or actions is None:
+            raise TypeError(f"actions must be a numeric array of shape {shape}, got {type(actions).__name__}")
+        try:
+            arr = np.asarray(actions)
+        except ValueError as exc:  # ragged nested sequences
+            raise ValueError(f"actions must be a numeric array of shape {shape}: {exc}") from None
+        if arr.dtype.kind not in "biuf":
+            raise TypeError(f"actions must be a real numeric array of shape {shape}, got dtype {arr.dtype}")
+        if arr.shape != shape:
+            raise ValueError(f"actions must have shape {shape} (B, N, action_dim), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError("actions must be finite (NaN/inf actions are rejected)")
+        return arr
 
     def _estimation_info(self, info: StepInfo) -> None:
         """Errors (truth - estimate) and NEES of the env-run filters (estimate mode)."""

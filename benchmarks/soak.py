@@ -1,0 +1,178 @@
+"""Soak test (issue 7): 10^6 agent-steps across random scenarios with faults.
+
+Run ``python benchmarks/soak.py`` (about 5-10 minutes on one core) or ``--agent-steps 100000`` for a
+shorter run; ``--json out.json`` writes the counts. Not a CI test.
+
+Each round draws a scenario from a seeded generator -- 1 to 4 chasers, a random reachable graph or
+a switching schedule of sparse members, truth / measurement / estimate mode, onboard or ground
+seeker (its site 80-300 m from the target's start), white / colored / range-dependent noise, the random, evasive or Singer target, and random
+link and sensor faults (every fault type, probabilities anywhere in [0, 1]) -- and runs a batched
+world of B episodes for ``--steps`` periods under the scripted policy (every other round: random
+actions in [-1.5, 1.5]), resetting episodes as they end. It counts:
+
+* ``nan`` -- steps with any non-finite observation, reward or diagnostic (target errors only where
+  a target estimate exists);
+* ``resets`` -- episodes restarted (truncated or terminated);
+* ``repairs`` -- covariance repairs of any filter (env-run and policy-run), also split into
+  ``repairs_scripted`` / ``repairs_random`` by who flew;
+* ``exceptions`` -- rounds that raised (the traceback is printed and the soak goes on).
+
+All but ``resets`` must be zero.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+import traceback
+
+import numpy as np
+
+from uav_pursuit_env import topology as topo
+from uav_pursuit_env.config import FaultConfig, LinkFaults, NoiseConfig, SensorFaults
+from uav_pursuit_env.maneuvers import EvasiveTarget, SingerTarget
+from uav_pursuit_env.policies import ScriptedPolicy
+from uav_pursuit_env.scenarios import make_scenario, ring_offsets
+from uav_pursuit_env.world import PursuitWorld
+
+
+def random_topology(rng: np.random.Generator, n: int):
+    if n == 1 or rng.random() < 0.5:
+        return topo.random_connected(n, rng, p=float(rng.random()))
+    k = int(rng.integers(2, 4))
+    union = topo.random_connected(n, rng, p=0.3).adjacency
+    owner = rng.integers(k, size=union.shape)
+    members = [topo.Topology(np.where(owner == m, union, 0.0), np.eye(n)[0], require_reachable=False) for m in range(k)]
+    dwell = float(rng.uniform(0.2, 3.0))
+    return topo.SwitchingTopology(members, [m * dwell for m in range(k)], cyclic=True, period=k * dwell)
+
+
+def random_links(rng: np.random.Generator, n: int) -> LinkFaults:
+    return LinkFaults(
+        loss=float(rng.random()), burst_start=float(rng.choice([0.0, 0.02, 0.2])), burst_end=float(rng.uniform(0.01, 1)),
+        burst_loss=float(rng.random()), delay=int(rng.integers(0, 8)),
+        comm_range=None if rng.random() < 0.5 else float(rng.uniform(5, 200)),
+        radio_failures=tuple((a, float(rng.uniform(0, 20))) for a in range(n) if rng.random() < 0.2),
+        radio_failure_probability=float(rng.choice([0.0, 0.3])), max_age=float(rng.uniform(0.05, 3.0)),
+    )
+
+
+def random_sensors(rng: np.random.Generator, onboard: bool) -> SensorFaults:
+    return SensorFaults(
+        dropout=float(rng.random()),
+        field_of_view=float(rng.uniform(0.1, np.pi)) if onboard and rng.random() < 0.5 else None,
+        max_range=None if rng.random() < 0.5 else float(rng.uniform(5, 200)),
+        outlier=float(rng.uniform(0, 0.3)), outlier_scale=float(rng.uniform(1, 100)),
+        bias=(float(rng.uniform(-5, 5)), float(rng.uniform(-0.05, 0.05)), float(rng.uniform(-0.05, 0.05))),
+        gps_outage_start=float(rng.uniform(0, 0.2)), gps_outage_end=float(rng.uniform(0.01, 1)),
+    )
+
+
+def random_scenario(rng: np.random.Generator):
+    n = int(rng.integers(1, 5))
+    mode = str(rng.choice(["truth", "measurement", "estimate"]))
+    seeker = str(rng.choice(["onboard", "ground"]))
+    links = random_links(rng, n) if n > 1 and rng.random() < 0.8 else None
+    sensors = random_sensors(rng, seeker == "onboard") if mode != "truth" and rng.random() < 0.8 else None
+    program = [make_scenario("cooperative").target_program, EvasiveTarget(),
+               SingerTarget(sigma=tuple(rng.uniform(0, [3, 3, 1])))][int(rng.integers(3))]
+    noise = NoiseConfig(seeker=str(rng.choice(["white", "colored", "range"])), gps=str(rng.choice(["white", "colored"])),
+                        process_variance=(0.0, 0.0, 0.0) if rng.random() < 0.5 else (0.05, 1e-4, 1e-4))
+    # a ground site 80-300 m from the target's start, never right below it: at the zenith the
+    # azimuth of Eq. 2.9 is singular and the EKFs (the thesis's, not a fault model) can diverge
+    bearing, distance = rng.uniform(-np.pi, np.pi), rng.uniform(80, 300)
+    site = (distance * np.cos(bearing), distance * np.sin(bearing), 0.0)
+    return make_scenario(
+        "cooperative", n_chasers=n, topology=random_topology(rng, n), obs_mode=mode, seeker=seeker, noise=noise,
+        seeker_site=site,
+        offsets=ring_offsets(n, float(rng.uniform(0, 30))), target_program=program, max_steps=int(rng.integers(20, 600)),
+        faults=None if links is None and sensors is None else FaultConfig(links=links, sensors=sensors),
+    )
+
+
+def finite_info(world: PursuitWorld, info) -> bool:
+    for name, value in vars(info).items():
+        if value is None:
+            continue
+        if name in ("target_error", "target_nees"):
+            value = value[world.filters.target_started]
+        if not np.all(np.isfinite(value)):
+            return False
+    return True
+
+
+def soak_round(rng: np.random.Generator, batch: int, steps: int, scripted: bool) -> dict[str, int]:
+    scenario = random_scenario(rng)
+    world = PursuitWorld(scenario, batch)
+    world.seed(int(rng.integers(2**32)))
+    policy = ScriptedPolicy(scenario) if scripted else None
+    obs = world.reset()
+    counts = {"agent_steps": 0, "nan": 0, "resets": 0}
+    for _ in range(steps):
+        actions = policy.act_batch(obs) if policy is not None else rng.uniform(-1.5, 1.5, (batch, world.n, world.action_dim))
+        obs, rewards, terminated, truncated, info = world.step(actions)
+        counts["agent_steps"] += batch * world.n
+        if not (np.all(np.isfinite(obs)) and np.all(np.isfinite(rewards)) and finite_info(world, info)):
+            counts["nan"] += 1
+        done = terminated | truncated
+        if np.any(done):
+            counts["resets"] += int(done.sum())
+            obs = world.reset(done)
+    filters = [f for f in (world.filters, getattr(policy, "_filters", None)) if f is not None]
+    counts["repairs"] = sum(f.repairs for f in filters)
+    counts["scenario"] = describe(scenario)
+    return counts
+
+
+def describe(scenario) -> str:
+    """One line: chasers, mode, seeker, target, and which faults are on."""
+    faults = []
+    if scenario.link_faults is not None:
+        lf = scenario.link_faults
+        faults.append(f"links(loss {lf.loss:.2f}, burst {lf.burst_start:.2f}, delay {lf.delay}, range {lf.comm_range})")
+    if scenario.sensor_faults is not None:
+        sf = scenario.sensor_faults
+        faults.append(f"sensors(dropout {sf.dropout:.2f}, fov {sf.field_of_view}, glint {sf.outlier:.2f}, "
+                      f"gps {sf.gps_outage_start:.2f}/{sf.gps_outage_end:.2f})")
+    return (f"N={scenario.n_chasers} {scenario.obs_mode} {scenario.seeker} {scenario.noise.seeker}/{scenario.noise.gps} "
+            f"{type(scenario.target_program).__name__} " + (" ".join(faults) or "fault-free"))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--agent-steps", type=float, default=1e6, help="total agent-steps (default 1e6)")
+    parser.add_argument("--batch", type=int, default=16, help="episodes per world (default 16)")
+    parser.add_argument("--steps", type=int, default=1000, help="periods per round (default 1000)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", help="write the counts to this file")
+    args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
+    totals = {"rounds": 0, "agent_steps": 0, "nan": 0, "resets": 0, "repairs": 0, "repairs_scripted": 0,
+              "repairs_random": 0, "exceptions": 0}
+    start = time.perf_counter()
+    while totals["agent_steps"] < args.agent_steps:
+        scripted = totals["rounds"] % 2 == 0
+        try:
+            counts = soak_round(rng, args.batch, args.steps, scripted)
+        except Exception:  # noqa: BLE001 -- counted and printed, the soak goes on
+            totals["exceptions"] += 1
+            traceback.print_exc()
+            counts = {}
+        totals["rounds"] += 1
+        scenario = counts.pop("scenario", "?")
+        for key, value in counts.items():
+            totals[key] += value
+        totals["repairs_scripted" if scripted else "repairs_random"] += counts.get("repairs", 0)
+        print(f"round {totals['rounds']:3d} ({'scripted' if scripted else 'random  '}, repairs {counts.get('repairs', '-')}, "
+              f"{scenario}): " + ", ".join(f"{k} {v}" for k, v in totals.items() if k != "rounds")
+              + f"  [{time.perf_counter() - start:.0f} s]", flush=True)
+    totals["seconds"] = round(time.perf_counter() - start, 1)
+    print("\nsoak:", json.dumps(totals))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(totals, fh, indent=2)
+
+
+if __name__ == "__main__":
+    main()

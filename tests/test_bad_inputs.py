@@ -1,0 +1,256 @@
+"""Bad inputs: every public constructor and step argument given a wrong type, shape, NaN/inf, a
+zero or negative period or an out-of-range probability raises a ValueError/TypeError whose
+message names the argument -- and a rejected step leaves the episode exactly as it was."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import numpy as np
+import pytest
+
+import uav_pursuit_env
+from uav_pursuit_env import topology as topo
+from uav_pursuit_env.config import (
+    ActionLimits,
+    ControllerConfig,
+    FaultConfig,
+    InitialConditions,
+    LinkFaults,
+    NoiseConfig,
+    RandomTarget,
+    RewardConfig,
+    SensorFaults,
+)
+from uav_pursuit_env.maneuvers import EvasiveTarget, SingerTarget
+from uav_pursuit_env.navigation import NavigationFilters
+from uav_pursuit_env.policies import ScriptedPolicy
+from uav_pursuit_env.scenarios import make_scenario
+from uav_pursuit_env.world import PursuitWorld
+
+NAN, INF = float("nan"), float("inf")
+ERRORS = (ValueError, TypeError)
+
+#: Scenario field -> bad values (through make_scenario overrides, i.e. dataclasses.replace).
+SCENARIO_FIELDS = {
+    "dt": [0.0, -0.05, NAN, INF, "0.05", True],
+    "max_steps": [0, -1, 2.5, "10", True],
+    "message_dim": [-1, 1.5, True],
+    "collision_radius": [0.0, -1.0, NAN, "x"],
+    "ground_altitude": [NAN, INF, "x"],
+    "residual_scale": [0.0, NAN, "x"],
+    "residual": ["yes"],
+    "obs_mode": ["psychic", 3],
+    "seeker": ["eye", None],
+    "seeker_site": [(1.0, 2.0), (NAN, 0.0, 0.0), "abc"],
+    "offsets": [((0.0, 0.0),) * 3, ((NAN, 0.0, 0.0),) * 3, "abc"],
+    "topology": ["ring", topo.chain(4)],
+    "noise": ["white"],
+    "reward": [3],
+    "action_limits": [None],
+    "controller": [{}],
+    "target_program": [3],
+    "faults": ["lossy", LinkFaults()],
+    "name": [3],
+}
+
+
+@pytest.mark.parametrize("field, value", [(f, v) for f, values in SCENARIO_FIELDS.items() for v in values],
+                         ids=lambda x: repr(x)[:24])
+def test_bad_scenario_fields_raise_naming_the_field(field, value):
+    with pytest.raises(ERRORS, match=field if field != "topology" else "topology|agents"):
+        make_scenario("cooperative", **{field: value})
+
+
+#: (constructor, kwargs, the name the message must mention)
+CONSTRUCTORS = [
+    *[(LinkFaults, {"loss": v}, "loss") for v in (-0.1, 1.1, NAN, "0.2", True, None)],
+    *[(LinkFaults, {"burst_start": v}, "burst_start") for v in (2.0, -1.0)],
+    (LinkFaults, {"burst_end": 0.0}, "burst_end"),
+    (LinkFaults, {"burst_loss": -1.0}, "burst_loss"),
+    *[(LinkFaults, {"delay": v}, "delay") for v in (-1, 1.5, "2", True)],
+    *[(LinkFaults, {"comm_range": v}, "comm_range") for v in (0.0, -5.0, NAN, INF, "x")],
+    *[(LinkFaults, {"radio_failures": v}, "radio_failures") for v in (((0, -1.0),), ((0, NAN),), (("a", 1.0),), (1,), ((-1, 0.0),))],
+    (LinkFaults, {"radio_failure_probability": 1.5}, "radio_failure_probability"),
+    *[(LinkFaults, {"max_age": v}, "max_age") for v in (0.0, NAN, None, -1.0)],
+    *[(SensorFaults, {"dropout": v}, "dropout") for v in (1.5, -0.1, NAN, "x")],
+    *[(SensorFaults, {"field_of_view": v}, "field_of_view") for v in (0.0, 4.0, NAN, "x")],
+    *[(SensorFaults, {"max_range": v}, "max_range") for v in (0.0, -1.0, INF)],
+    (SensorFaults, {"outlier": -0.1}, "outlier"),
+    *[(SensorFaults, {"outlier_scale": v}, "outlier_scale") for v in (0.0, NAN, None)],
+    *[(SensorFaults, {"bias": v}, "bias") for v in ((1.0, 2.0), (NAN, 0.0, 0.0), "abc", None)],
+    (SensorFaults, {"gps_outage_start": 2.0}, "gps_outage_start"),
+    (SensorFaults, {"gps_outage_end": 0.0}, "gps_outage_end"),
+    (FaultConfig, {"links": "x"}, "links"),
+    (FaultConfig, {"sensors": LinkFaults()}, "sensors"),
+    (NoiseConfig, {"seeker": "pink"}, "seeker"),
+    (NoiseConfig, {"seeker_variance": (-1.0, 1.0, 1.0)}, "seeker_variance"),
+    (NoiseConfig, {"seeker_variance": (NAN, 1.0, 1.0)}, "seeker_variance"),
+    (NoiseConfig, {"gps_bandwidth": (0.0,) * 6}, "gps_bandwidth"),
+    (NoiseConfig, {"process_variance": "abc"}, "process_variance"),
+    (RewardConfig, {"reference": "x"}, "reference"),
+    (RewardConfig, {"distance_scale": 0.0}, "distance_scale"),
+    (RewardConfig, {"team_weight": 2.0}, "team_weight"),
+    (RewardConfig, {"distance_weight": "a"}, "distance_weight"),
+    (RewardConfig, {"effort_weight": NAN}, "effort_weight"),
+    (ActionLimits, {"speed": (10.0, 5.0)}, "speed"),
+    (ActionLimits, {"speed": "ab"}, "speed"),
+    (ActionLimits, {"gamma": 2.0}, "gamma"),
+    (ActionLimits, {"course_change": 0.0}, "course_change"),
+    (ActionLimits, {"a_h": NAN}, "a_h"),
+    (ControllerConfig, {"alpha": (0.0, 1.0, 1.0)}, "alpha"),
+    (ControllerConfig, {"lam": (NAN, 1.0, 1.0)}, "lam"),
+    (ControllerConfig, {"feedforward": "x"}, "feedforward"),
+    (ControllerConfig, {"epsilon": 0.0}, "epsilon"),
+    (ControllerConfig, {"literal_bias": "no"}, "literal_bias"),
+    (InitialConditions, {"target": (0.0,) * 5, "chasers": ((0.0,) * 6,)}, "target"),
+    (InitialConditions, {"target": (0.0,) * 6, "chasers": ((0.0,) * 5,) * 3}, "chasers"),
+    (InitialConditions, {"target": (0.0,) * 6, "chasers": "abc"}, "chasers"),
+    (InitialConditions, {"target": (0.0,) * 6, "chasers": ((0.0,) * 6,), "position_spread": -1.0}, "position_spread"),
+    (InitialConditions, {"target": (0.0,) * 6, "chasers": ((0.0,) * 6,), "chi_spread": NAN}, "chi_spread"),
+    (RandomTarget, {"segment": 0.0}, "segment"),
+    (RandomTarget, {"speed_range": (0.0, 5.0)}, "speed_range"),
+    (RandomTarget, {"max_a_h": -1.0}, "max_a_h"),
+    *[(EvasiveTarget, {name: v}, name) for name in ("dash_speed", "threat_range", "max_a_h", "turn_gain")
+      for v in (0.0, -1.0, NAN, "x")],
+    (EvasiveTarget, {"climb_limit": 2.0}, "climb_limit"),
+    *[(EvasiveTarget, {"floor_altitude": v}, "floor_altitude") for v in (INF, "x")],
+    *[(SingerTarget, {"tau": v}, "tau") for v in (0.0, -1.0, NAN, "5")],
+    *[(SingerTarget, {"sigma": v}, "sigma") for v in ((1.0, 2.0), (-1.0, 1.0, 1.0), (NAN, 1.0, 1.0))],
+    (SingerTarget, {"speed": 0.0}, "speed"),
+]
+
+
+@pytest.mark.parametrize("factory, kwargs, name", CONSTRUCTORS, ids=lambda x: repr(x)[:30])
+def test_bad_config_arguments_raise_naming_the_argument(factory, kwargs, name):
+    with pytest.raises(ERRORS, match=name):
+        factory(**kwargs)
+
+
+def test_scenario_level_fault_checks():
+    with pytest.raises(ValueError, match="radio_failures names agents \\[5\\]"):
+        make_scenario("cooperative", faults=FaultConfig(links=LinkFaults(radio_failures=((5, 1.0),))))
+    with pytest.raises(ValueError, match="faults.sensors needs obs_mode"):
+        make_scenario("cooperative", obs_mode="truth", faults=FaultConfig(sensors=SensorFaults()))
+    with pytest.raises(ValueError, match="field_of_view needs an onboard seeker"):
+        make_scenario("cooperative", seeker="ground", faults=FaultConfig(sensors=SensorFaults(field_of_view=1.0)))
+
+
+SCENARIO = make_scenario("cooperative")
+OTHER_CALLS = [
+    (lambda: PursuitWorld("cooperative"), "scenario"),
+    *[(lambda v=v: PursuitWorld(SCENARIO, v), "batch_size") for v in (0, -1, 1.5, True, "2")],
+    (lambda: uav_pursuit_env.parallel_env(render_mode="x"), "render_mode"),
+    (lambda: uav_pursuit_env.parallel_env(max_cycles=5, max_steps=6), "max_cycles"),
+    (lambda: uav_pursuit_env.parallel_env(max_cycles=0), "max_steps"),
+    (lambda: uav_pursuit_env.parallel_env(faults=FaultConfig(links=LinkFaults(loss=2.0))), "loss"),
+    (lambda: ScriptedPolicy(42), "Scenario"),
+    *[(lambda v=v: ScriptedPolicy(SCENARIO, outlier_gate=v), "outlier_gate") for v in (1.5, 0.0, "always", True)],
+    *[(lambda v=v: ScriptedPolicy(SCENARIO, collision_avoidance=v), "collision_avoidance") for v in (0.0, -1.0, NAN, "x")],
+    (lambda: ScriptedPolicy(SCENARIO, avoidance_gain=0.0), "avoidance_gain"),
+    (lambda: ScriptedPolicy(SCENARIO, known_target_input="yes"), "known_target_input"),
+    (lambda: ScriptedPolicy(SCENARIO, target_prior=((1.0, 2.0), (3.0,))), "target_prior"),
+    (lambda: ScriptedPolicy(SCENARIO, own_prior=(np.zeros((3, 6)), np.full((6, 6), NAN))), "own_prior"),
+    (lambda: NavigationFilters("cooperative", (1, 3)), "scenario"),
+    *[(lambda v=v: NavigationFilters(SCENARIO, v), "batch_shape") for v in ((2,), (2, 5), (0, 3), 3, (1.5, 3))],
+    (lambda: NavigationFilters(SCENARIO, (1, 3), outlier_gate=1.0), "outlier_gate"),
+    (lambda: NavigationFilters(SCENARIO, (1, 3), max_rejections=0), "max_rejections"),
+]
+
+
+@pytest.mark.parametrize("call, name", OTHER_CALLS, ids=lambda x: getattr(x, "__name__", repr(x))[:20])
+def test_bad_world_env_policy_and_filter_arguments(call, name):
+    with pytest.raises(ERRORS, match=name):
+        call()
+
+
+FAULTY = FaultConfig(links=LinkFaults(loss=0.3, burst_start=0.05, burst_end=0.3, delay=2),
+                     sensors=SensorFaults(dropout=0.2, outlier=0.1, gps_outage_start=0.05))
+
+
+def snapshot(world: PursuitWorld) -> dict:
+    """Everything a step could change, copied: truth, clocks, buffers, fault processes, filters, generator."""
+    state = {k: copy.deepcopy(v) for k, v in vars(world).items() if isinstance(v, np.ndarray)}
+    for part in ("links", "sensor_faults", "filters"):
+        obj = getattr(world, part)
+        if obj is not None:
+            state[part] = {k: copy.deepcopy(v) for k, v in vars(obj).items() if isinstance(v, (np.ndarray, int))}
+            if part == "filters":
+                state[part].update(own=(obj.own.state.copy(), obj.own.covariance.copy()),
+                                   target=(obj.target.state.copy(), obj.target.covariance.copy()))
+    state["rng"] = json.dumps(world.rng.bit_generator.state, sort_keys=True)
+    return state
+
+
+def assert_same(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for key in a:
+        if isinstance(a[key], dict):
+            assert_same(a[key], b[key])
+        elif isinstance(a[key], tuple):
+            for x, y in zip(a[key], b[key]):
+                np.testing.assert_array_equal(x, y)
+        else:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+@pytest.mark.parametrize("mode", ["measurement", "estimate"])
+def test_rejected_world_steps_leave_a_faulty_episode_unchanged(mode):
+    world = PursuitWorld(make_scenario("cooperative", obs_mode=mode, faults=FAULTY), 2)
+    world.seed(0)
+    world.reset()
+    for _ in range(5):
+        world.step(np.zeros((2, 3, world.action_dim)))
+    before = snapshot(world)
+    good = np.zeros((2, 3, world.action_dim))
+    nan, inf = good.copy(), good.copy()
+    nan[1, 2, 0] = NAN
+    inf[0, 0, 4] = -INF
+    bad_actions = [nan, inf, good[:, :2], good[None], good.astype(str), "go", None, [[0.0], [0.0, 0.0]],
+                   np.array([[[object()] * world.action_dim] * 3] * 2)]
+    for bad in bad_actions:
+        with pytest.raises(ERRORS, match="actions"):
+            world.step(bad)
+        assert_same(before, snapshot(world))
+    for bad_mask in (np.ones(3, bool), np.array(["a", "b"]), np.ones((2, 1), bool)):
+        with pytest.raises(ValueError, match="mask"):
+            world.reset(bad_mask)
+        assert_same(before, snapshot(world))
+    for bad_seed, kind in (("a", TypeError), (-1, ValueError), (1.5, TypeError)):
+        with pytest.raises(kind, match="seed"):
+            world.seed(bad_seed)
+    assert_same(before, snapshot(world))
+    obs, *_ = world.step(good)  # still usable: the valid step advances the episode
+    assert np.all(world.steps == before["steps"] + 1) and np.all(np.isfinite(obs))
+
+
+def test_rejected_env_steps_leave_a_faulty_episode_unchanged():
+    env = uav_pursuit_env.parallel_env(faults=FAULTY)
+    env.reset(seed=3)
+    dim = env.action_space("chaser_0").shape[0]
+    good = {a: np.zeros(dim) for a in env.agents}
+    env.step(good)
+    before = snapshot(env.world)
+    for bad in ({**good, "chaser_1": np.full(dim, NAN)}, {**good, "chaser_0": np.zeros(dim + 1)},
+                {**good, "chaser_2": "fly"}, {"chaser_0": good["chaser_0"]}, [np.zeros(dim)] * 3):
+        with pytest.raises(ERRORS):
+            env.step(bad)
+        assert_same(before, snapshot(env.world))
+    with pytest.raises(TypeError, match="seed"):
+        env.reset(seed="x")
+    obs, rewards, *_ = env.step(good)
+    assert env.world.steps[0] == before["steps"][0] + 1 and all(np.isfinite(list(rewards.values())))
+
+
+def test_policy_rejects_bad_observations():
+    policy = ScriptedPolicy(make_scenario("cooperative", faults=FAULTY))
+    D = policy.layout.size
+    with pytest.raises(ValueError, match="obs must have shape"):
+        policy.act_batch(np.zeros((1, 3, D - 1)))
+    bad = np.zeros((1, 3, D))
+    bad[0, 1, 5] = NAN
+    with pytest.raises(ValueError, match="obs must be finite"):
+        policy.act_batch(bad)
+    with pytest.raises(ValueError, match="missing"):
+        policy.act({"chaser_0": np.zeros(D)})

@@ -1,8 +1,10 @@
 """Fault-free behaviour is pinned: episodes recorded before the fault machinery existed replay exactly.
 
-``tests/data/fault_free_traces.npz`` was written by :func:`record` (``python tests/test_regression.py``)
-on the code base *before* issue 7 (faults) was implemented. With no faults configured (the
-default), every scenario must behave as it did then: the same observations, rewards, diagnostics
+``tests/data/fault_free_traces.npz`` was written by :func:`record` (``python tests/test_regression.py --record``)
+on the code base *before* issue 7 (faults) was implemented, and re-recorded once after, when the
+own-state EKF learnt that the env's course action is relative (``relative_course``: an intended
+change of every filtering trace). With no faults configured (the default), every scenario must
+behave as recorded: the same observations, rewards, diagnostics
 and the same number of random draws (the generator's final state is compared exactly, so a fault
 process that draws while switched off fails here). Floating-point values are compared to 1e-12
 relative (bit-identical on the machine that recorded them; the tolerance only absorbs a different

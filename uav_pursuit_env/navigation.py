@@ -41,7 +41,7 @@ import numpy as np
 from scipy import stats
 
 from . import estimation as est
-from .dynamics import CHI, STATE_DIM, V, Model, target_model
+from .dynamics import CHI, STATE_DIM, V, Model, target_model, wrap_angle
 from .maneuvers import InputProgram
 from .config import RandomTarget, Scenario
 from .sensors import seeker_h_inverse
@@ -154,7 +154,12 @@ class NavigationFilters:
         q_chaser = _density(noise.process_variance, DEFAULT_CHASER_PROCESS_NOISE)
         q_target = _density(noise.process_variance, DEFAULT_TARGET_PROCESS_NOISE)
 
-        own_process: est.ProcessModel = est.VehicleProcessModel(vehicle=sc.chaser, process_noise=q_chaser)
+        # the env's course action is relative to the current course (see VehicleProcessModel)
+        self.relative_course = sc.chaser.model is Model.AUTOPILOT
+        own_process: est.ProcessModel = est.VehicleProcessModel(vehicle=sc.chaser, process_noise=q_chaser,
+                                                                relative_course=self.relative_course)
+        # RK4 on the Riccati equation needs c h well inside its stability region (c = 100: 10 steps)
+        own_substeps = max(1, int(np.ceil(max(sc.chaser.gains) * sc.dt / 0.5)))
         own_measure: est.MeasurementModel = est.GpsImuMeasurementModel(noise.gps_variance)
         own_prior = np.array(noise.gps_variance)
         if noise.gps == "colored":
@@ -185,12 +190,13 @@ class NavigationFilters:
 
         B, N = self.batch_shape
         self.own = est.ContinuousDiscreteEKF(own_process, own_measure, np.zeros((B, N, own_process.dim)),
-                                             np.broadcast_to(np.eye(own_process.dim), (B, N, own_process.dim, own_process.dim)))
+                                             np.broadcast_to(np.eye(own_process.dim), (B, N, own_process.dim, own_process.dim)),
+                                             substeps=own_substeps)
         self.target = est.ContinuousDiscreteEKF(target_process, target_measure, np.zeros((B, N, target_process.dim)),
                                                 np.broadcast_to(np.eye(target_process.dim), (B, N, target_process.dim, target_process.dim)))
         self._own_prior = np.diag(own_prior)
         self._own_imu = est.ContinuousDiscreteEKF(own_process, ComponentSubset(own_measure, IMU_COMPONENTS),
-                                                  self.own.state, self.own.covariance)
+                                                  self.own.state, self.own.covariance, substeps=own_substeps)
         self.outlier_gate = outlier_gate
         self._gate = None if outlier_gate is None else float(stats.chi2.ppf(outlier_gate, target_measure.dim))
         self.max_rejections = int(max_rejections)
@@ -296,6 +302,17 @@ class NavigationFilters:
         self.target.state[mask] = x[mask]
         self.target.covariance[mask] = P[mask]
         self.target_started |= mask
+
+    def believed_command(self, command: np.ndarray, course: np.ndarray) -> np.ndarray:
+        """The command ``(B, N, 3)`` as the own filters must see it: the env issues the course part
+        relative to the chaser's course ``course`` at the start of the period, so the filter gets
+        ``chi_hat + wrap(chi_c - course)`` (:class:`~uav_pursuit_env.estimation.VehicleProcessModel`,
+        ``relative_course``)."""
+        if not self.relative_course:
+            return command
+        out = np.array(command, dtype=float, copy=True)
+        out[..., 2] = wrap_angle(self.own_state[..., CHI] + wrap_angle(out[..., 2] - course))
+        return out
 
     def predict(self, own_command: np.ndarray, t: np.ndarray) -> None:
         """Propagate every filter over one control period; ``own_command`` ``(B, N, 3)``,

@@ -444,6 +444,7 @@ class PursuitWorld:
         target_cmd = self._target_command()
 
         live = ~self.done
+        course_before = self.chasers[..., CHI].copy()
         new_chasers = sc.chaser.step(self.chasers, saturated, sc.dt)
         new_target = sc.target.step(self.target, target_cmd, sc.dt)
         q = np.asarray(sc.noise.process_variance)
@@ -468,7 +469,7 @@ class PursuitWorld:
             self._apply_sensor_faults(live_idx)
         A, b = self.topology_at(self.time)
         if self.filters is not None:
-            self.filters.predict(saturated, self.time - sc.dt)
+            self.filters.predict(self.filters.believed_command(saturated, course_before), self.time - sc.dt)
             if faults is None:
                 self.filters.update(self._gps, self._seeker, b > 0, episodes=live)
             else:

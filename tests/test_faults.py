@@ -14,7 +14,7 @@ import pytest
 import uav_pursuit_env
 from uav_pursuit_env import topology as topo
 from uav_pursuit_env.config import FaultConfig, LinkFaults, SensorFaults
-from uav_pursuit_env.dynamics import CHI, GAMMA, velocity
+from uav_pursuit_env.dynamics import velocity
 from uav_pursuit_env.maneuvers import EvasiveTarget, SingerTarget
 from uav_pursuit_env.navigation import NavigationFilters
 from uav_pursuit_env.observations import POSITION_SCALE

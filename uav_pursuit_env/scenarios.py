@@ -38,7 +38,7 @@ import numpy as np
 from . import topology as topo
 from .control import zoh_bandwidth
 from .dynamics import CONTROL_PERIOD, Model, VehicleModel, target_model
-from .maneuvers import THESIS_INPUT, AutopilotHold, ConstantInput, circle, helix, straight
+from .maneuvers import THESIS_INPUT, AutopilotHold, circle, helix, straight
 from .sensors import GPS_IMU_COLORED_VARIANCE, SEEKER_COLORED_VARIANCE
 from .config import (
     ActionLimits,

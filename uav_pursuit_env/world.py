@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import topology as topo
-from .dynamics import CHI, GAMMA, STATE_DIM, V, acceleration, velocity, wrap_angle
+from .dynamics import CHI, GAMMA, STATE_DIM, V, Model, VehicleModel, acceleration, velocity, wrap_angle
 from .links import LinkChannel
 from .maneuvers import EvasiveTarget, PiecewiseConstant, SingerTarget, random_schedule
 from .observations import (
@@ -44,6 +44,26 @@ ACTION_DIM = 3
 OUTLIER_GATE = 0.999
 #: Scales of the 1-sigma entries in estimate-mode observations: position, speed, gamma, chi.
 _SIGMA_SCALE = np.array([POSITION_SCALE] * 3 + [SPEED_SCALE, 1.0, 1.0])
+
+
+def _decay_rates(vehicle: VehicleModel, relative_course: bool) -> np.ndarray:
+    """Relaxation rates of a vehicle's (v, gamma, chi) channels between control updates.
+
+    Eq. 2.1 relaxes every channel to its command (rates c1, c2, c3) -- except the course of a
+    chaser, whose command is re-issued relative to the current course every period, so a course
+    perturbation persists (rate 0). Eq. 2.6 relaxes only the speed (c1); gamma and chi integrate.
+    """
+    c = np.asarray(vehicle.gains, dtype=float)
+    if vehicle.model is Model.ACCELERATION:
+        return np.array([c[0], 0.0, 0.0])
+    return np.array([c[0], c[1], 0.0 if relative_course else c[2]])
+
+
+def _period_variance(q: np.ndarray, rate: np.ndarray, dt: float) -> np.ndarray:
+    """Variance after one period of a channel ``dx = -rate x dt + dW`` (density ``q``) started at 0:
+    ``q (1 - exp(-2 rate dt)) / (2 rate)`` (Ornstein-Uhlenbeck), ``q dt`` where ``rate = 0``."""
+    safe = np.where(rate > 0, rate, 1.0)
+    return np.where(rate > 0, q * -np.expm1(-2.0 * safe * dt) / (2.0 * safe), q * dt)
 
 
 def _sigma(covariance: np.ndarray) -> np.ndarray:
@@ -123,6 +143,11 @@ class PursuitWorld:
                       if link_faults is not None and N > 1 else None)
         self.sensor_faults = (SensorFaultProcess(sensor_faults, B, N, self.seeker_sensor, scenario.dt)
                               if sensor_faults is not None else None)
+        q = np.asarray(scenario.noise.process_variance)
+        self._process_std = None if not np.any(q > 0) else (
+            np.sqrt(_period_variance(q, _decay_rates(scenario.target, relative_course=False), scenario.dt)),
+            np.sqrt(_period_variance(q, _decay_rates(scenario.chaser, relative_course=True), scenario.dt)),
+        )
         if scenario.obs_mode == "estimate":
             # repair: a filter whose covariance lost definiteness (possible in hard geometries,
             # e.g. a ground seeker right below the target) would put NaN 1-sigmas into the
@@ -447,12 +472,11 @@ class PursuitWorld:
         course_before = self.chasers[..., CHI].copy()
         new_chasers = sc.chaser.step(self.chasers, saturated, sc.dt)
         new_target = sc.target.step(self.target, target_cmd, sc.dt)
-        q = np.asarray(sc.noise.process_variance)
-        if np.any(q > 0):
-            # Euler-Maruyama increments whose covariance is Q dt, matching the filters' density Q
-            std = np.sqrt(q * sc.dt)
-            new_target[..., 3:] += self.rng.standard_normal(new_target[..., 3:].shape) * std
-            new_chasers[..., 3:] += self.rng.standard_normal(new_chasers[..., 3:].shape) * std
+        if self._process_std is not None:
+            # exact per-period increments of white noise of density Q on each channel (ERRATA)
+            target_std, chaser_std = self._process_std
+            new_target[..., 3:] += self.rng.standard_normal(new_target[..., 3:].shape) * target_std
+            new_chasers[..., 3:] += self.rng.standard_normal(new_chasers[..., 3:].shape) * chaser_std
             sc.target.project(new_target)
             sc.chaser.project(new_chasers)
         self.chasers[live] = new_chasers[live]

@@ -1,0 +1,258 @@
+"""RL baselines: train.py end to end, saving and loading, the evaluation table, learning checks, bad input."""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+torch = pytest.importorskip("torch")
+torch.set_num_threads(1)  # CI runs two test workers on two cores
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # train.py and baselines/ live at the repository root, not in the wheel
+    sys.path.insert(0, str(ROOT))
+
+import train
+import uav_pursuit_env
+from baselines import sb3
+from baselines.evaluate import TEST_SEED, RandomPolicy, evaluate, format_table, ranking
+from baselines.evaluate import main as evaluate_main
+from uav_pursuit_env.dynamics import CHI
+from uav_pursuit_env.policies import ScriptedPolicy
+from uav_pursuit_env.scenarios import make_scenario
+from uav_pursuit_env.world import PursuitWorld
+
+FAST = ["--no-progress-bar", "--val-episodes", "2", "--eval-episodes", "4", "--hp", "n_steps=64", "--hp", "batch_size=192"]
+TINY = {"obs_mode": "truth", "max_steps": 50}
+SMALL_HP = {
+    "ppo": {"n_steps": 64, "batch_size": 96, "n_epochs": 2},
+    "sac": {"buffer_size": 2_000, "learning_starts": 100, "batch_size": 64, "gradient_steps": 1},
+}
+
+
+def observations(scenario, episodes=3, steps=20, seed=3):
+    """Real observations (B, N, D) from a few steps of the scripted policy."""
+    world = PursuitWorld(scenario, episodes)
+    world.seed(seed)
+    obs = world.reset()
+    policy = ScriptedPolicy(scenario)
+    for _ in range(steps):
+        obs = world.step(policy.act_batch(obs))[0]
+    return obs
+
+
+def tiny_model(algo="ppo", overrides=TINY, timesteps=600):
+    config = sb3.PolicyConfig.create(algo, "cooperative", overrides, SMALL_HP[algo])
+    venv = sb3.normalize(sb3.make_vec_env("cooperative", 2, 0, **overrides), 0.99)
+    model = sb3.build_model(algo, venv, SMALL_HP[algo], seed=0)
+    model.learn(timesteps)
+    return model, config, venv
+
+
+@pytest.fixture(scope="module")
+def truth_model(tmp_path_factory):
+    model, config, _ = tiny_model()
+    return sb3.save_policy(model, tmp_path_factory.mktemp("models") / "truth.zip", config)
+
+
+# ---------------------------------------------------------------------------------------------
+# end to end, save / load
+# ---------------------------------------------------------------------------------------------
+def test_train_py_trains_saves_reloads_and_evaluates(tmp_path):
+    logdir = tmp_path / "run"
+    results = train.main(["--timesteps", "3000", "--n-envs", "2", "--max-steps", "100", "--logdir", str(logdir), *FAST])
+    final = logdir / "final_model.zip"
+    assert final.is_file() and (logdir / "best_model.zip").is_file()
+    assert len(list((logdir / "checkpoints").glob("model_*_steps.zip"))) == train.CHECKPOINTS
+    assert list((logdir / "tb").rglob("events.out.tfevents.*"))
+    for name in ("results.json", "results.md", "learning_curve.png", "evaluations.json"):
+        assert (logdir / name).is_file(), name
+    config = sb3.read_config(final)
+    assert config.algo == "ppo" and config.overrides == {"obs_mode": "estimate", "max_steps": 100}
+    assert config.train["timesteps"] == 3000 and config.obs_norm is not None
+    history = json.loads((logdir / "evaluations.json").read_text())
+    assert history["timesteps"][0] == 0 and history["timesteps"][-1] >= 3000 and len(history["return"]["mean"]) >= 3
+    # the reloaded model flies the held-out episodes exactly as in the run's own final evaluation
+    policy = sb3.load_policy(final, config.make_scenario())
+    again = evaluate(policy, "cooperative", 4, TEST_SEED, **config.overrides).summary()
+    recorded = {p["name"]: p["summary"] for p in results["policies"]}
+    assert set(recorded) == {"random", "scripted", "PPO"}
+    assert again["return"][0] == pytest.approx(recorded["PPO"]["return"]["mean"], rel=1e-9)
+    assert again["last_quarter_distance"][0] == pytest.approx(recorded["PPO"]["last_quarter_distance"]["mean"], rel=1e-9)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_saved_policy_acts_like_the_trained_one(tmp_path, algo):
+    model, config, venv = tiny_model(algo)
+    live = sb3.SB3Policy(model, config, obs_rms=venv.obs_rms)
+    path = sb3.save_policy(model, tmp_path / "model.zip", config)
+    loaded = sb3.load_policy(path, make_scenario("cooperative", **TINY))
+    assert loaded.config.algo == algo and loaded.config.obs_norm["mean"] == pytest.approx(venv.obs_rms.mean.tolist())
+    obs = observations(make_scenario("cooperative", **TINY))
+    batch = loaded.act_batch(obs)
+    np.testing.assert_allclose(batch, live.act_batch(obs), atol=1e-6)
+    assert batch.shape == (3, 3, 9) and np.all(np.abs(batch) <= 1)
+    actions = loaded.act({f"chaser_{i}": obs[1, i] for i in range(3)})  # the scripted policy's signature
+    np.testing.assert_allclose(np.stack([actions[f"chaser_{i}"] for i in range(3)]), batch[1], atol=1e-6)
+
+
+def test_supersuit_parameter_sharing_path_trains(tmp_path):
+    venv = sb3.make_vec_env("cooperative", 2, 3, vec="supersuit", features="raw", **TINY)
+    assert venv.num_envs == 6  # 2 episodes x 3 chasers, one shared policy
+    first = venv.reset()
+    par_obs, _ = uav_pursuit_env.parallel_env("cooperative", **TINY).reset(seed=4)  # copy i is seeded with seed + i
+    np.testing.assert_allclose(first[3:], np.stack([par_obs[f"chaser_{i}"] for i in range(3)]), rtol=1e-6)
+    venv.seed(3)
+    np.testing.assert_array_equal(venv.reset(), first)
+    results = train.main(["--vec", "supersuit", "--timesteps", "600", "--n-envs", "2", "--obs-mode", "truth",
+                          "--max-steps", "50", "--logdir", str(tmp_path), *FAST])
+    assert results["timesteps"] >= 600 and (tmp_path / "final_model.zip").is_file()
+    assert sb3.read_config(tmp_path / "final_model.zip").train["vec"] == "supersuit"
+
+
+# ---------------------------------------------------------------------------------------------
+# evaluation
+# ---------------------------------------------------------------------------------------------
+def test_table_ranks_scripted_above_random_on_fixed_seeds():
+    sc = make_scenario("cooperative", obs_mode="truth", max_steps=200)
+    evs = [evaluate(RandomPolicy(sc), sc, 6, name="random"), evaluate(ScriptedPolicy(sc), sc, 6, name="scripted")]
+    for metric in ("return", "mean_distance", "last_quarter_distance", "capture"):
+        assert ranking(evs, metric) == ["scripted", "random"], metric
+    s, r = evs[1].summary(), evs[0].summary()
+    assert s["return"][0] - r["return"][0] > 3 * (s["return"][1] + r["return"][1])  # far outside the spread
+    table = format_table(evs).splitlines()
+    assert len(table) == 4 and table[2].startswith("| random |") and "±" in table[3]
+    repeat = evaluate(RandomPolicy(sc), sc, 6, name="random")
+    for key, values in evs[0].metrics.items():  # fixed seeds: the same numbers every time
+        np.testing.assert_array_equal(repeat.metrics[key], values, err_msg=key)
+
+
+class Zero:
+    """No correction: in residual mode the scripted controller flies alone."""
+
+    def act_batch(self, obs):
+        return np.zeros(obs.shape[:2] + (9,), dtype=np.float32)
+
+
+def test_zero_residual_reproduces_the_scripted_policy():
+    sc = {"obs_mode": "estimate", "max_steps": 150}
+    scripted = evaluate(ScriptedPolicy(make_scenario("cooperative", **sc)), "cooperative", 3, **sc)
+    residual = evaluate(Zero(), "cooperative", 3, residual=True, **sc)
+    for key in ("return", "last_quarter_distance", "effort"):
+        np.testing.assert_allclose(residual.metrics[key], scripted.metrics[key], rtol=1e-9, err_msg=key)
+    assert residual.settings["residual"] and not scripted.settings["residual"]
+
+
+def test_egocentric_features_hold_the_true_slot_error_in_the_heading_frame():
+    sc = make_scenario("cooperative", obs_mode="truth")
+    world = PursuitWorld(sc, 4)
+    world.seed(8)
+    obs = world.reset()
+    feats = sb3.egocentric_features(obs, world.layout)
+    error = world.slots()[:, 0] - world.chasers[:, 0, :3]  # agent 0 is the pinned one
+    chi = world.chasers[:, 0, CHI]
+    body = np.stack((np.cos(chi) * error[:, 0] + np.sin(chi) * error[:, 1],
+                     -np.sin(chi) * error[:, 0] + np.cos(chi) * error[:, 1], error[:, 2]), axis=-1)
+    slog = np.sign(body) * np.log1p(np.abs(body))
+    found = [np.flatnonzero(np.isclose(feats[0, 0], v, atol=1e-4)) for v in slog[0]]
+    assert all(len(f) for f in found), "signed-log slot error not among the features"
+    k = found[0][0]
+    np.testing.assert_allclose(feats[:, 0, k:k + 3], slog, atol=1e-4)
+    np.testing.assert_allclose(feats[:, 1:, k:k + 3], 0.0)  # unpinned agents hear no target
+    assert feats.shape[-1] == sb3.FeatureObservations(sb3.make_vec_env("cooperative", 1, 0, features="raw", obs_mode="truth"),
+                                                      world.layout).observation_space.shape[0]
+
+
+# ---------------------------------------------------------------------------------------------
+# learning
+# ---------------------------------------------------------------------------------------------
+def _ppo_beats_random(timesteps, seeds, max_steps, episodes):
+    """Train PPO as train.py does (features, shaping, hyperparameters but the rollout size) for each seed;
+    return (PPO's validation return per seed, random's Evaluation on the same episodes)."""
+    overrides = {"obs_mode": "estimate", "max_steps": max_steps}
+    hp = sb3.default_hyperparameters("ppo")
+    hp.update(n_steps=256, batch_size=1536)
+    returns = []
+    for seed in seeds:
+        config = sb3.PolicyConfig.create("ppo", "cooperative", overrides, hp)
+        venv = sb3.make_vec_env("cooperative", 8, seed, **overrides)
+        venv = sb3.normalize(sb3.PotentialShaping(venv, hp["gamma"]), hp["gamma"])
+        model = sb3.build_model("ppo", venv, hp, seed=seed)
+        model.learn(timesteps)
+        policy = sb3.SB3Policy(model, config, obs_rms=venv.obs_rms)
+        returns.append(evaluate(policy, "cooperative", episodes, **overrides).summary()["return"][0])
+    sc = make_scenario("cooperative", **overrides)
+    return np.array(returns), evaluate(RandomPolicy(sc), sc, episodes)
+
+
+def test_ppo_beats_random_after_a_small_budget():
+    ppo, rand = _ppo_beats_random(timesteps=60_000, seeds=[0], max_steps=200, episodes=10)
+    mean, std = rand.summary()["return"]
+    assert ppo[0] > mean + 4 * std, (ppo, mean, std)
+
+
+@pytest.mark.slow
+def test_ppo_learning_check_across_seeds():
+    ppo, rand = _ppo_beats_random(timesteps=400_000, seeds=[0, 1, 2], max_steps=600, episodes=10)
+    mean, std = rand.summary()["return"]
+    # every seed's PPO beats random by more than 5 episode-spreads of random, and the seed-to-seed
+    # spread of PPO is small against the margin
+    assert ppo.min() > mean + 5 * std, (ppo, mean, std)
+    assert ppo.mean() - mean > 5 * ppo.std(), ppo
+
+
+# ---------------------------------------------------------------------------------------------
+# bad input: clear errors before any training starts
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("args, message", [
+    (["--algo", "dqn"], "--algo must be one of ['ppo', 'sac'], got 'dqn'"),
+    (["--scenario", "dogfight"], "got 'dogfight'"),
+    (["--obs-mode", "oracle"], "--obs-mode must be one of"),
+    (["--vec", "ray"], "--vec must be one of ['native', 'supersuit']"),
+    (["--timesteps", "0"], "--timesteps must be a positive integer"),
+    (["--residual-scale", "0.5"], "--residual-scale needs --residual"),
+])
+def test_bad_arguments_fail_before_training(tmp_path, capsys, args, message):
+    with pytest.raises(SystemExit) as exc:
+        train.main([*args, "--logdir", str(tmp_path / "run")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err
+    if args[0] == "--scenario":
+        assert "--scenario must be one of ['cooperative'," in err
+    assert not (tmp_path / "run" / "tb").exists()
+
+
+def test_checkpoint_for_another_layout_is_refused(tmp_path, capsys, truth_model):
+    with pytest.raises(SystemExit):
+        train.main(["--resume", str(truth_model), "--obs-mode", "estimate", "--logdir", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert "trained for another observation layout" in err and "obs_mode='truth'" in err and "(57,)" in err
+    assert not (tmp_path / "run" / "tb").exists()
+    with pytest.raises(SystemExit):
+        evaluate_main(["--policy", str(truth_model), "scripted", "--obs-mode", "measurement", "--episodes", "1"])
+    assert "trained for another observation layout" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="another observation layout"):
+        sb3.load_policy(truth_model, make_scenario("cooperative", obs_mode="truth", n_chasers=4))
+
+
+def test_unwritable_logdir_is_refused(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    with pytest.raises(SystemExit):
+        train.main(["--logdir", str(blocker / "run")])
+    assert "is not writable" in capsys.readouterr().err
+
+
+def test_files_that_are_not_saved_policies_are_refused(tmp_path):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        sb3.read_config(tmp_path / "missing.zip")
+    (tmp_path / "junk.zip").write_text("junk")
+    with pytest.raises(ValueError, match="not a Stable-Baselines3 model"):
+        sb3.read_config(tmp_path / "junk.zip")
+    model, _, _ = tiny_model(timesteps=64)
+    model.save(tmp_path / "plain.zip")  # saved by SB3 alone: no config
+    with pytest.raises(ValueError, match="was not saved by baselines.sb3.save_policy"):
+        sb3.read_config(tmp_path / "plain.zip")

@@ -1,0 +1,392 @@
+"""Policies side by side on fixed held-out seeds: ``python -m baselines.evaluate``.
+
+::
+
+    python -m baselines.evaluate --policy scripted random runs/ppo/final_model.zip \\
+        --scenario cooperative --obs-mode estimate --episodes 20 [--plot d.png] [--video out.gif]
+
+Every policy flies the same batch of episodes: one :class:`~uav_pursuit_env.world.PursuitWorld`
+of ``episodes`` episodes seeded with ``seed`` (default :data:`TEST_SEED`, never used by training),
+so initial states, target maneuvers and -- while no episode ends early -- sensor noise are
+identical for all policies. The evaluation set is fixed by ``(seed, episodes)``. Per episode (means
+over the chasers):
+
+``return``
+    the episode's summed reward per agent (what PPO maximises);
+``mean_distance``, ``last_quarter_distance``, ``final_distance``
+    distance to the formation slot (m): over the whole episode, over its last quarter (the tracking
+    quality once the approach is over -- return is dominated by the approach), at its last step;
+``capture``
+    fraction of agent-steps within ``capture_radius`` of the slot;
+``effort``
+    mean squared norm of the applied normalised command ``a[:3]``;
+``collisions``, ``crashes``
+    whether the episode ended in a chaser-chaser collision / a ground impact (0 or 1);
+``length``
+    steps flown.
+
+The table gives mean +- std over the episodes. Policies are anything with ``act_batch(obs (B, N,
+D)) -> actions (B, N, A)`` and ``reset()``: :class:`~uav_pursuit_env.policies.ScriptedPolicy`,
+:class:`RandomPolicy`, :class:`baselines.sb3.SB3Policy`. A saved model brings its own env settings
+(its residual mode); its observation layout must match the evaluated scenario.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uav_pursuit_env.config import OBS_MODES
+from uav_pursuit_env.policies import ScriptedPolicy
+from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS, Scenario, make_scenario
+from uav_pursuit_env.world import ACTION_DIM, PursuitWorld
+
+#: Seed of the final evaluation episodes (training uses small seeds; callbacks use VALIDATION_SEED).
+TEST_SEED = 10_000
+#: Seed of the episodes the training callback evaluates on (model selection), distinct from TEST_SEED.
+VALIDATION_SEED = 20_000
+CAPTURE_RADIUS = 2.0
+
+#: (key, column header, format); the order of the table's columns.
+METRICS: tuple[tuple[str, str, str], ...] = (
+    ("return", "return", "{:.1f}"),
+    ("mean_distance", "mean dist (m)", "{:.2f}"),
+    ("last_quarter_distance", "last-quarter dist (m)", "{:.3g}"),
+    ("final_distance", "final dist (m)", "{:.3g}"),
+    ("capture", "capture frac", "{:.2f}"),
+    ("effort", "effort", "{:.3f}"),
+    ("collisions", "collisions", "{:.2f}"),
+    ("crashes", "crashes", "{:.2f}"),
+    ("length", "length", "{:.0f}"),
+)
+#: Metrics where larger is better (the others: smaller is better).
+HIGHER_IS_BETTER = frozenset({"return", "capture", "length"})
+
+
+def _positive_int(value: Any, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+class RandomPolicy:
+    """Uniform random actions in ``[-1, 1]^A`` from a seeded generator (the lower reference)."""
+
+    def __init__(self, source: Any, seed: int = 0) -> None:
+        scenario = source if isinstance(source, Scenario) else getattr(getattr(source, "unwrapped", source), "scenario", None)
+        if not isinstance(scenario, Scenario):
+            raise TypeError(f"RandomPolicy needs a Scenario or an env with a .scenario, got {type(source).__name__}")
+        self.n = scenario.n_chasers
+        self.action_dim = ACTION_DIM + scenario.message_dim
+        self.agents = [f"chaser_{i}" for i in range(self.n)]
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self) -> None:
+        """Restart the generator, so that every evaluation draws the same actions."""
+        self.rng = np.random.default_rng(self.seed)
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs)
+        if obs.ndim != 3 or obs.shape[1] != self.n:
+            raise ValueError(f"obs must have shape (B, {self.n}, D), got {obs.shape}")
+        return self.rng.uniform(-1.0, 1.0, (obs.shape[0], self.n, self.action_dim)).astype(np.float32)
+
+    def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        actions = self.act_batch(np.stack([observations[a] for a in self.agents])[None])[0]
+        return {a: actions[i] for i, a in enumerate(self.agents)}
+
+
+@dataclass
+class Evaluation:
+    """One policy's results: per-episode ``metrics`` (each ``(episodes,)``) and the distance-to-slot
+    curve ``distance`` ``(episodes, max_steps)`` (mean over chasers; NaN after an episode ended)."""
+
+    name: str
+    metrics: dict[str, np.ndarray]
+    distance: np.ndarray
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, tuple[float, float]]:
+        """``{metric: (mean, std)}`` over the episodes."""
+        return {k: (float(np.mean(v)), float(np.std(v))) for k, v in self.metrics.items()}
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "settings": self.settings,
+                "summary": {k: {"mean": m, "std": s} for k, (m, s) in self.summary().items()},
+                "episodes": {k: v.tolist() for k, v in self.metrics.items()}}
+
+
+def evaluate(policy: Any, scenario: str | Scenario = DEFAULT_SCENARIO, episodes: int = 20, seed: int = TEST_SEED,
+             capture_radius: float = CAPTURE_RADIUS, name: str | None = None, **overrides: Any) -> Evaluation:
+    """Run ``policy`` on ``episodes`` episodes of ``scenario`` (plus ``overrides``) seeded with ``seed``.
+
+    See the module docstring for the metrics. ``policy`` needs ``act_batch`` (and optionally ``reset``).
+    """
+    episodes = _positive_int(episodes, "episodes")
+    if not (isinstance(capture_radius, (int, float)) and math.isfinite(capture_radius) and capture_radius > 0):
+        raise ValueError(f"capture_radius must be a positive number of metres, got {capture_radius!r}")
+    if not callable(getattr(policy, "act_batch", None)):
+        raise TypeError(f"policy must have act_batch(obs (B, N, D)) -> actions (B, N, A), got {type(policy).__name__}")
+    sc = make_scenario(scenario, **overrides)
+    world = PursuitWorld(sc, batch_size=episodes)
+    world.seed(seed)
+    if callable(getattr(policy, "reset", None)):
+        policy.reset()
+    obs = world.reset()
+    B, N, T = episodes, sc.n_chasers, sc.max_steps
+    returns = np.zeros(B)
+    distance = np.full((B, T), np.nan)
+    inside = np.zeros(B)
+    effort = np.zeros(B)
+    collided = np.zeros(B, dtype=bool)
+    crashed = np.zeros(B, dtype=bool)
+    for t in range(T):
+        live = ~world.done
+        if not live.any():
+            break
+        actions = np.asarray(policy.act_batch(obs), dtype=np.float64)
+        if actions.shape != (B, N, world.action_dim) or not np.all(np.isfinite(actions)):
+            raise ValueError(f"policy returned actions of shape {actions.shape} (finite: {np.all(np.isfinite(actions))}); "
+                             f"expected finite actions of shape {(B, N, world.action_dim)}")
+        obs, rewards, _, _, info = world.step(actions)
+        returns[live] += rewards[live].mean(axis=1)
+        d = info.distance_to_slot[live]
+        distance[live, t] = d.mean(axis=1)
+        inside[live] += (d < capture_radius).mean(axis=1)
+        effort[live] += info.effort[live].mean(axis=1)
+        collided[live] |= info.collided[live].any(axis=1)
+        crashed[live] |= info.crashed[live].any(axis=1)
+    length = world.steps.astype(float)
+    last_quarter = np.array([np.mean(distance[b, int(length[b]) - max(1, int(length[b]) // 4): int(length[b])])
+                             for b in range(B)])
+    metrics = {
+        "return": returns,
+        "mean_distance": np.nanmean(distance, axis=1),
+        "last_quarter_distance": last_quarter,
+        "final_distance": distance[np.arange(B), length.astype(int) - 1],
+        "capture": inside / length,
+        "effort": effort / length,
+        "collisions": collided.astype(float),
+        "crashes": crashed.astype(float),
+        "length": length,
+    }
+    settings = {"scenario": sc.name, "obs_mode": sc.obs_mode, "residual": sc.residual, "episodes": episodes,
+                "seed": seed, "capture_radius": capture_radius, "max_steps": T}
+    return Evaluation(name or type(policy).__name__, metrics, distance, settings)
+
+
+def ranking(evaluations: Sequence[Evaluation], metric: str = "return") -> list[str]:
+    """Policy names ordered best first by the mean of ``metric``."""
+    if metric not in {k for k, _, _ in METRICS}:
+        raise ValueError(f"metric must be one of {[k for k, _, _ in METRICS]}, got {metric!r}")
+    sign = -1.0 if metric in HIGHER_IS_BETTER else 1.0
+    return [e.name for e in sorted(evaluations, key=lambda e: sign * float(np.mean(e.metrics[metric])))]
+
+
+def format_table(evaluations: Sequence[Evaluation]) -> str:
+    """A Markdown table, one row per policy, of mean +- std over episodes for every metric."""
+    header = "| policy | " + " | ".join(h for _, h, _ in METRICS) + " |"
+    rule = "|---|" + "---|" * len(METRICS)
+    rows = [header, rule]
+    for e in evaluations:
+        s = e.summary()
+        cells = [f"{fmt.format(s[k][0])} ± {fmt.format(s[k][1])}" for k, _, fmt in METRICS]
+        rows.append(f"| {e.name} | " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
+# ---------------------------------------------------------------------------------------------
+# policies by name
+# ---------------------------------------------------------------------------------------------
+def load(spec: str, scenario: str = DEFAULT_SCENARIO, seed: int = 0, device: str = "cpu",
+         **overrides: Any) -> tuple[str, Any, dict[str, Any]]:
+    """``(name, policy, env_overrides)`` for ``"scripted"``, ``"random"`` or the path of a saved model.
+
+    ``env_overrides`` are the scenario overrides to evaluate the policy with: ``overrides``, updated for a
+    saved model with those it was trained with (its residual mode, episode length). A model whose
+    observation layout differs from the scenario's raises ``ValueError``.
+    """
+    sc = make_scenario(scenario, **overrides)
+    if spec == "scripted":
+        return "scripted", ScriptedPolicy(sc), dict(overrides)
+    if spec == "random":
+        return "random", RandomPolicy(sc, seed), dict(overrides)
+    if not spec.endswith(".zip"):
+        raise ValueError(f"policy must be 'scripted', 'random' or the path of a saved model (.zip), got {spec!r}")
+    from .sb3 import load_policy
+
+    policy = load_policy(spec, scenario=sc, device=device)
+    env_overrides = {**overrides, **policy.config.overrides}
+    return policy.name, policy, env_overrides
+
+
+# ---------------------------------------------------------------------------------------------
+# figures
+# ---------------------------------------------------------------------------------------------
+def plot_distance(evaluations: Sequence[Evaluation], path: str | Path) -> Path:
+    """Distance to slot against time (median over episodes, 25-75 % band), log scale, one line per policy."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for e in evaluations:
+        dt = 0.05
+        t = np.arange(e.distance.shape[1]) * dt
+        with np.errstate(all="ignore"):
+            med = np.nanmedian(e.distance, axis=0)
+            lo, hi = np.nanpercentile(e.distance, [25, 75], axis=0)
+        (line,) = ax.plot(t, med, label=e.name)
+        ax.fill_between(t, lo, hi, color=line.get_color(), alpha=0.2)
+    ax.set_yscale("log")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("distance to slot (m), mean over chasers")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_learning_curves(runs: Sequence[str | Path], path: str | Path,
+                         references: Sequence[Evaluation] = ()) -> Path:
+    """Validation return and last-quarter distance against timesteps for training runs.
+
+    ``runs`` are train.py log directories (each holds ``evaluations.json``, written by its eval
+    callback); ``references`` (e.g. random and scripted evaluations) are drawn as horizontal lines.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for run in runs:
+        file = Path(run) / "evaluations.json"
+        if not file.is_file():
+            raise FileNotFoundError(f"{str(file)!r} not found: is {str(run)!r} a train.py log directory?")
+        log = json.loads(file.read_text())
+        steps = np.asarray(log["timesteps"])
+        for ax, key in zip(axes, ("return", "last_quarter_distance")):
+            mean = np.asarray(log[key]["mean"])
+            std = np.asarray(log[key]["std"])
+            (line,) = ax.plot(steps, mean, marker="o", ms=3, label=log.get("label", Path(run).name))
+            ax.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.15)
+    for ref in references:
+        s = ref.summary()
+        for ax, key in zip(axes, ("return", "last_quarter_distance")):
+            ax.axhline(s[key][0], ls="--", lw=1, color="k" if ref.name == "scripted" else "gray", label=ref.name)
+    axes[0].set_ylabel("validation return (per agent)")
+    axes[0].set_yscale("symlog", linthresh=100)
+    axes[1].set_ylabel("last-quarter distance to slot (m)")
+    axes[1].set_yscale("log")
+    for ax in axes:
+        ax.set_xlabel("agent timesteps")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def record_video(policy: Any, path: str | Path, scenario: str | Scenario = DEFAULT_SCENARIO, seed: int = TEST_SEED,
+                 **overrides: Any) -> Path:
+    """One episode (ParallelEnv seeded with ``seed``) of ``policy`` as a GIF/MP4 (see ``render.record_episode``)."""
+    import uav_pursuit_env
+    from uav_pursuit_env.render import record_episode
+
+    env = uav_pursuit_env.parallel_env(scenario, render_mode="rgb_array", **overrides)
+    try:
+        if callable(getattr(policy, "reset", None)):
+            policy.reset()
+        return record_episode(env, policy, path, seed=seed)
+    finally:
+        env.close()
+
+
+# ---------------------------------------------------------------------------------------------
+# CLI
+# ---------------------------------------------------------------------------------------------
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m baselines.evaluate", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policy", nargs="+", default=["scripted", "random"], metavar="{scripted,random,PATH.zip}",
+                   help="policies to compare (default: scripted random)")
+    p.add_argument("--scenario", default=DEFAULT_SCENARIO, choices=sorted(PRESETS))
+    p.add_argument("--obs-mode", choices=OBS_MODES, default=None,
+                   help="observation mode (default: a saved model's, else the scenario's)")
+    p.add_argument("--episodes", type=int, default=20)
+    p.add_argument("--seed", type=int, default=TEST_SEED, help=f"seed of the evaluation episodes (default {TEST_SEED})")
+    p.add_argument("--capture-radius", type=float, default=CAPTURE_RADIUS)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--json", type=Path, help="write the results (summary and per-episode values) as JSON")
+    p.add_argument("--markdown", type=Path, help="write the table as Markdown")
+    p.add_argument("--plot", type=Path, help="write a distance-to-slot figure (PNG)")
+    p.add_argument("--curves", nargs="+", type=Path, metavar="RUN_DIR",
+                   help="train.py log directories: also plot their learning curves (to --curves-plot)")
+    p.add_argument("--curves-plot", type=Path, default=Path("learning_curves.png"))
+    p.add_argument("--video", type=Path, help="record one episode per policy (out.gif -> out_<policy>.gif)")
+    return p
+
+
+def _default_obs_mode(policies: Sequence[str]) -> str | None:
+    from .sb3 import read_config
+
+    for spec in policies:
+        if spec.endswith(".zip"):
+            return read_config(spec).layout["obs_mode"]
+    return None
+
+
+def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        obs_mode = args.obs_mode or _default_obs_mode(args.policy)
+        overrides = {} if obs_mode is None else {"obs_mode": obs_mode}
+        loaded = [load(spec, args.scenario, device=args.device, **overrides) for spec in args.policy]
+    except (ValueError, FileNotFoundError, TypeError) as exc:
+        parser.error(str(exc))
+    names = [n for n, _, _ in loaded]
+    evaluations = []
+    for (name, policy, env_overrides) in loaded:
+        label = name if names.count(name) == 1 else f"{name} ({len(evaluations)})"
+        evaluations.append(evaluate(policy, args.scenario, args.episodes, args.seed, args.capture_radius,
+                                    name=label, **env_overrides))
+    table = format_table(evaluations)
+    settings = evaluations[0].settings
+    print(f"scenario {settings['scenario']!r}, obs_mode {settings['obs_mode']!r}, {args.episodes} episodes, "
+          f"seed {args.seed}, capture radius {args.capture_radius} m")
+    print(table)
+    if args.markdown:
+        args.markdown.write_text(table + "\n")
+    if args.json:
+        args.json.write_text(json.dumps([e.to_dict() for e in evaluations], indent=1))
+    if args.plot:
+        print(f"wrote {plot_distance(evaluations, args.plot)}")
+    if args.curves:
+        refs = [e for e in evaluations if e.name in ("random", "scripted")]
+        print(f"wrote {plot_learning_curves(args.curves, args.curves_plot, refs)}")
+    if args.video:
+        for (name, policy, env_overrides), e in zip(loaded, evaluations):
+            out = args.video.with_name(f"{args.video.stem}_{e.name.replace(' ', '_')}{args.video.suffix}")
+            print(f"wrote {record_video(policy, out, args.scenario, args.seed, **env_overrides)}")
+    return evaluations
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

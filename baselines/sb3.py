@@ -1,0 +1,578 @@
+"""Parameter-shared Stable-Baselines3 PPO / SAC for the pursuit env: build, save, load, act.
+
+Parameter sharing: every chaser of every episode is one sub-env of a single SB3 ``VecEnv``, so one
+policy network acts for all agents (each sees only its own observation, which tells it its role:
+pinned bit, formation offset, neighbour slots). Two vector envs give that view:
+
+* ``vec="native"`` (default): :class:`uav_pursuit_env.vector.PursuitVecEnv`, B episodes stepped as
+  one batch of arrays (sub-env ``b * N + i``);
+* ``vec="supersuit"``: the PettingZoo ParallelEnv through SuperSuit's
+  ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` (one Python env per episode: the same
+  MDP, several times slower; SuperSuit does not mark time-limit truncations, so SB3 treats them as
+  terminations there).
+
+The training stack, inside out: the vector env, :class:`FiniteObservations` (a guard, see there),
+:class:`FeatureObservations` (the network input, :func:`egocentric_features`), optionally
+:class:`PotentialShaping` (training-only reward shaping; native vector env only) and SB3's
+``VecNormalize`` (running observation and reward normalisation).
+
+A saved model is an SB3 ``.zip`` with one extra entry, ``uav_pursuit_config.json``: the
+:class:`PolicyConfig` that made it -- algorithm, scenario and overrides, observation layout,
+hyperparameters, training settings and the observation-normalisation statistics -- so that a
+model file alone can be evaluated (:func:`load_policy`) or trained further, and a model trained
+for another observation layout is refused with a clear error (:func:`check_layout`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+import stable_baselines3
+import torch
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor, VecNormalize, unwrap_vec_normalize
+
+import uav_pursuit_env
+from uav_pursuit_env.observations import ObservationLayout
+from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS, Scenario, make_scenario
+from uav_pursuit_env.world import PursuitWorld
+
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
+VEC_BACKENDS = ("native", "supersuit")
+CONFIG_ENTRY = "uav_pursuit_config.json"
+FORMAT = 1
+#: Scenario fields a saved policy may override (JSON scalars; they define the MDP it was trained on).
+OVERRIDABLE = ("obs_mode", "residual", "residual_scale", "max_steps")
+#: Overrides that change what an action means rather than what is observed.
+ACTION_OVERRIDES = ("residual", "residual_scale")
+CLIP_OBS = 10.0
+
+
+def check_choice(value: Any, choices: Any, name: str) -> str:
+    """``value`` if it is one of ``choices``, else a ``ValueError`` naming ``name`` and the choices."""
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {sorted(choices)}, got {value!r}")
+    return value
+
+
+# ---------------------------------------------------------------------------------------------
+# configuration stored with every model
+# ---------------------------------------------------------------------------------------------
+def observation_layout(scenario: Scenario) -> ObservationLayout:
+    """The observation layout of ``scenario``, as the env builds it."""
+    return PursuitWorld(scenario, batch_size=1).layout
+
+
+def layout_of(scenario: Scenario) -> dict[str, Any]:
+    """What a policy's input and output look like in ``scenario``: the :class:`ObservationLayout`
+    fields (chasers, observation mode, message width, ...) and the observation and action dimensions."""
+    world = PursuitWorld(scenario, batch_size=1)
+    return {**dataclasses.asdict(world.layout), "observation_dim": world.layout.size, "action_dim": world.action_dim}
+
+
+def _describe(layout: Mapping[str, Any]) -> str:
+    return (f"{layout['n_chasers']} chasers, obs_mode={layout['obs_mode']!r}, message_dim={layout['message_dim']} "
+            f"-> observation ({layout['observation_dim']},), action ({layout['action_dim']},)")
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """Everything needed to rebuild the MDP a policy was trained on and to feed it observations.
+
+    ``scenario`` is a preset name and ``overrides`` the :data:`OVERRIDABLE` fields changed from it;
+    ``layout`` is :func:`layout_of` the resulting scenario; ``features`` the network input
+    (:data:`FEATURES`: ``"egocentric"``, see :func:`egocentric_features`, or ``"raw"``); ``obs_norm`` the ``VecNormalize``
+    observation statistics (``mean``, ``var``, ``epsilon``, ``clip``) or None; ``train`` free-form
+    training settings (train.py records its arguments there).
+    """
+
+    algo: str
+    scenario: str
+    overrides: dict[str, Any]
+    layout: dict[str, Any]
+    hyperparameters: dict[str, Any] = field(default_factory=dict)
+    train: dict[str, Any] = field(default_factory=dict)
+    obs_norm: dict[str, Any] | None = None
+    versions: dict[str, str] = field(default_factory=dict)
+    features: str = "egocentric"
+
+    @classmethod
+    def create(cls, algo: str, scenario: str = DEFAULT_SCENARIO, overrides: Mapping[str, Any] | None = None,
+               hyperparameters: Mapping[str, Any] | None = None, train: Mapping[str, Any] | None = None,
+               features: str = "egocentric") -> PolicyConfig:
+        """A validated config; ``layout`` and ``versions`` are filled in."""
+        check_choice(algo, ALGORITHMS, "algo")
+        check_choice(features, FEATURES, "features")
+        check_choice(scenario, PRESETS, "scenario")
+        overrides = dict(overrides or {})
+        unknown = sorted(set(overrides) - set(OVERRIDABLE))
+        if unknown:
+            raise ValueError(f"overrides may only set {list(OVERRIDABLE)}, got {unknown}")
+        sc = make_scenario(scenario, **overrides)
+        versions = {"uav_pursuit_env": uav_pursuit_env.__version__, "stable_baselines3": stable_baselines3.__version__,
+                    "torch": torch.__version__, "python": platform.python_version()}
+        return cls(algo, scenario, overrides, layout_of(sc), dict(hyperparameters or {}), dict(train or {}),
+                   None, versions, features)
+
+    @property
+    def observation_layout(self) -> ObservationLayout:
+        # fields missing from an older config take the layout's defaults
+        names = {f.name for f in dataclasses.fields(ObservationLayout)}
+        return ObservationLayout(**{k: v for k, v in self.layout.items() if k in names})
+
+    def network_input(self, obs: np.ndarray) -> np.ndarray:
+        """The env's observations ``(..., D)`` as the network sees them before normalisation."""
+        obs = np.nan_to_num(np.asarray(obs, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)  # see FiniteObservations
+        if self.features == "egocentric":
+            return egocentric_features(obs, self.observation_layout)
+        return obs.astype(np.float32)
+
+    def make_scenario(self) -> Scenario:
+        return make_scenario(self.scenario, **self.overrides)
+
+    def action_overrides(self) -> dict[str, Any]:
+        """The overrides that define what the policy's actions mean (its residual mode)."""
+        return {k: v for k, v in self.overrides.items() if k in ACTION_OVERRIDES}
+
+    def to_json(self) -> str:
+        return json.dumps({"format": FORMAT, **dataclasses.asdict(self)}, indent=1, default=_jsonable)
+
+    @classmethod
+    def from_json(cls, text: str, source: str = "config") -> PolicyConfig:
+        data = json.loads(text)
+        if data.pop("format", None) != FORMAT:
+            raise ValueError(f"{source}: unsupported policy config format (expected {FORMAT})")
+        names = {f.name for f in dataclasses.fields(cls)}
+        missing = sorted(n for n in ("algo", "scenario", "overrides", "layout") if n not in data)
+        if missing:
+            raise ValueError(f"{source}: policy config lacks {missing}")
+        return cls(**{k: v for k, v in data.items() if k in names})
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.integer, np.floating)):
+        return value.item()
+    if isinstance(value, type):
+        return value.__name__
+    return str(value)
+
+
+def check_layout(config: PolicyConfig, scenario: Scenario, source: str = "the policy") -> None:
+    """Raise ``ValueError`` unless ``config``'s observation/action layout is ``scenario``'s."""
+    actual = layout_of(scenario)
+    saved = {**dataclasses.asdict(config.observation_layout), "observation_dim": config.layout["observation_dim"],
+             "action_dim": config.layout["action_dim"]}
+    if saved != actual:
+        differ = ", ".join(f"{k}: {saved.get(k)!r} vs {actual.get(k)!r}" for k in actual if saved.get(k) != actual.get(k))
+        raise ValueError(
+            f"{source} was trained for another observation layout: {_describe(saved)}; "
+            f"the env ({scenario.name!r}) has {_describe(actual)} ({differ}). Use the scenario and --obs-mode "
+            f"{saved['obs_mode']!r} it was trained with."
+        )
+
+
+def read_config(path: str | Path) -> PolicyConfig:
+    """The :class:`PolicyConfig` stored in a model saved by :func:`save_policy`."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"model file {str(path)!r} does not exist")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            if CONFIG_ENTRY not in archive.namelist():
+                raise ValueError(f"{str(path)!r} holds no {CONFIG_ENTRY}: it was not saved by baselines.sb3.save_policy "
+                                 "(train.py), so its env settings are unknown")
+            text = archive.read(CONFIG_ENTRY).decode()
+    except zipfile.BadZipFile:
+        raise ValueError(f"{str(path)!r} is not a Stable-Baselines3 model (.zip) file") from None
+    return PolicyConfig.from_json(text, str(path))
+
+
+# ---------------------------------------------------------------------------------------------
+# vector envs and models
+# ---------------------------------------------------------------------------------------------
+class FiniteObservations(VecEnvWrapper):
+    """Replace non-finite observation entries by 0 and count the steps that had any.
+
+    A workaround, not a feature: in ``estimate`` mode the env-run target EKF's covariance can lose
+    positive semi-definiteness when its estimate diverges under erratic (exploring) chaser motion,
+    and the observation's 1-sigma entries (``sqrt`` of the diagonal) become NaN; one NaN would
+    poison ``VecNormalize``'s running statistics and the networks for good. ``nonfinite_steps``
+    counts the affected sub-env steps (train.py logs it); the env itself should be fixed.
+    """
+
+    def __init__(self, venv: VecEnv) -> None:
+        super().__init__(venv)
+        self.nonfinite_steps = 0
+
+    def _clean(self, obs: np.ndarray) -> np.ndarray:
+        bad = ~np.isfinite(obs)
+        if bad.any():
+            self.nonfinite_steps += int(bad.any(axis=1).sum())
+            obs = np.where(bad, 0.0, obs).astype(obs.dtype)
+        return obs
+
+    def reset(self) -> np.ndarray:
+        return self._clean(self.venv.reset())
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for info in infos:
+            if "terminal_observation" in info:
+                info["terminal_observation"] = self._clean(np.asarray(info["terminal_observation"])[None])[0]
+        return self._clean(obs), rewards, dones, infos
+
+
+FEATURES = ("egocentric", "raw")
+
+
+def _yaw_frame(vectors: np.ndarray, sin_chi: np.ndarray, cos_chi: np.ndarray) -> np.ndarray:
+    """World-frame vectors ``(..., K, 3)`` in the agent's heading frame (x along its course)."""
+    s, c = sin_chi[..., None], cos_chi[..., None]
+    x, y = vectors[..., 0], vectors[..., 1]
+    return np.stack((c * x + s * y, -s * x + c * y, vectors[..., 2]), axis=-1)
+
+
+def _slog(metres: np.ndarray) -> np.ndarray:
+    """Signed log compression ``sign(x) log(1 + |x| / 1 m)``: resolution at centimetres and hundreds of metres."""
+    return np.sign(metres) * np.log1p(np.abs(metres))
+
+
+def egocentric_features(obs: np.ndarray, layout: ObservationLayout) -> np.ndarray:
+    """The network input of ``features="egocentric"`` policies: ``(..., D) -> (..., F)``.
+
+    The observation re-expressed, nothing added that the agent does not observe: every relative
+    vector (target position, velocity, acceleration; each neighbour's position, velocity, offset;
+    the own offset) is rotated into the agent's heading frame, which makes the task's yaw symmetry
+    explicit; the slot errors the observation implies -- ``target - own + offset`` where pinned
+    and ``neighbour - own - (neighbour offset - own offset)`` per linked neighbour (the error that
+    neighbour's own slot would imply) -- are added in metres, plain and signed-log compressed, so
+    that both approach (hundreds of metres) and tracking (centimetres) are resolved after
+    normalisation. The absolute position is dropped (meaningless under translation). In
+    ``measurement`` mode the seeker's range/azimuth/elevation give the relative target position.
+    """
+    from uav_pursuit_env.observations import POSITION_SCALE
+    from uav_pursuit_env.sensors import seeker_h_inverse
+
+    own, tgt, nb = layout.split(np.asarray(obs, dtype=np.float64))
+    lead = obs.shape[:-1]
+    sin_chi, cos_chi = own[..., 9], own[..., 10]
+
+    def rot(vectors: np.ndarray) -> np.ndarray:
+        return _yaw_frame(vectors, sin_chi, cos_chi)
+
+    offset = own[..., 11:14]
+    pinned = tgt[..., :1]
+    parts = [own[..., 6:9], own[..., 14:15], own[..., 15:], pinned, rot(offset[..., None, :]).reshape(lead + (3,))]
+    if layout.obs_mode == "measurement":
+        scaled = np.stack((tgt[..., 1] * POSITION_SCALE, tgt[..., 2] * np.pi, tgt[..., 3] * (np.pi / 2)), axis=-1)
+        rel_target = seeker_h_inverse(scaled) / POSITION_SCALE * pinned
+        target_vectors = rel_target[..., None, :]
+    else:
+        rel_target = tgt[..., 1:4]
+        target_vectors = tgt[..., 1:10].reshape(lead + (3, 3))
+        parts.append(tgt[..., 10:])  # estimate mode: the target filter's 1-sigma
+    target_error = rot(((rel_target + offset) * pinned)[..., None, :]).reshape(lead + (3,)) * POSITION_SCALE
+    parts += [rot(target_vectors).reshape(lead + (-1,)), target_error / POSITION_SCALE, _slog(target_error)]
+    if layout.n_neighbors:
+        linked = nb[..., :1]
+        vectors = rot(nb[..., 1:10].reshape(nb.shape[:-1] + (3, 3)).reshape(lead + (-1, 3)))
+        implied = rot(nb[..., 1:4] - nb[..., 7:10]) * POSITION_SCALE * linked
+        parts += [linked.reshape(lead + (-1,)), vectors.reshape(lead + (-1,)), (implied / POSITION_SCALE).reshape(lead + (-1,)),
+                  _slog(implied).reshape(lead + (-1,)), nb[..., 10:].reshape(lead + (-1,))]
+    return np.concatenate(parts, axis=-1).astype(np.float32)
+
+
+class FeatureObservations(VecEnvWrapper):
+    """Feed the policy :func:`egocentric_features` of the env's observations (``terminal_observation`` too)."""
+
+    def __init__(self, venv: VecEnv, layout: ObservationLayout) -> None:
+        self.layout = layout
+        size = egocentric_features(np.zeros((1, layout.size)), layout).shape[-1]
+        space = gymnasium.spaces.Box(-np.inf, np.inf, (size,), np.float32)
+        super().__init__(venv, observation_space=space)
+
+    def reset(self) -> np.ndarray:
+        return egocentric_features(self.venv.reset(), self.layout)
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for info in infos:
+            if "terminal_observation" in info:
+                info["terminal_observation"] = egocentric_features(np.asarray(info["terminal_observation"]), self.layout)
+        return egocentric_features(obs, self.layout), rewards, dones, infos
+
+
+class _SuperSuitSeeding(VecEnvWrapper):
+    """SB3-style seeding for SuperSuit's SB3 wrapper, whose ``seed()`` fails (its ``ConcatVecEnv`` has
+    none): ``seed(s)`` takes effect at the next reset, which seeds episode copy ``i`` with ``s + i``."""
+
+    def __init__(self, venv: VecEnv) -> None:
+        super().__init__(venv)
+        self._next_seed: int | None = None
+
+    def seed(self, seed: int | None = None) -> list[int | None]:
+        self._next_seed = seed
+        return [seed] * self.num_envs
+
+    def reset(self) -> np.ndarray:
+        if self._next_seed is None:
+            return self.venv.reset()
+        obs, self.venv.reset_infos = self.venv.venv.reset(seed=self._next_seed)
+        self._next_seed = None
+        return obs
+
+    def step_wait(self):
+        return self.venv.step_wait()
+
+
+SHAPINGS = ("log", "none")
+
+
+class PotentialShaping(VecEnvWrapper):
+    """Potential-based reward shaping (Ng, Harada & Russell 1999) for training only.
+
+    Adds ``F = gamma * Phi(s') - Phi(s)`` to every agent's reward, with ``Phi(s) = -scale * log(1 +
+    d / 1 m)`` of its true distance to slot ``d`` (``Phi = 0`` at a termination; a time-limit
+    truncation keeps ``Phi(s')``, as SB3 bootstraps there). Shaping of this form leaves the optimal
+    policies of the env's reward unchanged; it only changes how the learning signal is spread:
+    the env's ``-d / 100`` per step gives the same signal for a metre gained at 200 m as at 2 m, so
+    the approach phase drowns the tracking phase in PPO's normalised advantages, while ``Phi`` pays
+    ``scale * log((1 + d) / (1 + d'))``, large where precision is won. Needs the native vector env
+    (:class:`~uav_pursuit_env.vector.PursuitVecEnv`), whose world gives the true distances; the
+    evaluation always reports the env's own reward.
+    """
+
+    def __init__(self, venv: VecEnv, gamma: float, scale: float = 1.0) -> None:
+        super().__init__(venv)
+        from uav_pursuit_env.vector import PursuitVecEnv
+
+        base = venv
+        while not isinstance(base, PursuitVecEnv):
+            base = getattr(base, "venv", None)
+            if base is None:
+                raise ValueError("potential shaping needs the native vector env (vec='native'): "
+                                 "it reads the true distances to slot from its world")
+        self.base = base
+        self.gamma = float(gamma)
+        self.scale = float(scale)
+        self._phi = np.zeros(self.num_envs)
+
+    def _potential(self, distance: np.ndarray) -> np.ndarray:
+        return -self.scale * np.log1p(distance.reshape(-1))
+
+    def _distances_now(self) -> np.ndarray:
+        world = self.base.world
+        return np.linalg.norm(world.chasers[..., :3] - world.slots(), axis=-1)
+
+    def reset(self) -> np.ndarray:
+        obs = self.venv.reset()
+        self._phi = self._potential(self._distances_now())
+        return obs
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        phi_next = self._potential(self.base.last_info.distance_to_slot)  # before any auto-reset
+        terminal = dones & ~np.array([info.get("TimeLimit.truncated", False) for info in infos])
+        shaped = rewards + np.where(terminal, 0.0, self.gamma * phi_next) - self._phi
+        self._phi = self._potential(self._distances_now())  # the new episodes' start where reset
+        return obs, shaped.astype(rewards.dtype), dones, infos
+
+
+def make_vec_env(scenario: str = DEFAULT_SCENARIO, n_envs: int = 8, seed: int | None = 0, vec: str = "native",
+                 features: str = "egocentric", **overrides: Any) -> VecEnv:
+    """An SB3 ``VecEnv`` of ``n_envs`` episodes x N chasers (one sub-env per chaser), unnormalised.
+
+    ``vec`` is ``"native"`` (:class:`~uav_pursuit_env.vector.PursuitVecEnv`) or ``"supersuit"``
+    (ParallelEnv -> ``pettingzoo_env_to_vec_env_v1`` -> ``concat_vec_envs_v1``, with ``VecMonitor``
+    for episode statistics). Wrapped in :class:`FiniteObservations` and, for ``features="egocentric"``,
+    :class:`FeatureObservations`.
+    """
+    check_choice(vec, VEC_BACKENDS, "vec")
+    check_choice(features, FEATURES, "features")
+    if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+        raise ValueError(f"n_envs (episodes stepped together) must be a positive integer, got {n_envs!r}")
+    if vec == "native":
+        from uav_pursuit_env.vector import PursuitVecEnv
+
+        venv: VecEnv = PursuitVecEnv(scenario, num_envs=int(n_envs), seed=seed, **overrides)
+    else:
+        import supersuit as ss
+
+        markov = ss.pettingzoo_env_to_vec_env_v1(uav_pursuit_env.parallel_env(scenario, **overrides))
+        venv = VecMonitor(_SuperSuitSeeding(ss.concat_vec_envs_v1(markov, int(n_envs), num_cpus=0,
+                                                                  base_class="stable_baselines3")))
+        if seed is not None:
+            venv.seed(seed)
+    venv = FiniteObservations(venv)
+    if features == "egocentric":
+        venv = FeatureObservations(venv, observation_layout(make_scenario(scenario, **overrides)))
+    return venv
+
+
+def normalize(venv: VecEnv, gamma: float, obs_norm: Mapping[str, Any] | None = None) -> VecNormalize:
+    """``VecNormalize`` (observations and rewards) around ``venv``; ``obs_norm`` restores saved statistics."""
+    norm = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=gamma, clip_obs=CLIP_OBS)
+    if obs_norm is not None:
+        rms = norm.obs_rms
+        rms.mean = np.asarray(obs_norm["mean"], dtype=np.float64)
+        rms.var = np.asarray(obs_norm["var"], dtype=np.float64)
+        rms.count = float(obs_norm.get("count", 1e4))
+        if rms.mean.shape != venv.observation_space.shape:
+            raise ValueError(f"saved observation statistics have shape {rms.mean.shape}, the env's "
+                             f"observations {venv.observation_space.shape}")
+    return norm
+
+
+def default_hyperparameters(algo: str, residual: bool = False) -> dict[str, Any]:
+    """Hyperparameters train.py uses unless told otherwise (tuned on the cooperative scenario).
+
+    Besides SB3's own keys: ``speed_log_std`` (PPO) sets the initial exploration of the speed
+    command apart from ``policy_kwargs["log_std_init"]`` of the others, and ``lr_schedule``
+    (``"constant"`` or ``"linear"`` decay to 0) shapes ``learning_rate``. Exploration starts narrow
+    on the course and flight-path commands: the course command is relative to the current course
+    over +-pi, so unit-std noise there throws the chasers about. It starts wide on the speed
+    command: a speed change shows in the distance only after many steps, and with narrow noise
+    PPO never learns to slow down to the target's speed -- the chasers keep the mid-range 22 m/s
+    and orbit their slots. Residual policies start narrower still, so that early corrections do
+    not wreck the scripted controller they correct.
+    """
+    check_choice(algo, ALGORITHMS, "algo")
+    if algo == "ppo":
+        return {"n_steps": 512, "batch_size": 2048, "n_epochs": 10, "gamma": 0.99, "gae_lambda": 0.95,
+                "learning_rate": 5e-4, "lr_schedule": "constant", "clip_range": 0.2, "ent_coef": 0.0,
+                "max_grad_norm": 0.5, "speed_log_std": -2.5 if residual else -0.5,
+                "policy_kwargs": {"net_arch": [128, 128], "log_std_init": -2.5 if residual else -1.5}}
+    return {"buffer_size": 300_000, "learning_starts": 10_000, "batch_size": 256, "gamma": 0.99, "tau": 0.005,
+            "train_freq": 1, "gradient_steps": 4, "learning_rate": 3e-4, "lr_schedule": "constant",
+            "policy_kwargs": {"net_arch": [256, 256]}}
+
+
+LR_SCHEDULES = ("constant", "linear")
+
+
+def build_model(algo: str, venv: VecEnv, hyperparameters: Mapping[str, Any], seed: int | None = 0,
+                device: str = "cpu", tensorboard_log: str | None = None) -> BaseAlgorithm:
+    """A fresh SB3 model (``"MlpPolicy"``) on ``venv`` (see :func:`default_hyperparameters` for the extra keys)."""
+    cls = ALGORITHMS[check_choice(algo, ALGORITHMS, "algo")]
+    hyper = dict(hyperparameters)
+    speed_log_std = hyper.pop("speed_log_std", None)
+    schedule = check_choice(hyper.pop("lr_schedule", "constant"), LR_SCHEDULES, "lr_schedule")
+    if schedule == "linear":
+        initial = float(hyper["learning_rate"])
+        hyper["learning_rate"] = lambda progress_remaining: progress_remaining * initial
+    model = cls("MlpPolicy", venv, seed=seed, device=device, tensorboard_log=tensorboard_log, verbose=0, **hyper)
+    if speed_log_std is not None:
+        if not hasattr(model.policy, "log_std") or not isinstance(model.policy.log_std, torch.nn.Parameter):
+            raise ValueError(f"speed_log_std needs a state-independent exploration std (PPO without gSDE), not {algo}")
+        with torch.no_grad():
+            model.policy.log_std[0] = float(speed_log_std)
+    return model
+
+
+def _obs_norm_of(model: BaseAlgorithm) -> dict[str, Any] | None:
+    norm = unwrap_vec_normalize(model.get_env()) if model.get_env() is not None else None
+    if norm is None or not norm.norm_obs:
+        return None
+    return {"mean": norm.obs_rms.mean.tolist(), "var": norm.obs_rms.var.tolist(), "count": float(norm.obs_rms.count),
+            "epsilon": norm.epsilon, "clip": norm.clip_obs}
+
+
+def save_policy(model: BaseAlgorithm, path: str | Path, config: PolicyConfig) -> Path:
+    """Save ``model`` to ``path`` (``.zip``) with ``config`` and the observation statistics of the
+    ``VecNormalize`` it trains on (if any) embedded; returns the path written."""
+    path = Path(path)
+    if path.suffix != ".zip":
+        raise ValueError(f"path must end with .zip, got {str(path)!r}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model.save(path)
+    config = dataclasses.replace(config, obs_norm=_obs_norm_of(model))
+    with zipfile.ZipFile(path, "a") as archive:
+        archive.writestr(CONFIG_ENTRY, config.to_json())
+    return path
+
+
+def load_model(path: str | Path, device: str = "cpu", env: VecEnv | None = None) -> tuple[BaseAlgorithm, PolicyConfig]:
+    """``(model, config)`` of a model saved by :func:`save_policy` (``env`` attaches one to train on)."""
+    config = read_config(path)
+    check_choice(config.algo, ALGORITHMS, f"{path}: algo")
+    return ALGORITHMS[config.algo].load(path, device=device, env=env), config
+
+
+# ---------------------------------------------------------------------------------------------
+# the policy wrapper
+# ---------------------------------------------------------------------------------------------
+class SB3Policy:
+    """A trained SB3 model with the scripted policy's interface.
+
+    ``act(observations: dict[agent, obs]) -> dict[agent, action]`` for one PettingZoo episode and
+    ``act_batch(obs (B, N, D)) -> (B, N, A)``; deterministic (the distribution's mode) by default.
+    Observations are normalised with the training statistics: ``obs_rms`` is a live
+    ``RunningMeanStd`` (a model being trained) or None, else ``config.obs_norm`` is used.
+    """
+
+    def __init__(self, model: BaseAlgorithm, config: PolicyConfig, deterministic: bool = True,
+                 obs_rms: RunningMeanStd | None = None, name: str | None = None) -> None:
+        self.model = model
+        self.config = config
+        self.deterministic = deterministic
+        self.name = name or (config.algo + (" residual" if config.overrides.get("residual") else ""))
+        self.n = int(config.layout["n_chasers"])
+        self.obs_dim = int(config.layout["observation_dim"])
+        self.input_dim = int(model.observation_space.shape[0])
+        self.action_dim = int(config.layout["action_dim"])
+        self.agents = [f"chaser_{i}" for i in range(self.n)]
+        self._rms = obs_rms
+        norm = config.obs_norm
+        if obs_rms is None and norm is not None:
+            self._rms = RunningMeanStd(shape=(self.input_dim,))
+            self._rms.mean = np.asarray(norm["mean"], dtype=np.float64)
+            self._rms.var = np.asarray(norm["var"], dtype=np.float64)
+        self._epsilon = float(norm["epsilon"]) if norm else 1e-8
+        self._clip = float(norm["clip"]) if norm else CLIP_OBS
+        expected = config.network_input(np.zeros((1, self.obs_dim))).shape[1:]
+        if model.observation_space.shape != expected:
+            raise ValueError(f"model input space {model.observation_space.shape} does not match its config "
+                             f"(layout {self.obs_dim}, features {config.features!r} -> {expected})")
+
+    def reset(self) -> None:
+        """Stateless policy: nothing to forget between episodes."""
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float64)
+        if obs.ndim != 3 or obs.shape[1:] != (self.n, self.obs_dim):
+            raise ValueError(f"obs must have shape (B, {self.n}, {self.obs_dim}), got {obs.shape}")
+        flat = self.config.network_input(obs.reshape(-1, self.obs_dim)).astype(np.float64)
+        if self._rms is not None:
+            flat = np.clip((flat - self._rms.mean) / np.sqrt(self._rms.var + self._epsilon), -self._clip, self._clip)
+        actions, _ = self.model.predict(flat.astype(np.float32), deterministic=self.deterministic)
+        return np.asarray(actions, dtype=np.float32).reshape(obs.shape[0], self.n, self.action_dim)
+
+    def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        missing = [a for a in self.agents if a not in observations]
+        if missing:
+            raise ValueError(f"observations must hold every agent {self.agents}; missing {missing}")
+        actions = self.act_batch(np.stack([np.asarray(observations[a]) for a in self.agents])[None])[0]
+        return {a: actions[i] for i, a in enumerate(self.agents)}
+
+
+def load_policy(path: str | Path, scenario: Scenario | None = None, device: str = "cpu",
+                deterministic: bool = True) -> SB3Policy:
+    """An :class:`SB3Policy` from a model file; with ``scenario``, its layout is checked first."""
+    config = read_config(path)
+    if scenario is not None:
+        check_layout(config, scenario, f"model {str(path)!r}")
+    model, config = load_model(path, device=device)
+    return SB3Policy(model, config, deterministic=deterministic)

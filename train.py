@@ -49,7 +49,7 @@ from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS, make_scenario
 
 DEFAULT_OBS_MODE = "estimate"
 #: Agent timesteps per algorithm (each chaser's step counts once); sized for <= 15 min on 2 cores.
-DEFAULT_TIMESTEPS = {"ppo": 2_000_000, "sac": 400_000}
+DEFAULT_TIMESTEPS = {"ppo": 3_000_000, "sac": 400_000}
 DEFAULT_N_ENVS = {"ppo": 16, "sac": 8}
 EVALUATIONS = 10  # validation points on the learning curve
 CHECKPOINTS = 4

@@ -8,6 +8,8 @@ to finish within 15 minutes on 2 CPU cores). Examples::
     python train.py --residual                        # PPO correcting the scripted controller
     python train.py --algo sac --timesteps 400000     # SAC
     python train.py --vec supersuit --timesteps 20000 # the SuperSuit parameter-sharing path
+    python train.py --backend rllib                   # RLlib PPO, env runners on a local Ray instance
+    python train.py --backend rllib --address auto    # ... on the cluster of `ray start --head`
 
 Why ``estimate`` by default: the policy then sees the env-run EKFs' estimates, the same
 information the scripted controller acts on in that mode, so the comparison is like for like and
@@ -28,6 +30,11 @@ validated model (``best_model.zip``), the final model with the config that made 
 (``final_model.zip``, see :mod:`baselines.sb3`) and the final evaluation (``results.json``,
 ``results.md``). Every argument is checked -- algorithm, scenario, a ``--resume`` checkpoint's
 observation layout, a writable logdir -- before any training starts.
+
+``--backend rllib`` (the ``ray`` extra) trains one PPO module shared by all chasers with RLlib on
+the PettingZoo env (:mod:`baselines.rllib`), with ``--num-env-runners`` sampling actors spread
+over the Ray cluster (``--address``; a local instance otherwise); it checkpoints into
+``<logdir>/checkpoint`` and ends with the same evaluation table as the SB3 path.
 """
 
 from __future__ import annotations
@@ -51,6 +58,11 @@ DEFAULT_OBS_MODE = "estimate"
 #: Agent timesteps per algorithm (each chaser's step counts once); sized for <= 15 min on 2 cores.
 DEFAULT_TIMESTEPS = {"ppo": 3_000_000, "sac": 400_000}
 DEFAULT_N_ENVS = {"ppo": 16, "sac": 8}
+BACKENDS = ("sb3", "rllib")
+#: Agent timesteps of ``--backend rllib`` (PPO sampling the ParallelEnv, one episode per env runner).
+RLLIB_DEFAULT_TIMESTEPS = 150_000
+#: Options that only the SB3 backend has (argparse dest names; their parser default is None).
+SB3_ONLY = ("vec", "features", "shaping", "shaping_scale", "resume", "eval_freq", "n_envs")
 EVALUATIONS = 10  # validation points on the learning curve
 CHECKPOINTS = 4
 
@@ -58,10 +70,11 @@ CHECKPOINTS = 4
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python train.py", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--algo", default="ppo", help="ppo or sac")
+    p.add_argument("--backend", default="sb3", help=f"one of {list(BACKENDS)}: Stable-Baselines3 here, or RLlib on Ray")
+    p.add_argument("--algo", default="ppo", help="ppo or sac (rllib: ppo)")
     p.add_argument("--scenario", default=DEFAULT_SCENARIO, help=f"scenario preset, one of {sorted(PRESETS)}")
     p.add_argument("--timesteps", type=int, default=None,
-                   help=f"agent timesteps to train (default per algo: {DEFAULT_TIMESTEPS})")
+                   help=f"agent timesteps to train (default per algo: {DEFAULT_TIMESTEPS}; rllib: {RLLIB_DEFAULT_TIMESTEPS})")
     p.add_argument("--n-envs", type=int, default=None,
                    help=f"episodes stepped together; sub-envs = n_envs x chasers (default {DEFAULT_N_ENVS})")
     p.add_argument("--seed", type=int, default=0)
@@ -72,13 +85,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=None, help="episode length (Scenario.max_steps; default: the scenario's)")
     p.add_argument("--logdir", type=Path, default=None, help="default: runs/<algo>[-residual]-<scenario>-<obs>-s<seed>")
     p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, auto")
-    p.add_argument("--vec", default="native", help="native (PursuitVecEnv) or supersuit (ParallelEnv via SuperSuit)")
-    p.add_argument("--features", default="egocentric",
-                   help="network input: egocentric (heading-frame relative vectors and slot errors) or raw")
+    p.add_argument("--vec", default=None,
+                   help="native (PursuitVecEnv) or supersuit (ParallelEnv via SuperSuit) (default: native)")
+    p.add_argument("--features", default=None,
+                   help="network input: egocentric (heading-frame relative vectors and slot errors) or raw "
+                        "(default: egocentric)")
     p.add_argument("--shaping", default=None,
                    help="training-only potential-based reward shaping: log or none (default: log with --vec native, "
                         "none with supersuit, which cannot see the true distances)")
-    p.add_argument("--shaping-scale", type=float, default=1.0, help="scale of the shaping potential")
+    p.add_argument("--shaping-scale", type=float, default=None, help="scale of the shaping potential (default: 1)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     p.add_argument("--resume", type=Path, default=None, help="continue training a model saved by this script (.zip)")
     p.add_argument("--hp", action="append", default=[], metavar="KEY=JSON",
@@ -88,6 +103,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-freq", type=int, default=None, help=f"timesteps between validations (default: 1/{EVALUATIONS} of the run)")
     p.add_argument("--checkpoint-freq", type=int, default=None, help=f"timesteps between checkpoints (default: 1/{CHECKPOINTS})")
     p.add_argument("--no-progress-bar", action="store_true")
+    p.add_argument("--address", default=None,
+                   help="rllib: join this Ray cluster ('auto' after `ray start --head`, or ray://host:10001); "
+                        "default: start a local instance")
+    p.add_argument("--num-env-runners", type=int, default=2, help="rllib: sampling actors (Ray workers)")
     return p
 
 
@@ -120,13 +139,38 @@ def check_writable(logdir: Path) -> None:
         raise ValueError(f"logdir {str(logdir)!r} is not writable: {exc.strerror or exc}") from None
 
 
+def _env_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The Scenario overrides the options ask for (checked by ``make_scenario``)."""
+    overrides: dict[str, Any] = {"obs_mode": args.obs_mode}
+    if args.residual:
+        overrides["residual"] = True
+        if args.residual_scale is not None:
+            overrides["residual_scale"] = float(args.residual_scale)
+    elif args.residual_scale is not None:
+        raise ValueError("--residual-scale needs --residual")
+    if args.max_steps is not None:
+        overrides["max_steps"] = _positive(args.max_steps, "--max-steps")
+    make_scenario(args.scenario, **overrides)
+    return overrides
+
+
 def resolve(args: argparse.Namespace) -> dict[str, Any]:
     """Check every argument and return the run's settings; ``ValueError`` on bad input (nothing trained yet)."""
     from baselines import sb3
 
+    sb3.check_choice(args.backend, BACKENDS, "--backend")
     sb3.check_choice(args.algo, sb3.ALGORITHMS, "--algo")
     sb3.check_choice(args.scenario, PRESETS, "--scenario")
     sb3.check_choice(args.obs_mode, OBS_MODES, "--obs-mode")
+    _positive(args.eval_episodes, "--eval-episodes")
+    overrides = _env_overrides(args)
+    if args.backend == "rllib":
+        return _resolve_rllib(args, overrides)
+    if args.address is not None:
+        raise ValueError("--address needs --backend rllib")
+    args.vec = args.vec or "native"
+    args.features = args.features or "egocentric"
+    args.shaping_scale = 1.0 if args.shaping_scale is None else args.shaping_scale
     sb3.check_choice(args.vec, sb3.VEC_BACKENDS, "--vec")
     sb3.check_choice(args.features, sb3.FEATURES, "--features")
     shaping = args.shaping or ("log" if args.vec == "native" else "none")
@@ -139,18 +183,7 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
     timesteps = _positive(DEFAULT_TIMESTEPS[args.algo] if args.timesteps is None else args.timesteps, "--timesteps")
     n_envs = _positive(DEFAULT_N_ENVS[args.algo] if args.n_envs is None else args.n_envs, "--n-envs")
     _positive(args.threads, "--threads")
-    _positive(args.eval_episodes, "--eval-episodes")
     _positive(args.val_episodes, "--val-episodes")
-    overrides: dict[str, Any] = {"obs_mode": args.obs_mode}
-    if args.residual:
-        overrides["residual"] = True
-        if args.residual_scale is not None:
-            overrides["residual_scale"] = float(args.residual_scale)
-    elif args.residual_scale is not None:
-        raise ValueError("--residual-scale needs --residual")
-    if args.max_steps is not None:
-        overrides["max_steps"] = _positive(args.max_steps, "--max-steps")
-    scenario = make_scenario(args.scenario, **overrides)  # validates residual_scale
     import torch
 
     try:
@@ -161,6 +194,7 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
     hyper.update(_parse_hp(args.hp))
     if args.resume is not None:
         saved = sb3.read_config(args.resume)
+        scenario = make_scenario(args.scenario, **overrides)
         sb3.check_layout(saved, scenario, f"--resume {str(args.resume)!r}")
         if saved.features != args.features:
             raise ValueError(f"--resume {str(args.resume)!r} takes {saved.features!r} features, but --features is {args.features!r}")
@@ -180,7 +214,47 @@ def resolve(args: argparse.Namespace) -> dict[str, Any]:
              "eval_freq": eval_freq, "checkpoint_freq": checkpoint_freq, "val_episodes": args.val_episodes}
     config = sb3.PolicyConfig.create(args.algo, args.scenario, overrides, hyper, train, args.features)
     label = f"{args.algo.upper()}{' residual' if args.residual else ''}"
-    return {"config": config, "logdir": logdir, "label": label, "name": name}
+    return {"backend": "sb3", "config": config, "logdir": logdir, "label": label, "name": name}
+
+
+def _resolve_rllib(args: argparse.Namespace, overrides: dict[str, Any]) -> dict[str, Any]:
+    """Settings of ``--backend rllib`` (see :func:`resolve`)."""
+    import inspect
+
+    from baselines import rllib
+
+    if args.algo != "ppo":
+        raise ValueError(f"--backend rllib trains PPO only, got --algo {args.algo!r}")
+    given = [f"--{k.replace('_', '-')}" for k in SB3_ONLY if getattr(args, k) is not None]
+    if given:
+        raise ValueError(f"{', '.join(given)} only apply to --backend sb3")
+    if args.device != "cpu":
+        raise ValueError(f"--backend rllib trains on the CPU here, got --device {args.device!r}")
+    ppo = _parse_hp(args.hp)
+    allowed = [p for p in inspect.signature(rllib.build_config).parameters if p not in ("env_config", "num_env_runners", "seed")]
+    unknown = sorted(set(ppo) - set(allowed))
+    if unknown:
+        raise ValueError(f"--hp {unknown} are not RLlib PPO settings here; expected some of {allowed}")
+    runners = _positive(args.num_env_runners, "--num-env-runners")
+    try:
+        rllib.build_config({"scenario": args.scenario, **overrides}, runners, args.seed, **ppo)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"--hp: {exc}") from None
+    num_cpus = None if args.address is not None else os.cpu_count()
+    n_chasers = make_scenario(args.scenario, **overrides).n_chasers
+    # RLlib counts env steps; every chaser takes one agent step in each
+    timesteps = _positive(RLLIB_DEFAULT_TIMESTEPS if args.timesteps is None else args.timesteps, "--timesteps")
+    checkpoint_freq = _positive(args.checkpoint_freq or max(1, timesteps // CHECKPOINTS), "--checkpoint-freq")
+    env_steps, checkpoint_freq = -(-timesteps // n_chasers), -(-checkpoint_freq // n_chasers)
+    name = f"rllib-ppo{'-residual' if args.residual else ''}-{args.scenario}-{args.obs_mode}-s{args.seed}"
+    logdir = args.logdir if args.logdir is not None else Path("runs") / name
+    check_writable(logdir)
+    train = {"scenario": args.scenario, "overrides": overrides, "timesteps": env_steps, "logdir": logdir,
+             "seed": args.seed, "num_env_runners": runners,
+             "address": args.address, "num_cpus": num_cpus, "checkpoint_freq": checkpoint_freq, **ppo}
+    label = f"RLlib PPO{' residual' if args.residual else ''}"
+    return {"backend": "rllib", "rllib": train, "logdir": logdir, "label": label, "name": name,
+            "scenario": args.scenario, "overrides": overrides, "threads": args.threads}
 
 
 def _callbacks(config, logdir: Path, label: str, t0: float):
@@ -251,10 +325,11 @@ def _callbacks(config, logdir: Path, label: str, t0: float):
 
 def train(settings: dict[str, Any], progress_bar: bool = True) -> dict[str, Any]:
     """Train as ``settings`` (from :func:`resolve`) say, save, evaluate; returns the results dict."""
+    if settings["backend"] == "rllib":
+        return _train_rllib(settings, progress_bar)
     import torch
 
     from baselines import sb3
-    from baselines.evaluate import TEST_SEED, evaluate, format_table, load, plot_learning_curves
 
     config, logdir, label = settings["config"], settings["logdir"], settings["label"]
     tr = config.train
@@ -280,15 +355,55 @@ def train(settings: dict[str, Any], progress_bar: bool = True) -> dict[str, Any]
     train_seconds = time.time() - t0
     final = sb3.save_policy(model, logdir / "final_model.zip", config)
     venv.close()
-
-    # final evaluation on held-out seeds, every policy on the same episodes
-    episodes = settings.get("eval_episodes", 20)
     plain = {k: v for k, v in config.overrides.items() if k not in sb3.ACTION_OVERRIDES}
+    run = (f"{int(model.num_timesteps):,} agent timesteps, {tr['n_envs']} episodes x {config.layout['n_chasers']} "
+           f"chasers, seed {tr['seed']}")
+    return report(settings, str(final), plain, run, train_seconds, t0,
+                  {"config": json.loads(config.to_json()), "timesteps": int(model.num_timesteps)}, curves=True)
+
+
+def _train_rllib(settings: dict[str, Any], progress_bar: bool) -> dict[str, Any]:
+    """``--backend rllib``: :func:`baselines.rllib.train_rllib`, then the same final evaluation."""
+    import torch
+
+    from baselines import rllib, sb3
+
+    torch.set_num_threads(settings["threads"])
+    tr = settings["rllib"]
+    t0 = time.time()
+    print(f"[train] {settings['label']} on {tr['scenario']!r} ({tr['overrides']}), {tr['timesteps']:,} env steps, "
+          f"{tr['num_env_runners']} env runners ({'Ray at ' + tr['address'] if tr['address'] else 'local Ray'}), "
+          f"logdir {settings['logdir']}", flush=True)
+    summary = rllib.train_rllib(progress=progress_bar, **tr)
+    train_seconds = time.time() - t0
+    plain = {k: v for k, v in settings["overrides"].items() if k not in sb3.ACTION_OVERRIDES}
+    steps = summary["history"][-1]["env_steps"]
+    n = make_scenario(tr["scenario"], **tr["overrides"]).n_chasers
+    run = f"{steps:,} env steps ({steps * n:,} agent timesteps), {tr['num_env_runners']} env runners, seed {tr['seed']}"
+    return report(settings, summary["checkpoint"], plain, run, train_seconds, t0,
+                  {"rllib": {k: v for k, v in summary.items() if k != "env_config"}, "timesteps": steps * n})
+
+
+def report(settings: dict[str, Any], model: str, overrides: dict[str, Any], run: str, train_seconds: float,
+           t0: float, extra: dict[str, Any], curves: bool = False) -> dict[str, Any]:
+    """Evaluate random, scripted and the trained ``model`` on the same held-out episodes; write
+    ``results.json`` / ``results.md`` (and the learning curve) into the logdir; print the table."""
+    from baselines.evaluate import (
+        TEST_SEED,
+        evaluate,
+        format_table,
+        load,
+        plot_learning_curves,
+    )
+
+    logdir, label = settings["logdir"], settings["label"]
+    scenario = settings["config"].scenario if "config" in settings else settings["scenario"]
+    episodes = settings.get("eval_episodes", 20)
     evaluations = []
-    for spec in ("random", "scripted", str(final)):
-        name, policy, env_overrides = load(spec, config.scenario, **plain)
-        evaluations.append(evaluate(policy, config.scenario, episodes, TEST_SEED,
-                                    name=label if spec == str(final) else name, **env_overrides))
+    for spec in ("random", "scripted", model):
+        name, policy, env_overrides = load(spec, scenario, **overrides)
+        evaluations.append(evaluate(policy, scenario, episodes, TEST_SEED,
+                                    name=label if spec == model else name, **env_overrides))
     random_ev, scripted_ev, model_ev = evaluations
     s_r, s_s, s_m = random_ev.summary(), scripted_ev.summary(), model_ev.summary()
     gap = (s_m["return"][0] - s_r["return"][0]) / (s_s["return"][0] - s_r["return"][0])
@@ -296,22 +411,20 @@ def train(settings: dict[str, Any], progress_bar: bool = True) -> dict[str, Any]
     table = format_table(evaluations)
     total_seconds = time.time() - t0
     results = {
-        "label": label, "config": json.loads(config.to_json()), "train_seconds": round(train_seconds, 1),
-        "total_seconds": round(total_seconds, 1), "timesteps": int(model.num_timesteps),
-        "eval": {"episodes": episodes, "seed": TEST_SEED}, "return_gap_fraction": gap,
-        "last_quarter_distance_ratio": lq_ratio, "table": table,
+        "label": label, "backend": settings["backend"], **extra, "train_seconds": round(train_seconds, 1),
+        "total_seconds": round(total_seconds, 1), "eval": {"episodes": episodes, "seed": TEST_SEED},
+        "return_gap_fraction": gap, "last_quarter_distance_ratio": lq_ratio, "table": table,
         "policies": [e.to_dict() for e in evaluations],
     }
-    (logdir / "results.json").write_text(json.dumps(results, indent=1))
-    heading = (f"{label}, {config.scenario} / {config.overrides['obs_mode']}, {int(model.num_timesteps):,} agent "
-               f"timesteps, {tr['n_envs']} episodes x {config.layout['n_chasers']} chasers, seed {tr['seed']}, "
-               f"train {train_seconds / 60:.1f} min (total {total_seconds / 60:.1f} min); "
-               f"evaluation: {episodes} episodes, seed {TEST_SEED}")
+    (logdir / "results.json").write_text(json.dumps(results, indent=1, default=str))
+    heading = (f"{label}, {scenario} / {model_ev.settings['obs_mode']}, {run}, train {train_seconds / 60:.1f} min "
+               f"(total {total_seconds / 60:.1f} min); evaluation: {episodes} episodes, seed {TEST_SEED}")
     summary = (f"return gap closed: {100 * gap:.1f} % of random -> scripted; "
                f"last-quarter distance: {lq_ratio:.2f} x scripted's")
     (logdir / "results.md").write_text(f"{heading}\n\n{table}\n\n{summary}\n")
-    plot_learning_curves([logdir], logdir / "learning_curve.png", [random_ev, scripted_ev])
-    print(f"\n{heading}\n{table}\n{summary}\nwrote {final}, {logdir / 'results.md'}", flush=True)
+    if curves:
+        plot_learning_curves([logdir], logdir / "learning_curve.png", [random_ev, scripted_ev])
+    print(f"\n{heading}\n{table}\n{summary}\nwrote {model}, {logdir / 'results.md'}", flush=True)
     return results
 
 
@@ -320,7 +433,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     args = parser.parse_args(argv)
     try:
         settings = resolve(args)
-    except (ValueError, FileNotFoundError) as exc:
+    except (ValueError, FileNotFoundError, ImportError) as exc:
         parser.error(str(exc))
     settings["eval_episodes"] = args.eval_episodes
     return train(settings, progress_bar=not args.no_progress_bar)

@@ -27,8 +27,15 @@ over the chasers):
 
 The table gives mean +- std over the episodes. Policies are anything with ``act_batch(obs (B, N,
 D)) -> actions (B, N, A)`` and ``reset()``: :class:`~uav_pursuit_env.policies.ScriptedPolicy`,
-:class:`RandomPolicy`, :class:`baselines.sb3.SB3Policy`. A saved model brings its own env settings
-(its residual mode); its observation layout must match the evaluated scenario.
+:class:`RandomPolicy`, :class:`baselines.sb3.SB3Policy`, :class:`baselines.rllib.RLlibPolicy`. A
+saved model (an SB3 ``.zip`` or an RLlib checkpoint directory of ``train.py --backend rllib``)
+brings its own env settings (its residual mode); its observation layout must match the evaluated
+scenario.
+
+Monte Carlo over many episodes: ``--chunk-size K`` splits each policy's episodes into batches of
+``K`` (chunk ``k`` seeded ``seed + k``), run as independent tasks on ``--backend local`` (``--jobs``
+processes) or ``--backend ray`` (Ray tasks; ``--address`` joins a cluster). The numbers depend on
+``(seed, episodes, chunk size)`` only, never on the backend or the number of workers.
 """
 
 from __future__ import annotations
@@ -36,6 +43,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -44,7 +52,9 @@ from typing import Any
 
 import numpy as np
 
+from uav_pursuit_env.backends import BACKENDS, init_ray, run_tasks
 from uav_pursuit_env.config import OBS_MODES
+from uav_pursuit_env.observations import ObservationLayout
 from uav_pursuit_env.policies import ScriptedPolicy
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS, Scenario, make_scenario
 from uav_pursuit_env.world import ACTION_DIM, PursuitWorld
@@ -118,6 +128,15 @@ class Evaluation:
     def summary(self) -> dict[str, tuple[float, float]]:
         """``{metric: (mean, std)}`` over the episodes."""
         return {k: (float(np.mean(v)), float(np.std(v))) for k, v in self.metrics.items()}
+
+    @classmethod
+    def concatenate(cls, parts: Sequence[Evaluation], name: str) -> Evaluation:
+        """One evaluation of the episodes of ``parts`` (chunks of the same policy and scenario), in order."""
+        settings = dict(parts[0].settings)
+        settings.update(episodes=sum(p.settings["episodes"] for p in parts),
+                        chunks=[(p.settings["seed"], p.settings["episodes"]) for p in parts])
+        metrics = {k: np.concatenate([p.metrics[k] for p in parts]) for k in parts[0].metrics}
+        return cls(name, metrics, np.concatenate([p.distance for p in parts]), settings)
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "settings": self.settings,
@@ -220,13 +239,84 @@ def load(spec: str, scenario: str = DEFAULT_SCENARIO, seed: int = 0, device: str
         return "scripted", ScriptedPolicy(sc), dict(overrides)
     if spec == "random":
         return "random", RandomPolicy(sc, seed), dict(overrides)
+    if is_rllib_checkpoint(spec):
+        from .rllib import RLlibPolicy
+
+        policy = RLlibPolicy.from_checkpoint(spec)
+        trained = policy.scenario
+        if ObservationLayout.for_scenario(trained) != ObservationLayout.for_scenario(sc):
+            raise ValueError(f"RLlib checkpoint {spec!r} was trained on {trained.name!r} with observation layout "
+                             f"{ObservationLayout.for_scenario(trained)}, which differs from the evaluated "
+                             f"scenario's {ObservationLayout.for_scenario(sc)}")
+        return "RLlib PPO", policy, {**overrides, **policy.overrides}
     if not spec.endswith(".zip"):
-        raise ValueError(f"policy must be 'scripted', 'random' or the path of a saved model (.zip), got {spec!r}")
+        raise ValueError(f"policy must be 'scripted', 'random', the path of a saved SB3 model (.zip) or of an "
+                         f"RLlib checkpoint directory, got {spec!r}")
     from .sb3 import load_policy
 
     policy = load_policy(spec, scenario=sc, device=device)
     env_overrides = {**overrides, **policy.config.overrides}
     return policy.name, policy, env_overrides
+
+
+def is_rllib_checkpoint(spec: str | Path) -> bool:
+    """Whether ``spec`` is a checkpoint directory written by :func:`baselines.rllib.train_rllib`."""
+    from .rllib import CONFIG_FILE
+
+    return (Path(spec) / CONFIG_FILE).is_file()
+
+
+def _evaluate_chunk(spec: str, scenario: str, episodes: int, seed: int, capture_radius: float, device: str,
+                    overrides: dict[str, Any]) -> Evaluation:
+    """One task of :func:`evaluate_many`: load ``spec`` and evaluate it on one batch of episodes.
+
+    A network policy runs on one torch thread: a float32 forward pass summed over another number of
+    threads rounds differently, and then a task's numbers would depend on the worker it ran on.
+    """
+    name, policy, env_overrides = load(spec, scenario, device=device, **overrides)
+    torch = sys.modules.get("torch")  # imported by load() for a saved model
+    threads = torch.get_num_threads() if torch is not None else None
+    try:
+        if torch is not None:
+            torch.set_num_threads(1)
+        return evaluate(policy, scenario, episodes, seed, capture_radius, name=name, **env_overrides)
+    finally:
+        if torch is not None:
+            torch.set_num_threads(threads)
+
+
+def chunks(episodes: int, chunk_size: int | None) -> list[int]:
+    """Episode counts of the batches ``episodes`` is split into (all in one when ``chunk_size`` is None)."""
+    episodes = _positive_int(episodes, "episodes")
+    size = episodes if chunk_size is None else _positive_int(chunk_size, "chunk_size")
+    return [min(size, episodes - start) for start in range(0, episodes, size)]
+
+
+def evaluate_many(specs: Sequence[str], scenario: str = DEFAULT_SCENARIO, episodes: int = 20, seed: int = TEST_SEED,
+                  capture_radius: float = CAPTURE_RADIUS, chunk_size: int | None = None, backend: str = "local",
+                  jobs: int = 1, address: str | None = None, device: str = "cpu",
+                  **overrides: Any) -> list[Evaluation]:
+    """:func:`evaluate` every policy of ``specs`` (names or saved-model paths, see :func:`load`) as
+    independent tasks on ``backend`` (see :func:`uav_pursuit_env.backends.run_tasks`).
+
+    Each policy's ``episodes`` are split into batches of ``chunk_size``; batch ``k`` is seeded
+    ``seed + k`` (with one batch, the episodes are those of ``evaluate(policy, ..., seed)``). The
+    results depend on ``(seed, episodes, chunk_size)`` only, not on the backend or ``jobs``.
+    Saved models are loaded inside the tasks: on a cluster, their paths must be readable by the workers.
+    """
+    sizes = chunks(episodes, chunk_size)
+    tasks = [(spec, scenario, n, seed + k, capture_radius, device, dict(overrides))
+             for spec in specs for k, n in enumerate(sizes)]
+    if backend == "ray":
+        init_ray(address, num_cpus=jobs, py_modules=[Path(__file__).resolve().parent])
+    parts = run_tasks(_evaluate_chunk, tasks, backend, jobs, address)
+    evaluations = []
+    for i in range(len(specs)):
+        own = parts[i * len(sizes): (i + 1) * len(sizes)]
+        name = own[0].name
+        same = [e.name for e in parts[:: len(sizes)]].count(name)
+        evaluations.append(Evaluation.concatenate(own, name if same == 1 else f"{name} ({i})"))
+    return evaluations
 
 
 # ---------------------------------------------------------------------------------------------
@@ -324,8 +414,8 @@ def record_video(policy: Any, path: str | Path, scenario: str | Scenario = DEFAU
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m baselines.evaluate", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policy", nargs="+", default=["scripted", "random"], metavar="{scripted,random,PATH.zip}",
-                   help="policies to compare (default: scripted random)")
+    p.add_argument("--policy", nargs="+", action="extend", metavar="{scripted,random,PATH.zip,RLLIB_CHECKPOINT_DIR}",
+                   help="policies to compare, in table order; repeatable (default: scripted random)")
     p.add_argument("--scenario", default=DEFAULT_SCENARIO, choices=sorted(PRESETS))
     p.add_argument("--obs-mode", choices=OBS_MODES, default=None,
                    help="observation mode (default: a saved model's, else the scenario's)")
@@ -333,6 +423,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=TEST_SEED, help=f"seed of the evaluation episodes (default {TEST_SEED})")
     p.add_argument("--capture-radius", type=float, default=CAPTURE_RADIUS)
     p.add_argument("--device", default="cpu")
+    p.add_argument("--chunk-size", type=int, default=None,
+                   help="episodes per task (default: all of a policy's episodes in one batch); chunk k is seeded seed+k")
+    p.add_argument("--backend", choices=BACKENDS, default="local",
+                   help="where the tasks run: local processes or Ray tasks (the ray extra)")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="local worker processes, or the CPUs of a new local Ray instance (default: 1 local, all cores ray)")
+    p.add_argument("--address", default=None,
+                   help="with --backend ray: join this cluster ('auto' after `ray start --head`, or ray://host:10001)")
     p.add_argument("--json", type=Path, help="write the results (summary and per-episode values) as JSON")
     p.add_argument("--markdown", type=Path, help="write the table as Markdown")
     p.add_argument("--plot", type=Path, help="write a distance-to-slot figure (PNG)")
@@ -349,28 +447,37 @@ def _default_obs_mode(policies: Sequence[str]) -> str | None:
     for spec in policies:
         if spec.endswith(".zip"):
             return read_config(spec).layout["obs_mode"]
+        if is_rllib_checkpoint(spec):
+            from .rllib import read_env_config
+
+            return make_scenario(**read_env_config(spec)).obs_mode
     return None
 
 
 def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
     parser = _parser()
     args = parser.parse_args(argv)
+    args.policy = args.policy or ["scripted", "random"]
     try:
+        if args.address is not None and args.backend != "ray":
+            raise ValueError("--address needs --backend ray")
+        jobs = _positive_int(args.jobs if args.jobs is not None else (os.cpu_count() or 1) if args.backend == "ray" else 1,
+                             "--jobs")
+        chunks(args.episodes, args.chunk_size)
         obs_mode = args.obs_mode or _default_obs_mode(args.policy)
         overrides = {} if obs_mode is None else {"obs_mode": obs_mode}
         loaded = [load(spec, args.scenario, device=args.device, **overrides) for spec in args.policy]
-    except (ValueError, FileNotFoundError, TypeError) as exc:
+        for out in (args.json, args.markdown, args.plot, args.video, args.curves and args.curves_plot):
+            if out:
+                out.parent.mkdir(parents=True, exist_ok=True)
+    except (ValueError, OSError, TypeError) as exc:
         parser.error(str(exc))
-    names = [n for n, _, _ in loaded]
-    evaluations = []
-    for (name, policy, env_overrides) in loaded:
-        label = name if names.count(name) == 1 else f"{name} ({len(evaluations)})"
-        evaluations.append(evaluate(policy, args.scenario, args.episodes, args.seed, args.capture_radius,
-                                    name=label, **env_overrides))
+    evaluations = evaluate_many(args.policy, args.scenario, args.episodes, args.seed, args.capture_radius,
+                                args.chunk_size, args.backend, jobs, args.address, args.device, **overrides)
     table = format_table(evaluations)
     settings = evaluations[0].settings
     print(f"scenario {settings['scenario']!r}, obs_mode {settings['obs_mode']!r}, {args.episodes} episodes, "
-          f"seed {args.seed}, capture radius {args.capture_radius} m")
+          f"seed {args.seed}, chunk size {args.chunk_size or args.episodes}, capture radius {args.capture_radius} m")
     print(table)
     if args.markdown:
         args.markdown.write_text(table + "\n")

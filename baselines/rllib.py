@@ -28,13 +28,12 @@ ENV_NAME = "uav_pursuit_env"
 CONFIG_FILE = "uav_pursuit_rllib.json"
 
 
-def _ray():
+def _ppo_config():
     try:
-        import ray
         from ray.rllib.algorithms.ppo import PPOConfig
     except ImportError as err:  # pragma: no cover - depends on the installed extras
         raise ImportError("the rllib backend needs Ray RLlib: pip install 'uav-pursuit-env[ray]'") from err
-    return ray, PPOConfig
+    return PPOConfig
 
 
 def make_env(env_config: dict[str, Any]):
@@ -50,7 +49,7 @@ def build_config(env_config: dict[str, Any], num_env_runners: int = 1, seed: int
                  train_batch_size: int = 4000, minibatch_size: int = 500, num_epochs: int = 5,
                  lr: float = 3e-4, gamma: float = 0.99):
     """A PPO config with one module shared by all agents."""
-    _, PPOConfig = _ray()
+    PPOConfig = _ppo_config()
     from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 
@@ -66,90 +65,111 @@ def build_config(env_config: dict[str, Any], num_env_runners: int = 1, seed: int
     )
 
 
+def read_env_config(checkpoint: str | Path) -> dict[str, Any]:
+    """``{"scenario": name, **overrides}`` a :func:`train_rllib` checkpoint was trained on; ``ValueError``
+    if ``checkpoint`` is not such a checkpoint directory."""
+    config_path = Path(checkpoint) / CONFIG_FILE
+    if not config_path.is_file():
+        raise ValueError(f"{str(checkpoint)!r} is not a uav_pursuit_env RLlib checkpoint (no {CONFIG_FILE})")
+    return dict(json.loads(config_path.read_text())["env_config"])
+
+
+def _save(algo, path: Path, summary: dict[str, Any]) -> str:
+    """Checkpoint ``algo`` into ``path`` with the env config beside it (what :class:`RLlibPolicy` reads)."""
+    checkpoint = algo.save(str(path.resolve())).checkpoint.path
+    (Path(checkpoint) / CONFIG_FILE).write_text(json.dumps(summary, indent=1, default=str))
+    return checkpoint
+
+
 def train_rllib(scenario: str = "cooperative", overrides: dict[str, Any] | None = None, timesteps: int = 20_000,
                 logdir: str | Path = "runs/rllib", seed: int = 0, num_env_runners: int = 1,
                 address: str | None = None, num_cpus: int | None = None, progress: bool = True,
-                **ppo: Any) -> dict[str, Any]:
+                checkpoint_freq: int | None = None, **ppo: Any) -> dict[str, Any]:
     """Train until ``timesteps`` env steps are sampled; checkpoint into ``logdir``; return a summary.
 
     ``ppo`` goes to :func:`build_config` (``train_batch_size``, ``minibatch_size``, ``num_epochs``,
-    ``lr``, ``gamma``). The summary holds the checkpoint path, the per-iteration sampled steps and
-    mean episode returns, and the wall-clock.
+    ``lr``, ``gamma``). Every ``checkpoint_freq`` sampled env steps (default: only at the end) a
+    checkpoint goes to ``logdir/checkpoints/step_<n>``; the final one is ``logdir/checkpoint``. The
+    summary holds the final checkpoint's path, the per-iteration sampled steps and mean episode
+    returns, and the wall-clock; ``logdir/history.json`` keeps it too.
     """
-    ray, _ = _ray()
+    _ppo_config()
     from ray.tune.registry import register_env
+
+    from uav_pursuit_env.backends import init_ray
 
     env_config = {"scenario": scenario, **(overrides or {})}
     make_scenario(scenario, **(overrides or {}))  # clear errors before any Ray start-up
+    build_config(env_config, num_env_runners=num_env_runners, seed=seed, **ppo)  # bad PPO settings, too
     logdir = Path(logdir)
     logdir.mkdir(parents=True, exist_ok=True)
-    if not ray.is_initialized():
-        # ship this repo-only package to the workers (uav_pursuit_env itself is pip-installed there)
-        runtime_env = {"py_modules": [str(Path(__file__).resolve().parent)]}
-        if address is None:
-            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False, runtime_env=runtime_env)
-        else:
-            ray.init(address=address, log_to_driver=False, runtime_env=runtime_env)
+    # ship this repo-only package to the workers (uav_pursuit_env itself is pip-installed there)
+    init_ray(address, num_cpus=num_cpus, py_modules=[Path(__file__).resolve().parent])
     register_env(ENV_NAME, make_env)
     algo = build_config(env_config, num_env_runners=num_env_runners, seed=seed, **ppo).build_algo()
     start = time.perf_counter()
-    history = []
+    summary: dict[str, Any] = {"env_config": env_config, "seed": seed, "num_env_runners": num_env_runners,
+                               "ppo": ppo, "history": []}
     sampled = 0
     try:
         while sampled < timesteps:
             result = algo.train()
             runners = result.get("env_runners", {})
-            sampled = int(runners.get("num_env_steps_sampled_lifetime", sampled))
+            before, sampled = sampled, int(runners.get("num_env_steps_sampled_lifetime", sampled))
             mean_return = runners.get("episode_return_mean")
-            history.append({"iteration": int(result["training_iteration"]), "env_steps": sampled,
-                            "episode_return_mean": None if mean_return is None else float(mean_return)})
+            summary["history"].append({
+                "iteration": int(result["training_iteration"]), "env_steps": sampled,
+                "wall_clock": round(time.perf_counter() - start, 1),
+                "episode_return_mean": None if mean_return is None else float(mean_return)})
             if progress:
-                print(f"[rllib] iteration {history[-1]['iteration']}: {sampled} env steps, "
-                      f"mean episode return {history[-1]['episode_return_mean']}")
-        checkpoint = algo.save(str((logdir / "checkpoint").resolve())).checkpoint.path
+                print(f"[rllib] iteration {summary['history'][-1]['iteration']}: {sampled} env steps, "
+                      f"mean episode return (summed over agents) {summary['history'][-1]['episode_return_mean']}", flush=True)
+            if checkpoint_freq and sampled // checkpoint_freq > before // checkpoint_freq and sampled < timesteps:
+                _save(algo, logdir / "checkpoints" / f"step_{sampled}", summary)
+        summary["wall_time_s"] = time.perf_counter() - start
+        summary["checkpoint"] = _save(algo, logdir / "checkpoint", summary)
     finally:
         algo.stop()
-    summary = {"checkpoint": checkpoint, "env_config": env_config, "seed": seed, "history": history,
-               "wall_time_s": time.perf_counter() - start}
-    (Path(checkpoint) / CONFIG_FILE).write_text(json.dumps(summary, indent=1, default=str))
+    (logdir / "history.json").write_text(json.dumps(summary, indent=1, default=str))
     return summary
 
 
 class RLlibPolicy:
-    """A trained shared RLlib module as ``act(observations) -> actions`` (the mean action)."""
+    """A trained shared RLlib module as ``act(observations) -> actions`` (the mean action), or
+    ``act_batch(obs (B, N, D)) -> (B, N, A)`` over many episodes at once."""
 
-    def __init__(self, module, action_dim: int, agents: list[str]) -> None:
+    def __init__(self, module, scenario, overrides: dict[str, Any]) -> None:
         self.module = module
-        self.action_dim = action_dim
-        self.agents = agents
+        self.scenario = scenario
+        self.overrides = overrides  # the env settings it was trained with
+        self.action_dim = 3 + scenario.message_dim
+        self.agents = [f"chaser_{i}" for i in range(scenario.n_chasers)]
 
     @classmethod
-    def from_checkpoint(cls, checkpoint: str | Path) -> "RLlibPolicy":
-        """Load the shared module of an :func:`train_rllib` checkpoint."""
+    def from_checkpoint(cls, checkpoint: str | Path) -> RLlibPolicy:
+        """Load the shared module of a :func:`train_rllib` checkpoint."""
         from ray.rllib.core.rl_module.rl_module import RLModule
 
-        checkpoint = Path(checkpoint)
-        config_path = checkpoint / CONFIG_FILE
-        if not config_path.is_file():
-            raise ValueError(f"{checkpoint} is not a uav_pursuit_env RLlib checkpoint (no {CONFIG_FILE})")
-        summary = json.loads(config_path.read_text())
-        env_config = dict(summary["env_config"])
-        sc = make_scenario(env_config.pop("scenario"), **env_config)
-        module = RLModule.from_checkpoint(str(checkpoint / "learner_group" / "learner" / "rl_module" / MODULE_ID))
-        policy = cls(module, 3 + sc.message_dim, [f"chaser_{i}" for i in range(sc.n_chasers)])
-        policy.env_config = summary["env_config"]
-        return policy
+        overrides = read_env_config(checkpoint)
+        sc = make_scenario(overrides.pop("scenario"), **overrides)
+        module = RLModule.from_checkpoint(str(Path(checkpoint) / "learner_group" / "learner" / "rl_module" / MODULE_ID))
+        return cls(module, sc, overrides)
 
     def reset(self) -> None:
         """Stateless (kept for the common policy interface)."""
 
-    def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
         import torch
         from ray.rllib.core import Columns
 
-        agents = [a for a in self.agents if a in observations]
-        obs = torch.as_tensor(np.stack([observations[a] for a in agents]), dtype=torch.float32)
+        obs = np.asarray(obs)
+        flat = torch.as_tensor(obs.reshape(-1, obs.shape[-1]), dtype=torch.float32)
         with torch.no_grad():
-            out = self.module.forward_inference({Columns.OBS: obs})
+            out = self.module.forward_inference({Columns.OBS: flat})
         mean = out[Columns.ACTION_DIST_INPUTS][:, : self.action_dim].numpy()
-        return {a: np.clip(mean[i], -1.0, 1.0).astype(np.float32) for i, a in enumerate(agents)}
+        return np.clip(mean, -1.0, 1.0).astype(np.float32).reshape(*obs.shape[:-1], self.action_dim)
+
+    def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        agents = [a for a in self.agents if a in observations]
+        actions = self.act_batch(np.stack([observations[a] for a in agents]))
+        return {a: actions[i] for i, a in enumerate(agents)}

@@ -25,6 +25,7 @@ for another observation layout is refused with a clear error (:func:`check_layou
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import platform
@@ -41,7 +42,13 @@ import torch
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.running_mean_std import RunningMeanStd
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor, VecNormalize, unwrap_vec_normalize
+from stable_baselines3.common.vec_env import (
+    VecEnv,
+    VecEnvWrapper,
+    VecMonitor,
+    VecNormalize,
+    unwrap_vec_normalize,
+)
 
 import uav_pursuit_env
 from uav_pursuit_env.observations import ObservationLayout
@@ -467,7 +474,7 @@ def build_model(algo: str, venv: VecEnv, hyperparameters: Mapping[str, Any], see
                 device: str = "cpu", tensorboard_log: str | None = None) -> BaseAlgorithm:
     """A fresh SB3 model (``"MlpPolicy"``) on ``venv`` (see :func:`default_hyperparameters` for the extra keys)."""
     cls = ALGORITHMS[check_choice(algo, ALGORITHMS, "algo")]
-    hyper = dict(hyperparameters)
+    hyper = copy.deepcopy(dict(hyperparameters))  # SB3 writes into policy_kwargs
     speed_log_std = hyper.pop("speed_log_std", None)
     schedule = check_choice(hyper.pop("lr_schedule", "constant"), LR_SCHEDULES, "lr_schedule")
     if schedule == "linear":

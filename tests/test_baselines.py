@@ -213,6 +213,12 @@ def test_ppo_learning_check_across_seeds():
     (["--vec", "ray"], "--vec must be one of ['native', 'supersuit']"),
     (["--timesteps", "0"], "--timesteps must be a positive integer"),
     (["--residual-scale", "0.5"], "--residual-scale needs --residual"),
+    (["--backend", "tune"], "--backend must be one of ['rllib', 'sb3'], got 'tune'"),
+    (["--address", "auto"], "--address needs --backend rllib"),
+    (["--backend", "rllib", "--algo", "sac"], "--backend rllib trains PPO only, got --algo 'sac'"),
+    (["--backend", "rllib", "--vec", "supersuit", "--shaping", "none"], "--vec, --shaping only apply to --backend sb3"),
+    (["--backend", "rllib", "--device", "cuda"], "--backend rllib trains on the CPU here"),
+    (["--backend", "rllib", "--hp", "n_steps=64"], "--hp ['n_steps'] are not RLlib PPO settings here"),
 ])
 def test_bad_arguments_fail_before_training(tmp_path, capsys, args, message):
     with pytest.raises(SystemExit) as exc:
@@ -256,3 +262,28 @@ def test_files_that_are_not_saved_policies_are_refused(tmp_path):
     model.save(tmp_path / "plain.zip")  # saved by SB3 alone: no config
     with pytest.raises(ValueError, match="was not saved by baselines.sb3.save_policy"):
         sb3.read_config(tmp_path / "plain.zip")
+
+
+def test_chunked_evaluation_is_one_batch_per_chunk_on_any_backend():
+    from baselines.evaluate import chunks, evaluate_many
+
+    assert chunks(7, None) == [7] and chunks(7, 3) == [3, 3, 1]
+    with pytest.raises(ValueError, match="chunk_size must be a positive integer"):
+        chunks(7, 0)
+    one, = evaluate_many(["scripted"], "cooperative", 3, TEST_SEED, obs_mode="truth", max_steps=30)
+    direct = evaluate(ScriptedPolicy(make_scenario("cooperative", obs_mode="truth", max_steps=30)), "cooperative", 3,
+                      TEST_SEED, obs_mode="truth", max_steps=30)
+    np.testing.assert_array_equal(one.metrics["return"], direct.metrics["return"])  # one chunk: plain evaluate()
+    # chunk k is the batch seeded seed + k, whether run here or over worker processes
+    serial = evaluate_many(["scripted", "random"], "cooperative", 5, TEST_SEED, chunk_size=2, obs_mode="truth", max_steps=30)
+    pooled = evaluate_many(["scripted", "random"], "cooperative", 5, TEST_SEED, chunk_size=2, jobs=2,
+                           obs_mode="truth", max_steps=30)
+    second = evaluate(ScriptedPolicy(make_scenario("cooperative", obs_mode="truth", max_steps=30)), "cooperative", 2,
+                      TEST_SEED + 1, obs_mode="truth", max_steps=30)
+    for a, b in zip(serial, pooled):
+        assert a.name == b.name and a.settings == b.settings
+        for key in a.metrics:
+            np.testing.assert_array_equal(a.metrics[key], b.metrics[key])
+    np.testing.assert_array_equal(serial[0].metrics["return"][2:4], second.metrics["return"])
+    assert serial[0].metrics["return"].shape == (5,) and serial[0].distance.shape == (5, 30)
+    assert ranking(serial) == ["scripted", "random"]

@@ -2,13 +2,14 @@
 
 import json
 
+import numpy as np
 import pytest
 
 ray = pytest.importorskip("ray", reason="the ray extra is not installed")
 
-from uav_pursuit_env.backends import run_tasks  # noqa: E402
-from uav_pursuit_env.dynamics import wrap_angle  # noqa: E402
-from uav_pursuit_env.reproduce import reproduce  # noqa: E402
+from uav_pursuit_env.backends import run_tasks
+from uav_pursuit_env.dynamics import wrap_angle
+from uav_pursuit_env.reproduce import reproduce
 
 
 @pytest.fixture(scope="module")
@@ -47,3 +48,15 @@ def test_reproduce_on_ray_matches_local(local_ray, tmp_path):
     remote = reproduce(names, runs=3, out=tmp_path / "ray", progress=False, steps=40, backend="ray")
     assert _numbers(local) == _numbers(remote)
     assert remote["meta"]["backend"] == "ray"
+
+
+def test_evaluate_on_ray_matches_local(local_ray):
+    from baselines.evaluate import evaluate_many
+
+    kwargs = {"episodes": 5, "chunk_size": 2, "obs_mode": "measurement", "max_steps": 40}
+    local = evaluate_many(["scripted", "random"], "cooperative", **kwargs)
+    remote = evaluate_many(["scripted", "random"], "cooperative", backend="ray", jobs=2, **kwargs)
+    for a, b in zip(local, remote):
+        assert a.name == b.name and a.settings == b.settings
+        for key in a.metrics:
+            np.testing.assert_array_equal(a.metrics[key], b.metrics[key])

@@ -1,34 +1,50 @@
-"""RLlib on a local Ray instance: one short PPO iteration trains, checkpoints, restores and acts."""
+"""RLlib on a local Ray instance: ``train.py --backend rllib`` runs one short PPO iteration, checkpoints,
+and its policy restores, acts and enters the common evaluation table."""
+
+import json
 
 import numpy as np
 import pytest
 
 pytest.importorskip("ray.rllib", reason="the ray extra is not installed")
 
-import uav_pursuit_env  # noqa: E402
-from baselines.rllib import RLlibPolicy, train_rllib  # noqa: E402
+import train
+import uav_pursuit_env
+from baselines.evaluate import TEST_SEED, evaluate_many, load
+from baselines.rllib import RLlibPolicy
+
+ENV = {"obs_mode": "measurement", "max_steps": 100}
 
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     import ray
 
-    out = tmp_path_factory.mktemp("rllib")
-    summary = train_rllib("cooperative", {"obs_mode": "measurement", "max_steps": 100}, timesteps=400, logdir=out,
-                          num_cpus=2, progress=False, train_batch_size=400, minibatch_size=200, num_epochs=1)
+    logdir = tmp_path_factory.mktemp("rllib")
+    results = train.main(["--backend", "rllib", "--obs-mode", "measurement", "--max-steps", "100",
+                          "--timesteps", "2400", "--checkpoint-freq", "600", "--num-env-runners", "1",
+                          "--eval-episodes", "3", "--hp", "train_batch_size=400", "--hp", "minibatch_size=200",
+                          "--hp", "num_epochs=1", "--logdir", str(logdir), "--no-progress-bar"])
     ray.shutdown()
-    return summary
+    return logdir, results
 
 
-def test_one_iteration_trains_and_checkpoints(trained):
-    assert trained["history"][-1]["env_steps"] >= 400
-    assert np.isfinite(trained["history"][-1]["episode_return_mean"])
+def test_train_py_rllib_trains_checkpoints_and_evaluates(trained):
+    logdir, results = trained
+    history = json.loads((logdir / "history.json").read_text())["history"]
+    assert history[-1]["env_steps"] >= 800 and len(history) == 2 and np.isfinite(history[-1]["episode_return_mean"])
+    assert (logdir / "checkpoint").is_dir() and list((logdir / "checkpoints").glob("step_*"))
+    assert [p["name"] for p in results["policies"]] == ["random", "scripted", "RLlib PPO"]
+    assert results["backend"] == "rllib" and (logdir / "results.md").is_file()
+    assert all(p["settings"]["max_steps"] == 100 and p["settings"]["episodes"] == 3 for p in results["policies"])
 
 
 def test_restored_policy_acts_like_every_policy(trained):
-    policy = RLlibPolicy.from_checkpoint(trained["checkpoint"])
-    env = uav_pursuit_env.parallel_env("cooperative", obs_mode="measurement", max_steps=100)
-    obs, _ = env.reset(seed=10_000)
+    logdir, results = trained
+    policy = RLlibPolicy.from_checkpoint(logdir / "checkpoint")
+    assert policy.overrides == ENV
+    env = uav_pursuit_env.parallel_env("cooperative", **ENV)
+    obs, _ = env.reset(seed=TEST_SEED)
     total = 0.0
     while env.agents:
         actions = policy.act(obs)
@@ -36,9 +52,19 @@ def test_restored_policy_acts_like_every_policy(trained):
         obs, rewards, *_ = env.step(actions)
         total += sum(rewards.values())
     assert np.isfinite(total)
-    # deterministic: the same observations give the same actions
-    again = policy.act(obs)
-    assert all(np.array_equal(again[k], policy.act(obs)[k]) for k in again)
+    # deterministic, and act() is act_batch() of one episode
+    batch = policy.act_batch(np.stack([obs[a] for a in policy.agents])[None])[0]
+    assert all(np.array_equal(batch[i], policy.act(obs)[a]) for i, a in enumerate(policy.agents))
+    # the evaluation table of the run is reproduced from the checkpoint alone
+    again, = evaluate_many([str(logdir / "checkpoint")], "cooperative", 3, TEST_SEED)
+    recorded = results["policies"][2]["summary"]
+    assert again.summary()["return"][0] == pytest.approx(recorded["return"]["mean"], rel=1e-6)
+
+
+def test_checkpoint_for_another_layout_is_refused(trained):
+    logdir, _ = trained
+    with pytest.raises(ValueError, match="observation layout"):
+        load(str(logdir / "checkpoint"), "cooperative", n_chasers=4)
 
 
 def test_not_a_checkpoint(tmp_path):

@@ -15,10 +15,34 @@ in the order given; only the wall-clock differs.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from typing import Any, Callable, Iterable, Sequence
+from pathlib import Path
+from typing import Any
 
 BACKENDS = ("local", "ray")
+
+
+def init_ray(address: str | None = None, num_cpus: int | None = None, py_modules: Sequence[str | Path] = ()):
+    """The ``ray`` module, initialised: joined to ``address`` (``"auto"``: the cluster of ``ray start
+    --head`` on this machine; ``"ray://host:10001"``: a remote one), or a new local instance with
+    ``num_cpus`` CPUs (default: all) when ``address`` is None. A Ray instance this process already
+    started or joined is reused as it is.
+
+    ``py_modules`` are local package directories shipped to every worker (``runtime_env``), for
+    code that is not pip-installed on the cluster, such as this repository's ``baselines``.
+    """
+    try:
+        import ray
+    except ImportError as err:  # pragma: no cover - depends on the installed extras
+        raise ImportError("the ray backend needs Ray: pip install 'uav-pursuit-env[ray]'") from err
+    if not ray.is_initialized():
+        runtime_env = {"py_modules": [str(Path(m).resolve()) for m in py_modules]} if py_modules else None
+        if address is None:
+            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False, runtime_env=runtime_env)
+        else:
+            ray.init(address=address, log_to_driver=False, runtime_env=runtime_env)
+    return ray
 
 
 def run_tasks(
@@ -57,15 +81,7 @@ def run_tasks(
 
 def _run_ray(fn: Callable[..., Any], tasks: Iterable[tuple], jobs: int, address: str | None,
              done: Callable[[int, Any], None]) -> None:
-    try:
-        import ray
-    except ImportError as err:  # pragma: no cover - depends on the installed extras
-        raise ImportError("the ray backend needs Ray: pip install 'uav-pursuit-env[ray]'") from err
-    if not ray.is_initialized():
-        if address is None:
-            ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False)
-        else:
-            ray.init(address=address, log_to_driver=False)
+    ray = init_ray(address, num_cpus=jobs)
     remote = ray.remote(fn)
     pending = {remote.remote(*args): i for i, args in enumerate(tasks)}
     while pending:

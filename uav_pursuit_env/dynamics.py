@@ -196,6 +196,7 @@ class VehicleModel:
     command_high: tuple[float, float, float] | None = None
     substeps: int = 4
     _gains: np.ndarray = field(init=False, repr=False, compare=False)
+    _kernel_params: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         try:
@@ -219,6 +220,15 @@ class VehicleModel:
         if not isinstance(self.substeps, (int, np.integer)) or self.substeps < 1:
             raise ValueError(f"substeps must be a positive integer, got {self.substeps!r}")
         object.__setattr__(self, "_gains", gains)
+        params = np.array([self.model is Model.ACCELERATION, *gains, v_min, v_max, self.gamma_limit, self.substeps],
+                          dtype=float)
+        object.__setattr__(self, "_kernel_params", params)
+
+    @property
+    def kernel_params(self) -> np.ndarray:
+        """The model packed for the compiled kernels (:mod:`.kernels`, indices ``P_*``):
+        ``[is_acceleration, c1, c2, c3, v_min, v_max, gamma_limit, substeps]``."""
+        return self._kernel_params
 
     # -- model functions -------------------------------------------------------------------
     def rhs(self, state: np.ndarray, command: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels
 from . import topology as topo
 from .dynamics import CHI, GAMMA, STATE_DIM, V, Model, VehicleModel, acceleration, velocity, wrap_angle
 from .links import LinkChannel
@@ -38,12 +39,18 @@ from .estimation import nees
 from .navigation import NavigationFilters
 from .config import RandomTarget, Scenario
 from .sensor_faults import SensorFaultProcess
+from .sensors import RANGE
 
 ACTION_DIM = 3
 #: Chi-square probability of the env-run target filters' outlier gate under sensor faults.
 OUTLIER_GATE = 0.999
 #: Scales of the 1-sigma entries in estimate-mode observations: position, speed, gamma, chi.
 _SIGMA_SCALE = np.array([POSITION_SCALE] * 3 + [SPEED_SCALE, 1.0, 1.0])
+#: Stand-ins passed to kernels.vehicle_step when the truth has no process noise.
+_NO_NOISE = np.zeros(0)
+_NO_NORMALS = np.zeros((1, 1, 3))
+#: Stand-in for the seeker readings passed to kernels.observe outside measurement mode.
+_NO_READINGS = np.zeros((0, 0, 3))
 
 
 def _decay_rates(vehicle: VehicleModel, relative_course: bool) -> np.ndarray:
@@ -121,6 +128,7 @@ class PursuitWorld:
         self.action_dim = ACTION_DIM + scenario.message_dim
         self._others = others_index(N)
         self._offsets = np.asarray(scenario.offsets, dtype=float)  # (N, 3)
+        self._scaled_offsets = self._offsets / POSITION_SCALE
         self._rel_offsets = (self._offsets[self._others] - self._offsets[:, None, :]) / POSITION_SCALE
         self._topology_tables()
         self.rng = np.random.default_rng()
@@ -183,12 +191,18 @@ class PursuitWorld:
             B = len(t)
             return (np.broadcast_to(self._adjacency_table[0], (B, self.n, self.n)),
                     np.broadcast_to(self._pinning_table[0], (B, self.n)))
+        k = self._topology_index(t)
+        return self._adjacency_table[k], self._pinning_table[k]
+
+    def _topology_index(self, t: np.ndarray) -> np.ndarray:
+        """Index ``(B,)`` into the stacked adjacency / pinning tables of the topology at times ``t``."""
+        if len(self._switch_times) == 1:
+            return np.zeros(len(t), dtype=np.int64)
         # 1e-9 s guards the k*dt clock against landing a rounding error short of a switch time
         tt = np.asarray(t, dtype=float) + 1e-9
         if self._period is not None:
             tt = np.fmod(tt, self._period)
-        k = np.searchsorted(self._switch_times, tt, side="right") - 1
-        return self._adjacency_table[k], self._pinning_table[k]
+        return np.searchsorted(self._switch_times, tt, side="right") - 1
 
     @property
     def time(self) -> np.ndarray:
@@ -304,9 +318,18 @@ class PursuitWorld:
         if self.scenario.obs_mode == "truth" or len(idx) == 0:
             return
         chasers = self.chasers[idx]
-        self._gps[idx] = self.gps_sensor.measure(chasers, self.rng, self._gps_noise[idx])
-        self._seeker[idx] = self.seeker_sensor.measure(self.target[idx][:, None, :], chasers, self.rng,
-                                                        self._seeker_noise[idx])
+        seeker = self.seeker_sensor
+        # noise drawn as GpsImu.measure and Seeker.measure draw it (GPS first); range-dependent
+        # seeker noise (Eqs. 3.37-3.38) takes its variance at the true range
+        gps_noise = self.gps_sensor.noise.draw(self.rng, self._gps_noise[idx])
+        clean = np.ascontiguousarray(np.broadcast_to(seeker.expected(self.target[idx][:, None, :], chasers),
+                                                     chasers.shape[:-1] + (3,)))  # ground seeker: (m, 1, 3)
+        seeker_noise = seeker.noise.draw(self.rng, self._seeker_noise[idx], range=clean[..., RANGE])
+        gps, readings = np.empty_like(chasers), np.empty_like(clean)
+        kernels.measure(chasers, np.ascontiguousarray(np.broadcast_to(gps_noise, gps.shape)), clean,
+                        np.ascontiguousarray(np.broadcast_to(seeker_noise, clean.shape)), gps, readings)
+        self._gps[idx] = gps
+        self._seeker[idx] = readings
 
     def _apply_sensor_faults(self, idx: np.ndarray) -> None:
         """Sensor faults on this period's readings of episodes ``idx``."""
@@ -349,21 +372,31 @@ class PursuitWorld:
         sc, lay = self.scenario, self.layout
         B, N = self.batch_size, self.n
         out = np.zeros((B, N, lay.size))
-        nav = self._navigation()
-        pos, vel = nav[..., :3], velocity(nav)
-        g, c = nav[..., GAMMA], nav[..., CHI]
-        s = out[..., : lay.self_dim]
-        s[..., 0:3] = pos / POSITION_SCALE
-        s[..., 3:6] = vel / SPEED_SCALE
-        s[..., 6] = nav[..., V] / SPEED_SCALE
-        s[..., 7], s[..., 8], s[..., 9], s[..., 10] = np.sin(g), np.cos(g), np.sin(c), np.cos(c)
-        s[..., 11:14] = self._offsets / POSITION_SCALE
-        s[..., 14] = (self.steps / sc.max_steps)[:, None]
+        nav = np.ascontiguousarray(self._navigation())
+        measurement = sc.obs_mode == "measurement"
+        t0 = lay.target_start
+        # self block, fault-free neighbour slots and the measurement-mode target block
+        kernels.observe(nav, self._scaled_offsets, self._rel_offsets, self._others, self.steps / sc.max_steps,
+                        self._topology_index(self.time), self._adjacency_table, self._pinning_table, self.messages,
+                        self.links is None, self._seeker if measurement else _NO_READINGS, t0,
+                        t0 + lay.target_dim, lay.neighbor_dim, out)
         faults = self.sensor_faults
         if faults is not None:
-            s[..., lay.gps_valid_index] = faults.gps_valid
+            out[..., lay.gps_valid_index] = faults.gps_valid
+        if not measurement or faults is not None or self.links is not None:
+            self._observe_numpy(nav, out)
+        np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
+        self._obs = out
+        return out
 
-        A, b = self.topology_at(self.time)
+    def _observe_numpy(self, nav: np.ndarray, out: np.ndarray) -> None:
+        """The observation entries :func:`kernels.observe` leaves: the truth / estimate target
+        blocks, the estimate-mode 1-sigmas, the sensor-fault flags and the link-fault neighbour slots."""
+        sc, lay = self.scenario, self.layout
+        B, N = self.batch_size, self.n
+        pos, vel = nav[..., :3], velocity(nav)
+        faults = self.sensor_faults
+        _, b = self.topology_at(self.time)
         pinned = b > 0  # (B, N)
         t0 = lay.target_start
         tgt = out[..., t0 : t0 + lay.target_dim]
@@ -372,12 +405,7 @@ class PursuitWorld:
             tgt[..., 1:4] = (self.target[:, None, :3] - pos) / POSITION_SCALE
             tgt[..., 4:7] = (velocity(self.target)[:, None, :] - vel) / SPEED_SCALE
             tgt[..., 7:10] = self.target_acceleration()[:, None, :] / ACCEL_SCALE
-        elif sc.obs_mode == "measurement":
-            tgt[..., 0] = pinned
-            tgt[..., 1] = self._seeker[..., 0] / POSITION_SCALE
-            tgt[..., 2] = self._seeker[..., 1] / np.pi
-            tgt[..., 3] = self._seeker[..., 2] / (np.pi / 2)
-        else:
+        elif sc.obs_mode == "estimate":
             f = self.filters
             pinned = pinned & f.target_started
             t_pos, t_vel, t_acc = f.target_kinematics(self.time)
@@ -386,35 +414,23 @@ class PursuitWorld:
             tgt[..., 4:7] = (t_vel - vel) / SPEED_SCALE
             tgt[..., 7:10] = t_acc / ACCEL_SCALE
             tgt[..., 10:16] = _sigma(f.target_covariance)
-            s[..., 15:21] = _sigma(f.own_covariance)
+            out[..., 15:21] = _sigma(f.own_covariance)
         if faults is not None:
             tgt[..., lay.measured_index] = faults.seeker_valid
-        tgt *= pinned[..., None]
+        tgt *= pinned[..., None]  # (measurement mode: the kernel's entries are already masked, x * 1 * 1 = x)
 
-        if N > 1:
+        if N > 1 and self.links is not None:
             nb = out[..., t0 + lay.target_dim :].reshape(B, N, N - 1, lay.neighbor_dim)
-            if self.links is None:
-                linked = np.take_along_axis(A, self._others[None], axis=2) > 0  # (B, N, N-1)
-                nb[..., 0] = linked
-                nb[..., 1:4] = (pos[:, self._others] - pos[:, :, None, :]) / POSITION_SCALE
-                nb[..., 4:7] = (vel[:, self._others] - vel[:, :, None, :]) / SPEED_SCALE
-                nb[..., 7:10] = self._rel_offsets
-                if sc.message_dim:
-                    nb[..., 10 : 10 + sc.message_dim] = self.messages[:, self._others]
-            else:
-                # the last packet delivered from each chaser, relative to the agent's state now
-                held = self.links.held
-                linked = self.links.held_mask(self.steps)
-                nb[..., 0] = linked
-                nb[..., 1:4] = (held[..., :3] - pos[:, :, None, :]) / POSITION_SCALE
-                nb[..., 4:7] = (held[..., 3:6] - vel[:, :, None, :]) / SPEED_SCALE
-                nb[..., 7:10] = self._rel_offsets
-                nb[..., 10 : 10 + sc.message_dim] = held[..., STATE_DIM:]
-                nb[..., lay.age_index] = self.links.ages(self.steps) / AGE_SCALE
+            # the last packet delivered from each chaser, relative to the agent's state now
+            held = self.links.held
+            linked = self.links.held_mask(self.steps)
+            nb[..., 0] = linked
+            nb[..., 1:4] = (held[..., :3] - pos[:, :, None, :]) / POSITION_SCALE
+            nb[..., 4:7] = (held[..., 3:6] - vel[:, :, None, :]) / SPEED_SCALE
+            nb[..., 7:10] = self._rel_offsets
+            nb[..., 10 : 10 + sc.message_dim] = held[..., STATE_DIM:]
+            nb[..., lay.age_index] = self.links.ages(self.steps) / AGE_SCALE
             nb *= linked[..., None]
-        np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
-        self._obs = out
-        return out
 
     def state(self) -> np.ndarray:
         """Global state ``(B, S)`` for centralised critics: every vehicle's position / L and
@@ -470,17 +486,20 @@ class PursuitWorld:
 
         live = ~self.done
         course_before = self.chasers[..., CHI].copy()
-        new_chasers = sc.chaser.step(self.chasers, saturated, sc.dt)
-        new_target = sc.target.step(self.target, target_cmd, sc.dt)
-        if self._process_std is not None:
+        B = self.batch_size
+        if self._process_std is None:
+            target_std = chaser_std = _NO_NOISE
+            target_normals = chaser_normals = _NO_NORMALS
+        else:
             # exact per-period increments of white noise of density Q on each channel (ERRATA)
             target_std, chaser_std = self._process_std
-            new_target[..., 3:] += self.rng.standard_normal(new_target[..., 3:].shape) * target_std
-            new_chasers[..., 3:] += self.rng.standard_normal(new_chasers[..., 3:].shape) * chaser_std
-            sc.target.project(new_target)
-            sc.chaser.project(new_chasers)
-        self.chasers[live] = new_chasers[live]
-        self.target[live] = new_target[live]
+            target_normals = self.rng.standard_normal((B, 1, 3))
+            chaser_normals = self.rng.standard_normal((B, self.n, 3))
+        kernels.vehicle_step(self.chasers, saturated, sc.chaser.kernel_params, sc.dt, live, chaser_std,
+                             chaser_normals)
+        kernels.vehicle_step(self.target.reshape(B, 1, STATE_DIM),
+                             np.ascontiguousarray(target_cmd, dtype=float).reshape(B, 1, 3),
+                             sc.target.kernel_params, sc.dt, live, target_std, target_normals)
         if sc.message_dim:
             self.messages[live] = clipped_actions[live][..., ACTION_DIM:]
         self.last_action[live] = clipped_actions[live]

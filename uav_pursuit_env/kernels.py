@@ -1,0 +1,227 @@
+"""Compiled (numba) kernels of the simulation's hot path.
+
+One module for every loop that :class:`~uav_pursuit_env.world.PursuitWorld` runs each control
+period, so that a step costs a handful of compiled calls instead of about 1,400 NumPy calls on
+arrays of a few elements. Each kernel implements the same equations, in the same floating-point
+order, as the NumPy library function it stands in for in the hot path (named in its docstring);
+``tests/test_kernels.py`` checks every kernel against that reference. The NumPy functions remain
+the library API.
+
+Conventions: float64 C-contiguous arrays only, so each kernel compiles to one signature (compiled
+once and cached on disk, ``cache=True``); outputs are written into arrays the caller owns.
+Random numbers are never drawn here: the caller draws them from the world's
+``np.random.Generator`` exactly as the NumPy path does and passes them in, so the random stream,
+and with it every seeded episode, is unchanged.
+
+Vehicle parameters are packed by :meth:`~uav_pursuit_env.dynamics.VehicleModel.kernel_params`
+into a float64 vector (indices ``P_*`` below).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: Indices into a vehicle's packed parameter vector (VehicleModel.kernel_params).
+P_ACCELERATION, P_C1, P_C2, P_C3, P_V_MIN, P_V_MAX, P_GAMMA_LIMIT, P_SUBSTEPS = range(8)
+N_PARAMS = 8
+
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+
+
+#: Options of every kernel: cached compilation, NumPy's floating-point error model (0/0 is NaN,
+#: as in the NumPy functions the kernels stand in for, instead of Python's ZeroDivisionError).
+_OPTIONS = {"cache": True, "error_model": "numpy"}
+
+
+@njit(inline="always", **_OPTIONS)
+def _mod_2pi(a: float) -> float:
+    """NumPy's floating ``np.mod(a, 2 pi)``: ``fmod`` shifted into [0, 2 pi)."""
+    m = np.fmod(a, _TWO_PI)
+    if m != 0.0:
+        if m < 0.0:
+            m += _TWO_PI
+    else:
+        m = 0.0
+    return m
+
+
+@njit(inline="always", **_OPTIONS)
+def wrap(angle: float) -> float:
+    """:func:`~uav_pursuit_env.dynamics.wrap_angle` of one angle: ``pi - mod(pi - a, 2 pi)`` in (-pi, pi]."""
+    return _PI - _mod_2pi(_PI - angle)
+
+
+@njit(inline="always", **_OPTIONS)
+def _rhs(x0, x1, x2, v, g, c, u0, u1, u2, p):
+    """State derivative of Eq. 2.1 (autopilot) or Eq. 2.6 (acceleration) at one state: the
+    scalar form of ``dynamics.autopilot_rhs`` / ``dynamics.acceleration_rhs``."""
+    cg = math.cos(g)
+    vcg = v * cg
+    d0 = vcg * math.cos(c)
+    d1 = vcg * math.sin(c)
+    d2 = v * math.sin(g)
+    d3 = p[P_C1] * (u0 - v)
+    if p[P_ACCELERATION] != 0.0:
+        d4 = u2 / v
+        d5 = u1 / (v * cg)
+    else:
+        d4 = p[P_C2] * (u1 - g)
+        d5 = p[P_C3] * wrap(u2 - c)
+    return d0, d1, d2, d3, d4, d5
+
+
+@njit(inline="always", **_OPTIONS)
+def _project(v, g, c, p):
+    """``VehicleModel.project`` of one state's (v, gamma, chi): speed band, |gamma| limit, chi wrapped."""
+    if v < p[P_V_MIN]:
+        v = p[P_V_MIN]
+    elif v > p[P_V_MAX]:
+        v = p[P_V_MAX]
+    lim = p[P_GAMMA_LIMIT]
+    if g < -lim:
+        g = -lim
+    elif g > lim:
+        g = lim
+    return v, g, wrap(c)
+
+
+@njit(**_OPTIONS)
+def vehicle_step(state: np.ndarray, command: np.ndarray, params: np.ndarray, dt: float,
+                 live: np.ndarray, std: np.ndarray, normals: np.ndarray) -> None:
+    """Advance vehicles ``state`` ``(B, K, 6)`` in place by one control period ``dt``.
+
+    The zero-order-held ``command`` ``(B, K, 3)`` (already saturated) drives Eq. 2.1 or Eq. 2.6
+    (``params``); integration is classical RK4 (Sec. 2.7) in ``params[P_SUBSTEPS]`` sub-steps,
+    each followed by the projection onto the physical set -- ``VehicleModel.step``. Then, if
+    ``std`` ``(3,)`` is non-empty, the truth process noise ``std * normals`` ``(B, K, 3)`` is added
+    to (v, gamma, chi) and the state projected again (``PursuitWorld.step``, ERRATA "process
+    noise"). Only episodes with ``live[b]`` are advanced; the others stay frozen.
+    """
+    B, K = state.shape[0], state.shape[1]
+    n_sub = int(params[P_SUBSTEPS])
+    h = dt / n_sub
+    hh = 0.5 * h
+    h6 = h / 6.0
+    noisy = std.shape[0] > 0
+    for b in range(B):
+        if not live[b]:
+            continue
+        for k in range(K):
+            u0, u1, u2 = command[b, k, 0], command[b, k, 1], command[b, k, 2]
+            x0, x1, x2, x3, x4, x5 = (state[b, k, 0], state[b, k, 1], state[b, k, 2],
+                                      state[b, k, 3], state[b, k, 4], state[b, k, 5])
+            for _ in range(n_sub):
+                a0, a1, a2, a3, a4, a5 = _rhs(x0, x1, x2, x3, x4, x5, u0, u1, u2, params)
+                b0, b1, b2, b3, b4, b5 = _rhs(x0 + hh * a0, x1 + hh * a1, x2 + hh * a2,
+                                              x3 + hh * a3, x4 + hh * a4, x5 + hh * a5, u0, u1, u2, params)
+                c0, c1, c2, c3, c4, c5 = _rhs(x0 + hh * b0, x1 + hh * b1, x2 + hh * b2,
+                                              x3 + hh * b3, x4 + hh * b4, x5 + hh * b5, u0, u1, u2, params)
+                d0, d1, d2, d3, d4, d5 = _rhs(x0 + h * c0, x1 + h * c1, x2 + h * c2,
+                                              x3 + h * c3, x4 + h * c4, x5 + h * c5, u0, u1, u2, params)
+                x0 = x0 + h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+                x1 = x1 + h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+                x2 = x2 + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+                x3 = x3 + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+                x4 = x4 + h6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
+                x5 = x5 + h6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
+                x3, x4, x5 = _project(x3, x4, x5, params)
+            if noisy:
+                x3, x4, x5 = _project(x3 + normals[b, k, 0] * std[0], x4 + normals[b, k, 1] * std[1],
+                                      x5 + normals[b, k, 2] * std[2], params)
+            state[b, k, 0], state[b, k, 1], state[b, k, 2] = x0, x1, x2
+            state[b, k, 3], state[b, k, 4], state[b, k, 5] = x3, x4, x5
+
+
+@njit(inline="always", **_OPTIONS)
+def _fold_elevation(el: float) -> float:
+    """:func:`~uav_pursuit_env.sensors.fold_elevation` of one angle: reflect into [-pi/2, pi/2]."""
+    if abs(el) <= 0.5 * _PI:
+        return el
+    t = _mod_2pi(el + _PI / 2)
+    return t - _PI / 2 if t <= _PI else 1.5 * _PI - t
+
+
+@njit(**_OPTIONS)
+def measure(chasers: np.ndarray, gps_noise: np.ndarray, clean_seeker: np.ndarray, seeker_noise: np.ndarray,
+            gps: np.ndarray, seeker: np.ndarray) -> None:
+    """Noisy sensor readings from the noise values drawn by the caller (``NoiseProcess.draw``):
+    ``GpsImu.measure`` (Eq. 2.10) of chasers ``(B, N, 6)`` plus ``gps_noise`` ``(B, N, 6)`` into
+    ``gps``, chi wrapped; ``Seeker.measure`` (Eq. 2.8) -- the noise-free ``clean_seeker`` ``(B, N, 3)``
+    (``sensors.seeker_h``, Eq. 2.9) plus ``seeker_noise``, the azimuth wrapped and the elevation
+    folded (``sensors.fold_elevation``) -- into ``seeker``.
+
+    The clean seeker reading stays NumPy's: its ``arctan2`` / ``arcsin`` (SIMD) and libm's differ
+    in the last bit, which the regression traces would notice after a hundred steps of filtering.
+    """
+    B, N = chasers.shape[0], chasers.shape[1]
+    for b in range(B):
+        for i in range(N):
+            for j in range(6):
+                gps[b, i, j] = chasers[b, i, j] + gps_noise[b, i, j]
+            gps[b, i, 5] = wrap(gps[b, i, 5])
+            seeker[b, i, 0] = clean_seeker[b, i, 0] + seeker_noise[b, i, 0]
+            seeker[b, i, 1] = wrap(clean_seeker[b, i, 1] + seeker_noise[b, i, 1])
+            seeker[b, i, 2] = _fold_elevation(clean_seeker[b, i, 2] + seeker_noise[b, i, 2])
+
+
+@njit(**_OPTIONS)
+def observe(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, others: np.ndarray, frac: np.ndarray,
+            topology: np.ndarray, adjacency: np.ndarray, pinning: np.ndarray, messages: np.ndarray,
+            neighbours: bool, seeker: np.ndarray, target_start: int, neighbor_start: int, neighbor_dim: int,
+            out: np.ndarray) -> None:
+    """The blocks of ``PursuitWorld.observe`` shared by the fault-free path (``observations`` module
+    layout), written into ``out`` ``(B, N, D)`` (zeros elsewhere), unclipped:
+
+    * self block of every agent from its navigation state ``nav`` ``(B, N, 6)``: position / L,
+      velocity (Eq. 2.1's first rows) / V, speed / V, sin/cos gamma and chi, its formation offset
+      ``offsets`` ``(N, 3)`` (already / L), the elapsed fraction ``frac`` ``(B,)``;
+    * if ``neighbours``: neighbour slot ``k`` of agent ``i`` for chaser ``others[i, k]``: the link bit
+      ``adjacency[topology[b], i, j] > 0``, relative position / L and velocity / V, ``rel_offsets``
+      ``(N, N-1, 3)`` and ``messages`` ``(B, N, M)``, all times the link bit;
+    * if ``seeker`` ``(B, N, 3)`` is non-empty (measurement mode): the target block -- the pinning
+      bit ``pinning[topology[b], i] > 0``, range / L, azimuth / pi, elevation / (pi/2), times the bit.
+    """
+    B, N = nav.shape[0], nav.shape[1]
+    M = messages.shape[2]
+    vel = np.empty((N, 3))
+    measured = seeker.shape[0] > 0
+    for b in range(B):
+        for i in range(N):
+            v, g, c = nav[b, i, 3], nav[b, i, 4], nav[b, i, 5]
+            cg, sg, cc, sc = math.cos(g), math.sin(g), math.cos(c), math.sin(c)
+            vcg = v * cg
+            vel[i, 0], vel[i, 1], vel[i, 2] = vcg * cc, vcg * sc, v * sg
+            o = out[b, i]
+            for j in range(3):
+                o[j] = nav[b, i, j] / 100.0
+                o[3 + j] = vel[i, j] / 20.0
+                o[11 + j] = offsets[i, j]
+            o[6] = v / 20.0
+            o[7], o[8], o[9], o[10] = sg, cg, sc, cc
+            o[14] = frac[b]
+            if measured:
+                m = 1.0 if pinning[topology[b], i] > 0 else 0.0
+                o[target_start] = m
+                o[target_start + 1] = seeker[b, i, 0] / 100.0 * m
+                o[target_start + 2] = seeker[b, i, 1] / _PI * m
+                o[target_start + 3] = seeker[b, i, 2] / (_PI / 2) * m
+        if not neighbours:
+            continue
+        A = adjacency[topology[b]]
+        for i in range(N):
+            o = out[b, i]
+            for k in range(N - 1):
+                j = others[i, k]
+                m = 1.0 if A[i, j] > 0 else 0.0
+                s = neighbor_start + k * neighbor_dim
+                o[s] = m
+                for d in range(3):
+                    o[s + 1 + d] = (nav[b, j, d] - nav[b, i, d]) / 100.0 * m
+                    o[s + 4 + d] = (vel[j, d] - vel[i, d]) / 20.0 * m
+                    o[s + 7 + d] = rel_offsets[i, k, d] * m
+                for d in range(M):
+                    o[s + 10 + d] = messages[b, j, d] * m

@@ -32,6 +32,20 @@ def check_action(name: str, action: Any, dim: int) -> np.ndarray:
     return arr
 
 
+def stack_actions(actions: dict[str, Any], agents: list[str], dim: int) -> np.ndarray:
+    """The agents' actions as one float64 ``(len(agents), dim)`` array, validated once.
+
+    Real NumPy ``(dim,)`` arrays take one vectorised check; anything else, or a non-finite batch,
+    goes through :func:`check_action` agent by agent, whose errors name the agent.
+    """
+    arrays = [actions[a] for a in agents]
+    if all(type(x) is np.ndarray and x.shape == (dim,) and x.dtype.kind in "fiu" for x in arrays):
+        batch = np.array(arrays, dtype=np.float64)
+        if np.isfinite(batch).all():
+            return batch
+    return np.stack([check_action(a, x, dim) for a, x in zip(agents, arrays)])
+
+
 class PursuitParallelEnv(ParallelEnv):
     """Cooperative UAV pursuit (PettingZoo ``ParallelEnv``).
 
@@ -152,14 +166,13 @@ class PursuitParallelEnv(ParallelEnv):
         if missing or extra:
             raise ValueError(f"actions must have exactly one entry per live agent {self.agents}; "
                              f"missing {missing}, unexpected {extra}")
-        dim = self.world.action_dim
-        batch = np.stack([check_action(a, actions[a], dim) for a in self.possible_agents])
-        obs, rewards, terminated, truncated, info = self.world.step(batch[None])
+        batch = stack_actions(actions, self.possible_agents, self.world.action_dim)
+        obs, rewards, terminated, truncated, info = self.world.step(batch[None], validated=True)
         agents = self.agents
-        observations = {a: obs[0, i] for i, a in enumerate(agents)}
-        reward = {a: float(rewards[0, i]) for i, a in enumerate(agents)}
-        terminations = {a: bool(terminated[0]) for a in agents}
-        truncations = {a: bool(truncated[0]) for a in agents}
+        observations = dict(zip(agents, obs[0]))
+        reward = dict(zip(agents, rewards[0].tolist()))
+        terminations = dict.fromkeys(agents, bool(terminated[0]))
+        truncations = dict.fromkeys(agents, bool(truncated[0]))
         infos = self._infos(info)
         if terminated[0] or truncated[0]:
             self.agents = []
@@ -170,18 +183,23 @@ class PursuitParallelEnv(ParallelEnv):
         adjacency = info.adjacency[0].copy()
         delivered = None if info.delivered is None else info.delivered[0].copy()
         out = {}
-        for i, a in enumerate(self.agents):
+        # one conversion per field (Python floats and bools), not one per agent and field
+        rows = zip(info.distance_to_slot[0].tolist(), info.distance_to_target[0].tolist(),
+                   info.action_clipped[0].tolist(), info.command_saturated[0].tolist(), info.collided[0].tolist(),
+                   info.crashed[0].tolist(), (info.pinning[0] > 0).tolist(), info.effort[0].tolist())
+        for i, (a, (d_slot, d_target, clipped, saturated, collided, crashed, pinned, effort)) in enumerate(
+                zip(self.agents, rows)):
             out[a] = {
-                "distance_to_slot": float(info.distance_to_slot[0, i]),
-                "distance_to_target": float(info.distance_to_target[0, i]),
+                "distance_to_slot": d_slot,
+                "distance_to_target": d_target,
                 "slot_error": info.slot_error[0, i].copy(),
-                "action_clipped": bool(info.action_clipped[0, i]),
-                "command_saturated": bool(info.command_saturated[0, i]),
-                "collided": bool(info.collided[0, i]),
-                "crashed": bool(info.crashed[0, i]),
-                "pinned": bool(info.pinning[0, i] > 0),
+                "action_clipped": clipped,
+                "command_saturated": saturated,
+                "collided": collided,
+                "crashed": crashed,
+                "pinned": pinned,
                 "adjacency": adjacency,
-                "effort": float(info.effort[0, i]),
+                "effort": effort,
             }
             if info.own_nees is not None:
                 out[a]["own_estimation_error"] = info.own_error[0, i].copy()

@@ -146,26 +146,51 @@ def _fold_elevation(el: float) -> float:
 
 
 @njit(**_OPTIONS)
-def measure(chasers: np.ndarray, gps_noise: np.ndarray, clean_seeker: np.ndarray, seeker_noise: np.ndarray,
-            gps: np.ndarray, seeker: np.ndarray) -> None:
-    """Noisy sensor readings from the noise values drawn by the caller (``NoiseProcess.draw``):
-    ``GpsImu.measure`` (Eq. 2.10) of chasers ``(B, N, 6)`` plus ``gps_noise`` ``(B, N, 6)`` into
-    ``gps``, chi wrapped; ``Seeker.measure`` (Eq. 2.8) -- the noise-free ``clean_seeker`` ``(B, N, 3)``
-    (``sensors.seeker_h``, Eq. 2.9) plus ``seeker_noise``, the azimuth wrapped and the elevation
-    folded (``sensors.fold_elevation``) -- into ``seeker``.
+def seeker_geometry(target: np.ndarray, chasers: np.ndarray, site: np.ndarray, onboard: bool,
+                    out: np.ndarray) -> None:
+    """The parts of ``sensors.seeker_h`` (Eq. 2.9) before its angles, for every chaser: ``out``
+    ``(B, N, 4)`` = ``[r, p_y, p_x, clip(p_z / r, -1, 1)]`` of the line of sight ``p`` = target
+    ``(B, 6)`` position minus the chaser's ``(B, N, 6)`` (``onboard``) or minus ``site`` (ground).
 
-    The clean seeker reading stays NumPy's: its ``arctan2`` / ``arcsin`` (SIMD) and libm's differ
-    in the last bit, which the regression traces would notice after a hundred steps of filtering.
+    The caller takes ``azimuth = np.arctan2(out[..., 1], out[..., 2])`` and ``elevation =
+    np.arcsin(out[..., 3])`` with NumPy: its SIMD ``arctan2`` / ``arcsin`` and libm's differ in the
+    last bit, which the regression traces would notice after a hundred steps of filtering.
+    """
+    B, N = chasers.shape[0], chasers.shape[1]
+    for b in range(B):
+        for i in range(N):
+            if onboard:
+                x = target[b, 0] - chasers[b, i, 0]
+                y = target[b, 1] - chasers[b, i, 1]
+                z = target[b, 2] - chasers[b, i, 2]
+            else:
+                x, y, z = target[b, 0] - site[0], target[b, 1] - site[1], target[b, 2] - site[2]
+            r = math.sqrt(x * x + y * y + z * z)
+            s = z / r
+            out[b, i, 0], out[b, i, 1], out[b, i, 2] = r, y, x
+            out[b, i, 3] = -1.0 if s < -1.0 else (1.0 if s > 1.0 else s)
+
+
+@njit(**_OPTIONS)
+def measure(chasers: np.ndarray, gps_values: np.ndarray, gps_scale: np.ndarray, true_range: np.ndarray,
+            azimuth: np.ndarray, elevation: np.ndarray, seeker_values: np.ndarray, seeker_scale: np.ndarray,
+            gps: np.ndarray, seeker: np.ndarray) -> None:
+    """Noisy sensor readings, the noise given as ``values * scale`` (``NoiseProcess.draw_scaled``):
+    ``GpsImu.measure`` (Eq. 2.10) of chasers ``(B, N, 6)`` plus ``gps_values`` ``(B, N, 6)`` times
+    ``gps_scale`` ``(6,)`` into ``gps``, chi wrapped; ``Seeker.measure`` (Eq. 2.8) -- the noise-free
+    ``[true_range, azimuth, elevation]`` (each ``(B, N)``, Eq. 2.9) plus ``seeker_values`` ``(B, N, 3)``
+    times ``seeker_scale`` ``(3,)``, the azimuth wrapped and the elevation folded
+    (``sensors.fold_elevation``) -- into ``seeker``.
     """
     B, N = chasers.shape[0], chasers.shape[1]
     for b in range(B):
         for i in range(N):
             for j in range(6):
-                gps[b, i, j] = chasers[b, i, j] + gps_noise[b, i, j]
+                gps[b, i, j] = chasers[b, i, j] + gps_values[b, i, j] * gps_scale[j]
             gps[b, i, 5] = wrap(gps[b, i, 5])
-            seeker[b, i, 0] = clean_seeker[b, i, 0] + seeker_noise[b, i, 0]
-            seeker[b, i, 1] = wrap(clean_seeker[b, i, 1] + seeker_noise[b, i, 1])
-            seeker[b, i, 2] = _fold_elevation(clean_seeker[b, i, 2] + seeker_noise[b, i, 2])
+            seeker[b, i, 0] = true_range[b, i] + seeker_values[b, i, 0] * seeker_scale[0]
+            seeker[b, i, 1] = wrap(azimuth[b, i] + seeker_values[b, i, 1] * seeker_scale[1])
+            seeker[b, i, 2] = _fold_elevation(elevation[b, i] + seeker_values[b, i, 2] * seeker_scale[2])
 
 
 @njit(**_OPTIONS)
@@ -225,3 +250,144 @@ def observe(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, other
                     o[s + 7 + d] = rel_offsets[i, k, d] * m
                 for d in range(M):
                     o[s + 10 + d] = messages[b, j, d] * m
+
+
+#: Indices into the packed action-to-command parameters (PursuitWorld._command_params).
+(C_AUTOPILOT, C_SPEED_LOW, C_SPEED_HIGH, C_SCALE_1, C_SCALE_2, C_V_MIN, C_V_MAX, C_GAMMA_LIMIT,
+ C_LOW, C_HIGH) = (0, 1, 2, 3, 4, 5, 6, 7, 8, 11)
+N_COMMAND_PARAMS = 14
+
+
+@njit(**_OPTIONS)
+def clip_actions(actions: np.ndarray, clipped: np.ndarray, flags: np.ndarray) -> None:
+    """``clipped = clip(actions, -1, 1)`` for actions ``(B, N, A)``; ``flags`` ``(B, N)``: any entry clipped."""
+    B, N, A = actions.shape
+    for b in range(B):
+        for i in range(N):
+            hit = False
+            for j in range(A):
+                a = actions[b, i, j]
+                c = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
+                clipped[b, i, j] = c
+                hit = hit or c != a
+            flags[b, i] = hit
+
+
+@njit(**_OPTIONS)
+def commands(actions: np.ndarray, course: np.ndarray, params: np.ndarray, command: np.ndarray,
+             saturated: np.ndarray, flags: np.ndarray) -> None:
+    """Physical commands of normalised actions ``(B, N, >=3)`` in [-1, 1] and their saturation.
+
+    ``command`` ``(B, N, 3)`` is ``Scenario.command_from_action`` (the affine ``ActionLimits`` map;
+    for autopilot chasers, Eq. 2.1, the course command ``wrap(course + a_2 course_change)`` relative
+    to the current course ``(B, N)``); ``saturated`` is ``VehicleModel.saturate`` of it (speed band,
+    flight-path limit, course wrapped, optional command limits -- never on an autopilot course);
+    ``flags`` ``(B, N)``: saturation moved the command by more than 1e-12.
+    """
+    B, N = command.shape[0], command.shape[1]
+    autopilot = params[C_AUTOPILOT] != 0.0
+    lo, hi = params[C_SPEED_LOW], params[C_SPEED_HIGH]
+    for b in range(B):
+        for i in range(N):
+            u0 = lo + 0.5 * (actions[b, i, 0] + 1.0) * (hi - lo)
+            if autopilot:
+                u1 = actions[b, i, 1] * params[C_SCALE_1]
+                u2 = wrap(course[b, i] + actions[b, i, 2] * params[C_SCALE_2])
+            else:
+                u1 = actions[b, i, 1] * params[C_SCALE_1]
+                u2 = actions[b, i, 2] * params[C_SCALE_2]
+            s0 = min(max(u0, params[C_V_MIN]), params[C_V_MAX])
+            s1, s2 = u1, u2
+            if autopilot:
+                s1 = min(max(u1, -params[C_GAMMA_LIMIT]), params[C_GAMMA_LIMIT])
+                s2 = wrap(u2)
+            s0 = min(max(s0, params[C_LOW]), params[C_HIGH])
+            s1 = min(max(s1, params[C_LOW + 1]), params[C_HIGH + 1])
+            if not autopilot:
+                s2 = min(max(s2, params[C_LOW + 2]), params[C_HIGH + 2])
+            command[b, i, 0], command[b, i, 1], command[b, i, 2] = u0, u1, u2
+            saturated[b, i, 0], saturated[b, i, 1], saturated[b, i, 2] = s0, s1, s2
+            flags[b, i] = abs(s0 - u0) > 1e-12 or abs(s1 - u1) > 1e-12 or abs(s2 - u2) > 1e-12
+
+
+@njit(**_OPTIONS)
+def scheduled_command(schedule: np.ndarray, t: np.ndarray, segment: float, soft_limit: float,
+                      target: np.ndarray, out: np.ndarray) -> None:
+    """``maneuvers.PiecewiseConstant`` of per-episode schedules ``(B, K, 3)`` at times ``t`` (B,):
+    ``schedule[b, min(t // segment, K - 1)]`` (Eq. 2.6 commands ``[v_c, a_h, a_v]``), ``a_v``
+    reversed where the target's ``|gamma| > soft_limit`` and ``a_v`` points outwards
+    (``maneuvers.soft_gamma_limit``), into ``out`` ``(B, 3)``."""
+    B, K = schedule.shape[0], schedule.shape[1]
+    for b in range(B):
+        k = min(int(np.floor_divide(t[b], segment)), K - 1)
+        out[b, 0], out[b, 1], a_v = schedule[b, k, 0], schedule[b, k, 1], schedule[b, k, 2]
+        g = target[b, 4]
+        if abs(g) > soft_limit and np.sign(a_v) == np.sign(g):
+            a_v = -a_v
+        out[b, 2] = a_v
+
+
+#: Indices into the packed reward parameters (PursuitWorld._reward_params); NaN switches a check off.
+(R_DISTANCE_WEIGHT, R_DISTANCE_SCALE, R_EFFORT_WEIGHT, R_COLLISION_PENALTY, R_GROUND_PENALTY, R_TEAM_WEIGHT,
+ R_GROUND_ALTITUDE, R_COLLISION_RADIUS, R_MAX_STEPS) = range(9)
+N_REWARD_PARAMS = 9
+
+
+@njit(**_OPTIONS)
+def rewards(chasers: np.ndarray, target: np.ndarray, offsets: np.ndarray, actions: np.ndarray, live: np.ndarray,
+            steps: np.ndarray, params: np.ndarray, slot_error: np.ndarray, distance: np.ndarray,
+            distance_to_target: np.ndarray, crashed: np.ndarray, collided: np.ndarray, effort: np.ndarray,
+            reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarray) -> None:
+    """Rewards and episode ends of ``PursuitWorld.step`` (see ``PursuitParallelEnv``, "Rewards"):
+
+    slot error ``p_i - (p_target + offset_i)`` and its norm, distance to the target, crash
+    (``z < ground_altitude``), collision (another chaser within ``collision_radius``), effort
+    ``|a_i[:3]|^2``, reward ``-w_d d / s_d - w_e effort - p_c [collided] - p_g [crashed]`` mixed with
+    the team mean by ``team_weight`` (0 for live episodes' frozen counterparts), terminated (any crash
+    or collision) and truncated (``steps >= max_steps``) for live episodes only.
+    """
+    B, N = chasers.shape[0], chasers.shape[1]
+    ground, radius = params[R_GROUND_ALTITUDE], params[R_COLLISION_RADIUS]
+    check_ground, check_collisions = not math.isnan(ground), not math.isnan(radius) and N > 1
+    tw = params[R_TEAM_WEIGHT]
+    for b in range(B):
+        ended = False
+        for i in range(N):
+            e0 = chasers[b, i, 0] - (target[b, 0] + offsets[i, 0])
+            e1 = chasers[b, i, 1] - (target[b, 1] + offsets[i, 1])
+            e2 = chasers[b, i, 2] - (target[b, 2] + offsets[i, 2])
+            slot_error[b, i, 0], slot_error[b, i, 1], slot_error[b, i, 2] = e0, e1, e2
+            distance[b, i] = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+            t0 = chasers[b, i, 0] - target[b, 0]
+            t1 = chasers[b, i, 1] - target[b, 1]
+            t2 = chasers[b, i, 2] - target[b, 2]
+            distance_to_target[b, i] = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+            crashed[b, i] = check_ground and chasers[b, i, 2] < ground
+            hit = False
+            if check_collisions:
+                for j in range(N):
+                    if j != i:
+                        g0 = chasers[b, i, 0] - chasers[b, j, 0]
+                        g1 = chasers[b, i, 1] - chasers[b, j, 1]
+                        g2 = chasers[b, i, 2] - chasers[b, j, 2]
+                        hit = hit or math.sqrt(g0 * g0 + g1 * g1 + g2 * g2) < radius
+            collided[b, i] = hit
+            a0, a1, a2 = actions[b, i, 0], actions[b, i, 1], actions[b, i, 2]
+            effort[b, i] = a0 * a0 + a1 * a1 + a2 * a2
+            reward[b, i] = (-params[R_DISTANCE_WEIGHT] * distance[b, i] / params[R_DISTANCE_SCALE]
+                            - params[R_EFFORT_WEIGHT] * effort[b, i]
+                            - params[R_COLLISION_PENALTY] * (1.0 if hit else 0.0)
+                            - params[R_GROUND_PENALTY] * (1.0 if crashed[b, i] else 0.0))
+            ended = ended or hit or crashed[b, i]
+        if tw != 0.0:
+            mean = 0.0
+            for i in range(N):
+                mean += reward[b, i]
+            mean /= N
+            for i in range(N):
+                reward[b, i] = (1 - tw) * reward[b, i] + tw * mean
+        terminated[b] = ended and live[b]
+        truncated[b] = steps[b] >= params[R_MAX_STEPS] and live[b] and not terminated[b]
+        if not live[b]:
+            for i in range(N):
+                reward[b, i] = 0.0

@@ -235,6 +235,13 @@ class NoiseProcess(ABC):
     def draw(self, rng: np.random.Generator | int, state: np.ndarray, range: np.ndarray | None = None) -> np.ndarray:
         """The noise ``(..., k)`` to add at the current sample; ``range`` is used by range-dependent noise."""
 
+    def draw_scaled(self, rng: np.random.Generator | int, state: np.ndarray,
+                    range: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`draw` as a product ``(values (..., k), scale (k,))`` for compiled consumers
+        (:mod:`.kernels`), drawing the same random numbers: white noise returns its standard normals
+        and standard deviations; the default is ``(draw(...), ones)``."""
+        return self.draw(rng, state, range), np.ones(self.dim)
+
     @abstractmethod
     def marginal_variance(self, range: np.ndarray | None = None) -> np.ndarray:
         """Variance ``(..., k)`` of one sample (stationary variance for coloured noise)."""
@@ -251,9 +258,12 @@ class WhiteNoise(NoiseProcess):
     """
 
     variance: np.ndarray
+    _std: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "variance", _parameter_vector("variance", self.variance, positive=False))
+        variance = _parameter_vector("variance", self.variance, positive=False)
+        object.__setattr__(self, "variance", variance)
+        object.__setattr__(self, "_std", np.sqrt(variance))
 
     @property
     def dim(self) -> int:
@@ -264,7 +274,12 @@ class WhiteNoise(NoiseProcess):
         return _gaussian(rng, _shape_prefix(shape_prefix) + (self.dim,), self.variance)
 
     def draw(self, rng: np.random.Generator | int, state: np.ndarray, range: np.ndarray | None = None) -> np.ndarray:
-        return self.sample(rng, self._check_state(state).shape[:-1])
+        normals, std = self.draw_scaled(rng, state, range)
+        return normals * std
+
+    def draw_scaled(self, rng: np.random.Generator | int, state: np.ndarray,
+                    range: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        return _generator(rng).standard_normal(self._check_state(state).shape[:-1] + (self.dim,)), self._std
 
     def marginal_variance(self, range: np.ndarray | None = None) -> np.ndarray:
         return self.variance.copy()

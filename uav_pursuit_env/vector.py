@@ -126,7 +126,7 @@ class _FlatWorld:
     def step(self, actions: np.ndarray) -> Transition:
         """Step every episode under checked ``actions`` ``(B*N, A)`` and auto-reset (see class doc)."""
         B, N = self.num_episodes, self.n_agents
-        obs, rewards, terminated, truncated, info = self.world.step(actions.reshape(B, N, -1))
+        obs, rewards, terminated, truncated, info = self.world.step(actions.reshape(B, N, -1), validated=True)
         self.last_info = info
         self.returns += rewards
         finished = terminated | truncated

@@ -25,7 +25,7 @@ from . import kernels
 from . import topology as topo
 from .dynamics import CHI, GAMMA, STATE_DIM, V, Model, VehicleModel, acceleration, velocity, wrap_angle
 from .links import LinkChannel
-from .maneuvers import EvasiveTarget, PiecewiseConstant, SingerTarget, random_schedule
+from .maneuvers import GAMMA_SOFT_LIMIT, EvasiveTarget, SingerTarget, random_schedule
 from .observations import (
     ACCEL_SCALE,
     AGE_SCALE,
@@ -71,6 +71,27 @@ def _period_variance(q: np.ndarray, rate: np.ndarray, dt: float) -> np.ndarray:
     ``q (1 - exp(-2 rate dt)) / (2 rate)`` (Ornstein-Uhlenbeck), ``q dt`` where ``rate = 0``."""
     safe = np.where(rate > 0, rate, 1.0)
     return np.where(rate > 0, q * -np.expm1(-2.0 * safe * dt) / (2.0 * safe), q * dt)
+
+
+def _command_params(scenario: Scenario) -> np.ndarray:
+    """The action map (``ActionLimits``) and the chaser's saturation packed for :func:`kernels.commands`."""
+    lim, chaser = scenario.action_limits, scenario.chaser
+    autopilot = chaser.model is Model.AUTOPILOT
+    low = np.full(3, -np.inf) if chaser.command_low is None else np.asarray(chaser.command_low, dtype=float)
+    high = np.full(3, np.inf) if chaser.command_high is None else np.asarray(chaser.command_high, dtype=float)
+    params = np.array([autopilot, *lim.speed, *((lim.gamma, lim.course_change) if autopilot else (lim.a_h, lim.a_v)),
+                       *chaser.speed_limits, chaser.gamma_limit, *low, *high], dtype=float)
+    assert params.size == kernels.N_COMMAND_PARAMS
+    return params
+
+
+def _reward_params(scenario: Scenario) -> np.ndarray:
+    """The reward and episode-end settings packed for :func:`kernels.rewards` (NaN: check off)."""
+    rw = scenario.reward
+    ground = np.nan if scenario.ground_altitude is None else scenario.ground_altitude
+    radius = np.nan if scenario.collision_radius is None else scenario.collision_radius
+    return np.array([rw.distance_weight, rw.distance_scale, rw.effort_weight, rw.collision_penalty,
+                     rw.ground_penalty, rw.team_weight, ground, radius, scenario.max_steps], dtype=float)
 
 
 def _sigma(covariance: np.ndarray) -> np.ndarray:
@@ -124,13 +145,18 @@ class PursuitWorld:
         self.scenario = scenario
         self.batch_size = B = int(batch_size)
         self.n = N = scenario.n_chasers
-        self.layout = ObservationLayout.for_scenario(scenario)
+        self.layout = lay = ObservationLayout.for_scenario(scenario)
+        self._obs_slices = (lay.size, lay.target_start, lay.target_start + lay.target_dim, lay.neighbor_dim)
         self.action_dim = ACTION_DIM + scenario.message_dim
         self._others = others_index(N)
         self._offsets = np.asarray(scenario.offsets, dtype=float)  # (N, 3)
         self._scaled_offsets = self._offsets / POSITION_SCALE
         self._rel_offsets = (self._offsets[self._others] - self._offsets[:, None, :]) / POSITION_SCALE
         self._topology_tables()
+        self._command_params = _command_params(scenario)
+        self._reward_params = _reward_params(scenario)
+        # the reward's reference points relative to the target: the formation slots, or the target
+        self._slot_offsets = self._offsets if scenario.reward.reference == "slot" else np.zeros_like(self._offsets)
         self.rng = np.random.default_rng()
         # episode state
         self.steps = np.zeros(B, dtype=np.int64)
@@ -184,11 +210,18 @@ class PursuitWorld:
         self._pinning_table = np.stack([m.pinning for m in members])  # (K, N)
         self._switch_times = np.asarray(getattr(top, "switch_times", (0.0,)), dtype=float)
         self._period = top.period if isinstance(top, topo.SwitchingTopology) and top.cyclic else None
+        # a fixed topology, as topology_at returns it for all B episodes (read-only views)
+        B, N = self.batch_size, self.n
+        self._fixed_topology = (np.broadcast_to(self._adjacency_table[0], (B, N, N)),
+                                np.broadcast_to(self._pinning_table[0], (B, N)))
+        self._fixed_index = np.zeros(B, dtype=np.int64)
 
     def topology_at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Adjacency ``(B, N, N)`` and pinning ``(B, N)`` in force at per-episode times ``t`` (B,)."""
         if len(self._switch_times) == 1:
             B = len(t)
+            if B == self.batch_size:
+                return self._fixed_topology
             return (np.broadcast_to(self._adjacency_table[0], (B, self.n, self.n)),
                     np.broadcast_to(self._pinning_table[0], (B, self.n)))
         k = self._topology_index(t)
@@ -197,7 +230,7 @@ class PursuitWorld:
     def _topology_index(self, t: np.ndarray) -> np.ndarray:
         """Index ``(B,)`` into the stacked adjacency / pinning tables of the topology at times ``t``."""
         if len(self._switch_times) == 1:
-            return np.zeros(len(t), dtype=np.int64)
+            return self._fixed_index if len(t) == self.batch_size else np.zeros(len(t), dtype=np.int64)
         # 1e-9 s guards the k*dt clock against landing a rounding error short of a switch time
         tt = np.asarray(t, dtype=float) + 1e-9
         if self._period is not None:
@@ -294,16 +327,21 @@ class PursuitWorld:
         return self.observe()
 
     def _target_command(self) -> np.ndarray:
+        """The target's command ``(B, 3)`` now (C-contiguous float64)."""
         sc = self.scenario
         prog = sc.target_program
         if isinstance(prog, RandomTarget):
-            program = PiecewiseConstant(self._target_schedule, prog.segment)
-            return program(self.time, self.target)
+            out = np.empty((self.batch_size, 3))
+            kernels.scheduled_command(self._target_schedule, self.time, prog.segment, GAMMA_SOFT_LIMIT,
+                                      self.target, out)
+            return out
         if isinstance(prog, EvasiveTarget):
-            return prog.command(self.target, self.chasers)
-        if isinstance(prog, SingerTarget):
-            return prog.command(self._singer, self.target)
-        return np.asarray(prog(self.time, self.target), dtype=float)
+            command = prog.command(self.target, self.chasers)
+        elif isinstance(prog, SingerTarget):
+            command = prog.command(self._singer, self.target)
+        else:
+            command = prog(self.time, self.target)
+        return np.ascontiguousarray(np.broadcast_to(command, (self.batch_size, 3)), dtype=float)
 
     def target_acceleration(self) -> np.ndarray:
         """True target acceleration ``(B, 3)`` under the current input."""
@@ -317,17 +355,20 @@ class PursuitWorld:
         """GPS+IMU and seeker readings of episodes ``idx`` with the current noise states."""
         if self.scenario.obs_mode == "truth" or len(idx) == 0:
             return
-        chasers = self.chasers[idx]
+        chasers, target = self.chasers[idx], self.target[idx]
         seeker = self.seeker_sensor
+        m = len(idx)
         # noise drawn as GpsImu.measure and Seeker.measure draw it (GPS first); range-dependent
         # seeker noise (Eqs. 3.37-3.38) takes its variance at the true range
-        gps_noise = self.gps_sensor.noise.draw(self.rng, self._gps_noise[idx])
-        clean = np.ascontiguousarray(np.broadcast_to(seeker.expected(self.target[idx][:, None, :], chasers),
-                                                     chasers.shape[:-1] + (3,)))  # ground seeker: (m, 1, 3)
-        seeker_noise = seeker.noise.draw(self.rng, self._seeker_noise[idx], range=clean[..., RANGE])
-        gps, readings = np.empty_like(chasers), np.empty_like(clean)
-        kernels.measure(chasers, np.ascontiguousarray(np.broadcast_to(gps_noise, gps.shape)), clean,
-                        np.ascontiguousarray(np.broadcast_to(seeker_noise, clean.shape)), gps, readings)
+        gps_values, gps_scale = self.gps_sensor.noise.draw_scaled(self.rng, self._gps_noise[idx])
+        geometry = np.empty((m, self.n, 4))
+        kernels.seeker_geometry(target, chasers, seeker.site, seeker.mode == "onboard", geometry)
+        true_range = geometry[..., 0]
+        seeker_values, seeker_scale = seeker.noise.draw_scaled(self.rng, self._seeker_noise[idx], range=true_range)
+        gps, readings = np.empty_like(chasers), np.empty((m, self.n, 3))
+        kernels.measure(chasers, np.ascontiguousarray(gps_values), gps_scale, np.ascontiguousarray(true_range),
+                        np.arctan2(geometry[..., 1], geometry[..., 2]), np.arcsin(geometry[..., 3]),
+                        np.ascontiguousarray(seeker_values), seeker_scale, gps, readings)
         self._gps[idx] = gps
         self._seeker[idx] = readings
 
@@ -353,8 +394,10 @@ class PursuitWorld:
         """Move colored-noise states one control period on (white noise has no state)."""
         if self.scenario.obs_mode == "truth" or len(idx) == 0:
             return
-        self._seeker_noise[idx] = self.seeker_sensor.advance_noise(self.rng, self._seeker_noise[idx])
-        self._gps_noise[idx] = self.gps_sensor.advance_noise(self.rng, self._gps_noise[idx])
+        if self.seeker_sensor.noise.state_dim:  # memoryless noise draws nothing here
+            self._seeker_noise[idx] = self.seeker_sensor.advance_noise(self.rng, self._seeker_noise[idx])
+        if self.gps_sensor.noise.state_dim:
+            self._gps_noise[idx] = self.gps_sensor.advance_noise(self.rng, self._gps_noise[idx])
 
     # ------------------------------------------------------------------------------------------
     # observations
@@ -371,15 +414,15 @@ class PursuitWorld:
         """Observations ``(B, N, D)`` of every agent, built from what each agent may know."""
         sc, lay = self.scenario, self.layout
         B, N = self.batch_size, self.n
-        out = np.zeros((B, N, lay.size))
+        size, target_start, neighbor_start, neighbor_dim = self._obs_slices
+        out = np.zeros((B, N, size))
         nav = np.ascontiguousarray(self._navigation())
         measurement = sc.obs_mode == "measurement"
-        t0 = lay.target_start
         # self block, fault-free neighbour slots and the measurement-mode target block
         kernels.observe(nav, self._scaled_offsets, self._rel_offsets, self._others, self.steps / sc.max_steps,
                         self._topology_index(self.time), self._adjacency_table, self._pinning_table, self.messages,
-                        self.links is None, self._seeker if measurement else _NO_READINGS, t0,
-                        t0 + lay.target_dim, lay.neighbor_dim, out)
+                        self.links is None, self._seeker if measurement else _NO_READINGS, target_start,
+                        neighbor_start, neighbor_dim, out)
         faults = self.sensor_faults
         if faults is not None:
             out[..., lay.gps_valid_index] = faults.gps_valid
@@ -460,17 +503,20 @@ class PursuitWorld:
             return np.broadcast_to(self.target[:, None, :3], (self.batch_size, self.n, 3))
         return self.target[:, None, :3] + self._offsets
 
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, StepInfo]:
+    def step(self, actions: np.ndarray, *, validated: bool = False
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, StepInfo]:
         """Advance every episode by one control period under ``actions`` ``(B, N, action_dim)``.
 
-        ``actions`` must already be checked for shape and finiteness (the envs do that); values
-        outside [-1, 1] are clipped and flagged. Returns ``(obs, rewards, terminated, truncated,
+        ``actions`` are checked for type, shape and finiteness unless ``validated`` (the envs check
+        them once themselves); values outside [-1, 1] are clipped and flagged. Returns ``(obs, rewards, terminated, truncated,
         info)``; episodes that are done stay frozen until :meth:`reset`.
         """
         sc = self.scenario
-        actions = self._check_actions(actions)
-        clipped_actions = np.clip(actions, -1.0, 1.0)
-        action_clipped = np.any(clipped_actions != actions, axis=-1)
+        B, N = self.batch_size, self.n
+        actions = np.ascontiguousarray(actions if validated else self._check_actions(actions), dtype=float)
+        clipped_actions = np.empty_like(actions)
+        action_clipped = np.empty((B, N), dtype=bool)
+        kernels.clip_actions(actions, clipped_actions, action_clipped)
         if self._reference is not None:
             # residual mode: the action is a bounded correction of the scripted policy's command;
             # the broadcast channel carries the scripted policy's messages
@@ -478,15 +524,14 @@ class PursuitWorld:
             applied[..., :ACTION_DIM] = np.clip(
                 applied[..., :ACTION_DIM] + sc.residual_scale * clipped_actions[..., :ACTION_DIM], -1.0, 1.0)
             self._reference.applied(applied)
-            clipped_actions = applied
-        command = self.command_from_action(clipped_actions)
-        saturated = sc.chaser.saturate(command)
-        command_saturated = np.any(np.abs(saturated - command) > 1e-12, axis=-1)
+            clipped_actions = np.ascontiguousarray(applied, dtype=float)
+        course_before = np.ascontiguousarray(self.chasers[..., CHI])
+        command, saturated = np.empty((B, N, 3)), np.empty((B, N, 3))
+        command_saturated = np.empty((B, N), dtype=bool)
+        kernels.commands(clipped_actions, course_before, self._command_params, command, saturated, command_saturated)
         target_cmd = self._target_command()
 
         live = ~self.done
-        course_before = self.chasers[..., CHI].copy()
-        B = self.batch_size
         if self._process_std is None:
             target_std = chaser_std = _NO_NOISE
             target_normals = chaser_normals = _NO_NORMALS
@@ -494,16 +539,15 @@ class PursuitWorld:
             # exact per-period increments of white noise of density Q on each channel (ERRATA)
             target_std, chaser_std = self._process_std
             target_normals = self.rng.standard_normal((B, 1, 3))
-            chaser_normals = self.rng.standard_normal((B, self.n, 3))
+            chaser_normals = self.rng.standard_normal((B, N, 3))
         kernels.vehicle_step(self.chasers, saturated, sc.chaser.kernel_params, sc.dt, live, chaser_std,
                              chaser_normals)
-        kernels.vehicle_step(self.target.reshape(B, 1, STATE_DIM),
-                             np.ascontiguousarray(target_cmd, dtype=float).reshape(B, 1, 3),
+        kernels.vehicle_step(self.target.reshape(B, 1, STATE_DIM), target_cmd.reshape(B, 1, 3),
                              sc.target.kernel_params, sc.dt, live, target_std, target_normals)
         if sc.message_dim:
-            self.messages[live] = clipped_actions[live][..., ACTION_DIM:]
-        self.last_action[live] = clipped_actions[live]
-        self.steps[live] += 1
+            np.copyto(self.messages, clipped_actions[..., ACTION_DIM:], where=live[:, None, None])
+        np.copyto(self.last_action, clipped_actions, where=live[:, None, None])
+        self.steps += live
         live_idx = np.flatnonzero(live)
         self._advance_noise(live_idx)
         self._measure(live_idx)
@@ -523,25 +567,13 @@ class PursuitWorld:
         if self._singer is not None:
             self._singer[live_idx] = sc.target_program.step(self.rng, self._singer[live_idx], sc.dt)
 
-        slot_error = self.chasers[..., :3] - self.slots()
-        distance = np.linalg.norm(slot_error, axis=-1)
-        distance_to_target = np.linalg.norm(self.chasers[..., :3] - self.target[:, None, :3], axis=-1)
-        crashed = (np.zeros_like(distance, dtype=bool) if sc.ground_altitude is None
-                   else self.chasers[..., 2] < sc.ground_altitude)
-        collided = np.zeros_like(crashed)
-        if sc.collision_radius is not None and self.n > 1:
-            gaps = np.linalg.norm(self.chasers[:, :, None, :3] - self.chasers[:, None, :, :3], axis=-1)
-            gaps[:, np.arange(self.n), np.arange(self.n)] = np.inf
-            collided = np.any(gaps < sc.collision_radius, axis=-1)
-        effort = np.sum(clipped_actions[..., :ACTION_DIM] ** 2, axis=-1)
-        rw = sc.reward
-        rewards = (-rw.distance_weight * distance / rw.distance_scale - rw.effort_weight * effort
-                   - rw.collision_penalty * collided - rw.ground_penalty * crashed)
-        if rw.team_weight:
-            rewards = (1 - rw.team_weight) * rewards + rw.team_weight * rewards.mean(axis=1, keepdims=True)
-        terminated = np.any(crashed | collided, axis=1) & live
-        truncated = (self.steps >= sc.max_steps) & live & ~terminated
-        rewards = np.where(live[:, None], rewards, 0.0)
+        slot_error, distance_to_target = np.empty((B, N, 3)), np.empty((B, N))
+        distance, effort, rewards = np.empty((B, N)), np.empty((B, N)), np.empty((B, N))
+        crashed, collided = np.empty((B, N), dtype=bool), np.empty((B, N), dtype=bool)
+        terminated, truncated = np.empty(B, dtype=bool), np.empty(B, dtype=bool)
+        kernels.rewards(self.chasers, self.target, self._slot_offsets, clipped_actions, live, self.steps,
+                        self._reward_params, slot_error, distance, distance_to_target, crashed, collided, effort,
+                        rewards, terminated, truncated)
         self.done |= terminated | truncated
         info = StepInfo(
             distance_to_slot=distance, distance_to_target=distance_to_target, slot_error=slot_error,

@@ -81,3 +81,201 @@ def test_vehicle_step_freezes_done_episodes_and_adds_projected_process_noise():
                                    np.nextafter(np.pi, 4.0), np.nextafter(-np.pi, -4.0)])
 def test_wrap_matches_wrap_angle_exactly(angle):
     assert kernels.wrap(angle) == dyn.wrap_angle(angle)
+
+
+# -- sensors --------------------------------------------------------------------------------------
+from uav_pursuit_env import sensors  # noqa: E402
+from uav_pursuit_env.config import ActionLimits, RewardConfig  # noqa: E402
+from uav_pursuit_env.maneuvers import PiecewiseConstant, random_schedule  # noqa: E402
+from uav_pursuit_env.observations import ObservationLayout  # noqa: E402
+from uav_pursuit_env.scenarios import make_scenario  # noqa: E402
+from uav_pursuit_env.world import PursuitWorld  # noqa: E402
+
+SEEKER_NOISES = {
+    "white": sensors.WhiteNoise(sensors.SEEKER_WHITE_VARIANCE),
+    "colored": sensors.ColoredNoise(2.0, sensors.SEEKER_COLORED_VARIANCE),
+    "range": sensors.RangeDependentVariance(),
+}
+
+
+def kernel_readings(seeker, gps_sensor, target, chasers, rng, seeker_state, gps_state):
+    """The world's kernel path (PursuitWorld._measure) for one batch."""
+    B, N = chasers.shape[:2]
+    gps_values, gps_scale = gps_sensor.noise.draw_scaled(rng, gps_state)
+    geometry = np.empty((B, N, 4))
+    kernels.seeker_geometry(target, chasers, seeker.site, seeker.mode == "onboard", geometry)
+    values, scale = seeker.noise.draw_scaled(rng, seeker_state, range=geometry[..., 0])
+    gps, readings = np.empty((B, N, 6)), np.empty((B, N, 3))
+    kernels.measure(chasers, np.ascontiguousarray(gps_values), gps_scale, np.ascontiguousarray(geometry[..., 0]),
+                    np.arctan2(geometry[..., 1], geometry[..., 2]), np.arcsin(geometry[..., 3]),
+                    np.ascontiguousarray(values), scale, gps, readings)
+    return gps, readings
+
+
+@pytest.mark.parametrize("noise", sorted(SEEKER_NOISES))
+@pytest.mark.parametrize("mode", ["onboard", "ground"])
+@pytest.mark.parametrize("B,N", [(1, 1), (5, 3)])
+def test_measure_matches_seeker_and_gps_measure_with_the_same_draws(noise, mode, B, N):
+    seeker = sensors.Seeker(mode, site=(10.0, -20.0, 0.0), noise=SEEKER_NOISES[noise])
+    gps_sensor = sensors.GpsImu(sensors.ColoredNoise(2.0, sensors.GPS_IMU_COLORED_VARIANCE) if noise == "colored"
+                                else None)
+    rng = np.random.default_rng(B + N)
+    target = random_vehicles(rng, B, 1)[:, 0]
+    chasers = random_vehicles(rng, B, N)
+    chasers[0, 0, :3] = target[0, :3] + [0.0, 0.0, 5.0]  # straight below the target: elevation pi/2
+    seeker_state = seeker.initial_noise_state(rng, (B, N))
+    gps_state = gps_sensor.initial_noise_state(rng, (B, N))
+    seed = 7
+    gps_ref = gps_sensor.measure(chasers, np.random.default_rng(seed), gps_state)
+    ref_rng = np.random.default_rng(seed)
+    gps_sensor.noise.draw(ref_rng, gps_state)  # the GPS draws come first, as in the world
+    seeker_ref = seeker.measure(target[:, None, :], chasers, ref_rng, seeker_state)
+    gps, readings = kernel_readings(seeker, gps_sensor, target, chasers, np.random.default_rng(seed), seeker_state,
+                                    gps_state)
+    np.testing.assert_array_equal(gps, gps_ref)
+    np.testing.assert_array_equal(readings, np.broadcast_to(seeker_ref, readings.shape))
+    assert np.all(np.abs(readings[..., 2]) <= np.pi / 2) and np.all(np.abs(readings[..., 1]) <= np.pi)
+
+
+@pytest.mark.parametrize("el", [0.3, np.pi / 2 + 0.2, -np.pi / 2 - 0.2, 1.5 * np.pi + 0.1, -7.0, np.pi / 2])
+def test_fold_elevation_matches_sensors(el):
+    assert kernels._fold_elevation(el) == sensors.fold_elevation(el)
+
+
+# -- actions, commands, target input ---------------------------------------------------------------
+@pytest.mark.parametrize("chaser", [dyn.VehicleModel(),
+                                    dyn.VehicleModel(speed_limits=(6.0, 30.0), gamma_limit=0.5,
+                                                     command_low=(8.0, -0.2, -5.0), command_high=(25.0, 0.3, 5.0)),
+                                    dyn.VehicleModel(dyn.Model.ACCELERATION, command_low=(5.0, -3.0, -2.0),
+                                                     command_high=(30.0, 3.0, 2.0))])
+@pytest.mark.parametrize("B,N", [(1, 1), (4, 3)])
+def test_commands_match_command_from_action_and_saturate(chaser, B, N):
+    sc = make_scenario("pursuit", chaser=chaser, action_limits=ActionLimits(speed=(2.0, 45.0), a_h=5.0, a_v=4.0))
+    world = PursuitWorld(sc)
+    rng = np.random.default_rng(3)
+    raw = rng.uniform(-1.6, 1.6, (B, N, 5))
+    clipped, flags = np.empty_like(raw), np.empty((B, N), dtype=bool)
+    kernels.clip_actions(raw, clipped, flags)
+    np.testing.assert_array_equal(clipped, np.clip(raw, -1, 1))
+    np.testing.assert_array_equal(flags, np.any(np.clip(raw, -1, 1) != raw, axis=-1))
+    course = rng.uniform(-np.pi, np.pi, (B, N))
+    course[0, 0] = np.pi
+    command, saturated = np.empty((B, N, 3)), np.empty((B, N, 3))
+    sat_flags = np.empty((B, N), dtype=bool)
+    kernels.commands(clipped, course, world._command_params, command, saturated, sat_flags)
+    ref = sc.command_from_action(clipped, course)
+    ref_sat = chaser.saturate(ref)
+    np.testing.assert_array_equal(command, ref)
+    np.testing.assert_array_equal(saturated, ref_sat)
+    np.testing.assert_array_equal(sat_flags, np.any(np.abs(ref_sat - ref) > 1e-12, axis=-1))
+
+
+@pytest.mark.parametrize("B", [1, 6])
+def test_scheduled_command_matches_piecewise_constant(B):
+    rng = np.random.default_rng(B)
+    schedule = random_schedule(rng, 5, (8.0, 16.0), 1.0, 1.0, batch=(B,))
+    target = random_vehicles(rng, B, 1)[:, 0]
+    target[0, dyn.GAMMA] = 0.6  # beyond the soft limit
+    t = rng.uniform(0.0, 30.0, B)  # past the schedule's end too
+    t[0] = 8.0  # on a segment boundary
+    out = np.empty((B, 3))
+    kernels.scheduled_command(schedule, t, 4.0, PiecewiseConstant(schedule).gamma_soft_limit, target, out)
+    np.testing.assert_array_equal(out, PiecewiseConstant(schedule, 4.0)(t, target))
+
+
+# -- rewards ----------------------------------------------------------------------------------------
+def reference_rewards(chasers, target, offsets, actions, live, steps, reward, ground, radius, max_steps):
+    """The NumPy formulas of PursuitWorld.step's reward section."""
+    slot_error = chasers[..., :3] - (target[:, None, :3] + offsets)
+    distance = np.linalg.norm(slot_error, axis=-1)
+    crashed = np.zeros_like(distance, dtype=bool) if ground is None else chasers[..., 2] < ground
+    collided = np.zeros_like(crashed)
+    if radius is not None and chasers.shape[1] > 1:
+        gaps = np.linalg.norm(chasers[:, :, None, :3] - chasers[:, None, :, :3], axis=-1)
+        n = chasers.shape[1]
+        gaps[:, np.arange(n), np.arange(n)] = np.inf
+        collided = np.any(gaps < radius, axis=-1)
+    effort = np.sum(actions[..., :3] ** 2, axis=-1)
+    r = (-reward.distance_weight * distance / reward.distance_scale - reward.effort_weight * effort
+         - reward.collision_penalty * collided - reward.ground_penalty * crashed)
+    if reward.team_weight:
+        r = (1 - reward.team_weight) * r + reward.team_weight * r.mean(axis=1, keepdims=True)
+    terminated = np.any(crashed | collided, axis=1) & live
+    truncated = (steps >= max_steps) & live & ~terminated
+    return slot_error, distance, crashed, collided, effort, np.where(live[:, None], r, 0.0), terminated, truncated
+
+
+@pytest.mark.parametrize("team_weight", [0.0, 0.4])
+@pytest.mark.parametrize("checks", [(None, None), (0.0, 60.0)])
+@pytest.mark.parametrize("B,N", [(1, 1), (6, 3)])
+def test_rewards_match_numpy_formulas(team_weight, checks, B, N):
+    ground, radius = checks
+    rng = np.random.default_rng(N)
+    chasers = random_vehicles(rng, B, N)
+    target = random_vehicles(rng, B, 1)[:, 0]
+    if N > 1:
+        chasers[0, 1, :3] = chasers[0, 0, :3] + 1.0  # a collision
+    offsets = rng.normal(0.0, 10.0, (N, 3))
+    actions = rng.uniform(-1, 1, (B, N, 9))
+    live = rng.random(B) < 0.7
+    live[0] = True
+    steps = rng.integers(0, 12, B)
+    reward = RewardConfig(effort_weight=0.3, team_weight=team_weight)
+    sc = make_scenario("cooperative" if N == 3 else "pursuit", reward=reward, ground_altitude=ground,
+                       collision_radius=radius, max_steps=10)
+    params = PursuitWorld(sc)._reward_params
+    outs = [np.empty((B, N, 3)), np.empty((B, N)), np.empty((B, N)), np.empty((B, N), bool), np.empty((B, N), bool),
+            np.empty((B, N)), np.empty((B, N)), np.empty(B, bool), np.empty(B, bool)]
+    kernels.rewards(chasers, target, offsets, actions, live, steps, params, *outs)
+    slot_error, distance, distance_to_target, crashed, collided, effort, r, terminated, truncated = outs
+    ref = reference_rewards(chasers, target, offsets, actions, live, steps, reward, ground, radius, 10)
+    for got, expected in zip((slot_error, distance, crashed, collided, effort, r, terminated, truncated), ref):
+        np.testing.assert_allclose(got, expected, rtol=1e-15, atol=0)
+    np.testing.assert_array_equal(distance_to_target, np.linalg.norm(chasers[..., :3] - target[:, None, :3], axis=-1))
+    if ground is not None and B > 1:
+        assert crashed.any() and collided.any()  # the checks were exercised
+
+
+# -- observations -----------------------------------------------------------------------------------
+def reference_observation(world):
+    """Measurement-mode observations from the layout and dynamics.velocity (fault-free)."""
+    lay, sc = world.layout, world.scenario
+    nav = world._gps
+    vel = dyn.velocity(nav)
+    A, b = world.topology_at(world.time)
+    out = np.zeros((world.batch_size, world.n, lay.size))
+    s, t, nb = lay.split(out)
+    s[..., 0:3], s[..., 3:6], s[..., 6] = nav[..., :3] / 100.0, vel / 20.0, nav[..., dyn.V] / 20.0
+    g, c = nav[..., dyn.GAMMA], nav[..., dyn.CHI]
+    s[..., 7], s[..., 8], s[..., 9], s[..., 10] = np.sin(g), np.cos(g), np.sin(c), np.cos(c)
+    s[..., 11:14] = np.asarray(sc.offsets) / 100.0
+    s[..., 14] = (world.steps / sc.max_steps)[:, None]
+    pinned = (b > 0)[..., None]
+    t[..., 0:1] = pinned
+    t[..., 1] = world._seeker[..., 0] / 100.0
+    t[..., 2] = world._seeker[..., 1] / np.pi
+    t[..., 3] = world._seeker[..., 2] / (np.pi / 2)
+    t *= pinned
+    others = world._others
+    for i in range(world.n):
+        for k, j in enumerate(others[i]):
+            m = (A[:, i, j] > 0)[:, None]
+            nb[:, i, k, 0:1] = m
+            nb[:, i, k, 1:4] = (nav[:, j, :3] - nav[:, i, :3]) / 100.0 * m
+            nb[:, i, k, 4:7] = (vel[:, j] - vel[:, i]) / 20.0 * m
+            nb[:, i, k, 7:10] = (np.asarray(sc.offsets)[j] - np.asarray(sc.offsets)[i]) / 100.0 * m
+            nb[:, i, k, 10:] = world.messages[:, j] * m
+    return np.clip(out, -1000.0, 1000.0)
+
+
+@pytest.mark.parametrize("n_chasers,B", [(1, 1), (3, 1), (4, 5)])
+def test_observe_matches_the_layout(n_chasers, B):
+    sc = make_scenario("cooperative", n_chasers=n_chasers)
+    world = PursuitWorld(sc, batch_size=B)
+    world.seed(0)
+    world.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        obs, *_ = world.step(rng.uniform(-1, 1, (B, n_chasers, world.action_dim)))
+    np.testing.assert_allclose(obs, reference_observation(world), rtol=1e-15, atol=1e-15)
+    assert ObservationLayout.for_scenario(sc).size == obs.shape[-1]

@@ -279,3 +279,70 @@ def test_observe_matches_the_layout(n_chasers, B):
         obs, *_ = world.step(rng.uniform(-1, 1, (B, n_chasers, world.action_dim)))
     np.testing.assert_allclose(obs, reference_observation(world), rtol=1e-15, atol=1e-15)
     assert ObservationLayout.for_scenario(sc).size == obs.shape[-1]
+
+
+# -- estimation -------------------------------------------------------------------------------------
+from uav_pursuit_env import estimation as est  # noqa: E402
+from uav_pursuit_env import navigation  # noqa: E402
+
+PROCESS_MODELS = {
+    "own_relative_course": est.VehicleProcessModel(VEHICLES["fast_autopilot"], (0.1, 0.01, 0.02), relative_course=True),
+    "own_autopilot": est.VehicleProcessModel(VEHICLES["autopilot"], (0.1, 0.01, 0.02)),
+    "known_input_target": est.VehicleProcessModel(),
+    "unknown_input_target": est.UnknownInputTargetModel(),
+}
+
+
+def random_filters(rng, process, B, N):
+    x = np.zeros((B, N, process.dim))
+    x[..., :6] = random_vehicles(rng, B, N)
+    x[..., 3] = rng.uniform(5.0, 20.0, (B, N))
+    if process.dim == 9:
+        x[..., 6:] = rng.normal([12.0, 0.0, 0.0], [2.0, 1.0, 1.0], (B, N, 3))
+    L = rng.normal(0.0, 0.5, (B, N, process.dim, process.dim))
+    P = L @ np.swapaxes(L, -1, -2) + 0.1 * np.eye(process.dim)
+    return x, P
+
+
+@pytest.mark.parametrize("name", sorted(PROCESS_MODELS))
+@pytest.mark.parametrize("B,N,substeps", [(1, 1, 1), (4, 3, 3)])
+def test_ekf_predict_matches_cd_ekf_predict(name, B, N, substeps):
+    process = PROCESS_MODELS[name]
+    rng = np.random.default_rng(substeps)
+    x, P = random_filters(rng, process, B, N)
+    command = random_commands(rng, process.vehicle, B, N)
+    active = rng.random((B, N)) < 0.7
+    active[0, 0] = True
+    f = est.ContinuousDiscreteEKF(process, est.GpsImuMeasurementModel(), x, P, substeps=substeps)
+    navigation._predict_compiled(f, command, 0.05, active)
+    ref = est.ContinuousDiscreteEKF(process, est.GpsImuMeasurementModel(), x, P, substeps=substeps)
+    ref.predict(None if process.dim == 9 else command, 0.05)
+    expected_x = np.where(active[..., None], ref.state, x)
+    expected_P = np.where(active[..., None, None], ref.covariance, P)
+    np.testing.assert_allclose(f.state, expected_x, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(f.covariance, expected_P, rtol=1e-13, atol=1e-13)
+    np.testing.assert_array_equal(f.covariance, np.swapaxes(f.covariance, -1, -2))
+
+
+def test_matmul_matches_numpy():
+    rng = np.random.default_rng(0)
+    for shape in [(6, 6, 6), (9, 9, 9), (3, 6, 9)]:
+        a, b = rng.normal(size=shape[:2]), rng.normal(size=shape[1:])
+        out = np.empty(shape[::2])
+        kernels._matmul(a, b, out)
+        np.testing.assert_allclose(out, a @ b, rtol=1e-14, atol=1e-14)
+
+
+def test_unhealthy_flags_non_finite_and_indefinite_filters():
+    rng = np.random.default_rng(1)
+    x, P = random_filters(rng, PROCESS_MODELS["unknown_input_target"], 2, 3)
+    x[0, 1, 2] = np.nan
+    P[1, 0, 4, 4] = np.inf
+    P[1, 2] = np.diag([1.0, 1.0, -1e-3, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])  # finite, indefinite
+    expected = np.zeros((2, 3), dtype=bool)
+    expected[0, 1] = expected[1, 0] = expected[1, 2] = True
+    np.testing.assert_array_equal(navigation._unhealthy(x, P), expected)
+    finite = np.empty(6, dtype=bool)
+    assert kernels.unhealthy(x[1:].reshape(3, 9), P[:1].reshape(3, 9, 9), finite[:3])  # healthy batch factorises
+    assert not kernels.unhealthy(x.reshape(6, 9), P.reshape(6, 9, 9), finite)
+    np.testing.assert_array_equal(finite, [True, False, True, False, True, True])

@@ -251,6 +251,8 @@ def alias_guard(
     x = x.copy()
     gamma = wrap_angle(x[..., gamma_index])
     out = np.abs(gamma) > np.pi / 2
+    if not out.any() and x.shape[:-1] == P.shape[:-2]:
+        return x, P.copy()  # nothing on the mirror branch: J = I
     x[..., gamma_index] = np.where(out, np.sign(gamma) * np.pi - gamma, x[..., gamma_index])
     x[..., chi_index] = np.where(out, wrap_angle(x[..., chi_index] + np.pi), x[..., chi_index])
     signs = np.ones(n)

@@ -391,3 +391,150 @@ def rewards(chasers: np.ndarray, target: np.ndarray, offsets: np.ndarray, action
         if not live[b]:
             for i in range(N):
                 reward[b, i] = 0.0
+
+
+# -- estimation: the env's continuous-discrete EKFs ----------------------------------------------------
+@njit(fastmath={"contract"}, **_OPTIONS)
+def _matmul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """``out = A @ B`` for small matrices, each entry accumulated in order with fused multiply-adds --
+    the order of the BLAS kernel NumPy's ``@`` uses for these sizes, hence bit-identical results
+    (checked by tests/test_kernels.py)."""
+    n, m, p = A.shape[0], A.shape[1], B.shape[1]
+    for i in range(n):
+        for j in range(p):
+            acc = 0.0
+            for k in range(m):
+                acc += A[i, k] * B[k, j]
+            out[i, j] = acc
+
+
+@njit(inline="always", **_OPTIONS)
+def _vehicle_model(x: np.ndarray, u0: float, u1: float, u2: float, p: np.ndarray, relative_course: bool,
+                   unknown_input: bool, f: np.ndarray, F: np.ndarray) -> None:
+    """State derivative ``f`` and its Jacobian ``F`` (zeroed by the caller) of the env's filter
+    process models at ``x``: ``estimation.VehicleProcessModel`` -- Eq. 2.1 or 2.6 of the vehicle
+    ``p`` with the known command ``u`` (``dynamics.autopilot_rhs`` / ``autopilot_jacobian``, the
+    course rate's own derivative 0 for a ``relative_course``), or, if ``unknown_input``,
+    ``estimation.UnknownInputTargetModel`` -- Eq. 2.6 driven by the states ``x[6:9] = [v_c, a_h,
+    a_v]`` (random walks: zero rates), with the full Jacobian (ERRATA, Eq. 3.16's F_rd2)."""
+    if unknown_input:
+        u0, u1, u2 = x[6], x[7], x[8]
+    v, g, c = x[3], x[4], x[5]
+    cg, sg, cc, sc = math.cos(g), math.sin(g), math.cos(c), math.sin(c)
+    f[0] = v * cg * cc
+    f[1] = v * cg * sc
+    f[2] = v * sg
+    f[3] = p[P_C1] * (u0 - v)
+    # kinematics rows (F_rd1 of Eq. 3.16): dynamics._kinematics_jacobian
+    F[0, 3], F[0, 4], F[0, 5] = cg * cc, -v * sg * cc, -v * cg * sc
+    F[1, 3], F[1, 4], F[1, 5] = cg * sc, -v * sg * sc, v * cg * cc
+    F[2, 3], F[2, 4] = sg, v * cg
+    F[3, 3] = -p[P_C1]
+    if p[P_ACCELERATION] != 0.0:
+        f[4] = u2 / v
+        f[5] = u1 / (v * math.cos(g))
+        F[4, 3] = -u2 / (v * v)
+        F[5, 3] = -u1 / (v * v * cg)
+        F[5, 4] = u1 * sg / (v * (cg * cg))
+        if unknown_input:
+            f[6] = f[7] = f[8] = 0.0
+            F[3, 6] = p[P_C1]
+            F[5, 7] = 1.0 / (v * math.cos(g))
+            F[4, 8] = 1.0 / v
+    else:
+        f[4] = p[P_C2] * (u1 - g)
+        f[5] = p[P_C3] * wrap(u2 - c)
+        F[4, 4] = -p[P_C2]
+        F[5, 5] = 0.0 if relative_course else -p[P_C3]
+
+
+@njit(inline="always", **_OPTIONS)
+def _riccati_rhs(s: np.ndarray, n: int, u0: float, u1: float, u2: float, p: np.ndarray, relative_course: bool,
+                 unknown_input: bool, gqg: np.ndarray, F: np.ndarray, FP: np.ndarray, out: np.ndarray) -> None:
+    """The packed ODE of ``estimation.cd_ekf_predict``: ``[f(x), F P + (F P)^T + G Q G^T]``."""
+    F[:, :] = 0.0
+    _vehicle_model(s[:n], u0, u1, u2, p, relative_course, unknown_input, out[:n], F)
+    _matmul(F, s[n:].reshape((n, n)), FP)
+    for i in range(n):
+        for j in range(n):
+            out[n + i * n + j] = FP[i, j] + FP[j, i] + gqg[i, j]
+
+
+@njit(**_OPTIONS)
+def ekf_predict(state: np.ndarray, covariance: np.ndarray, command: np.ndarray, params: np.ndarray,
+                relative_course: bool, unknown_input: bool, gqg: np.ndarray, dt: float, substeps: int,
+                active: np.ndarray) -> None:
+    """``estimation.cd_ekf_predict`` (Eqs. 3.19 / 3.29 / 4.24) of the env's filters, in place:
+    states ``(M, n)`` and covariances ``(M, n, n)`` of the filters with ``active[k]`` propagated over
+    ``dt`` by ``substeps`` RK4 steps of the packed state-and-Riccati ODE (:func:`_riccati_rhs`, the
+    Jacobian re-evaluated in every stage) under the held ``command`` ``(M, 3)`` (ignored for the
+    unknown-input target, ``n = 9``; ``n = 6`` otherwise), then ``P`` symmetrised and gamma, chi
+    wrapped. ``gqg`` ``(n, n)`` is the constant ``G Q G^T``.
+    """
+    M, n = state.shape
+    size = n + n * n
+    s, tmp = np.empty(size), np.empty(size)
+    k1, k2, k3, k4 = np.empty(size), np.empty(size), np.empty(size), np.empty(size)
+    F, FP = np.empty((n, n)), np.empty((n, n))
+    h = dt / substeps
+    hh = 0.5 * h
+    h6 = h / 6.0
+    for m in range(M):
+        if not active[m]:
+            continue
+        u0, u1, u2 = command[m, 0], command[m, 1], command[m, 2]
+        s[:n] = state[m]
+        s[n:] = covariance[m].ravel()
+        if h > 0:
+            for _ in range(substeps):
+                _riccati_rhs(s, n, u0, u1, u2, params, relative_course, unknown_input, gqg, F, FP, k1)
+                for i in range(size):
+                    tmp[i] = s[i] + hh * k1[i]
+                _riccati_rhs(tmp, n, u0, u1, u2, params, relative_course, unknown_input, gqg, F, FP, k2)
+                for i in range(size):
+                    tmp[i] = s[i] + hh * k2[i]
+                _riccati_rhs(tmp, n, u0, u1, u2, params, relative_course, unknown_input, gqg, F, FP, k3)
+                for i in range(size):
+                    tmp[i] = s[i] + h * k3[i]
+                _riccati_rhs(tmp, n, u0, u1, u2, params, relative_course, unknown_input, gqg, F, FP, k4)
+                for i in range(size):
+                    s[i] = s[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        for i in range(n):
+            state[m, i] = s[i]
+        state[m, 4], state[m, 5] = wrap(state[m, 4]), wrap(state[m, 5])
+        for i in range(n):
+            for j in range(n):
+                covariance[m, i, j] = 0.5 * (s[n + i * n + j] + s[n + j * n + i])
+
+
+@njit(**_OPTIONS)
+def unhealthy(state: np.ndarray, covariance: np.ndarray, finite: np.ndarray) -> bool:
+    """The test of ``navigation._unhealthy`` for filters ``(M, n)``, ``(M, n, n)``: ``finite[m]``
+    -- every entry finite; returns whether every finite covariance passed a Cholesky factorisation
+    (all pivots positive, as LAPACK's ``potrf``). Only if not does the caller need eigenvalues."""
+    M, n = state.shape
+    L = np.empty((n, n))
+    factorised = True
+    for m in range(M):
+        ok = True
+        for i in range(n):
+            ok = ok and math.isfinite(state[m, i])
+            for j in range(n):
+                ok = ok and math.isfinite(covariance[m, i, j])
+        finite[m] = ok
+        if not ok or not factorised:
+            continue
+        for j in range(n):
+            d = covariance[m, j, j]
+            for k in range(j):
+                d -= L[j, k] * L[j, k]
+            if not d > 0.0:
+                factorised = False
+                break
+            L[j, j] = math.sqrt(d)
+            for i in range(j + 1, n):
+                a = covariance[m, i, j]
+                for k in range(j):
+                    a -= L[i, k] * L[j, k]
+                L[i, j] = a / L[j, j]
+    return factorised

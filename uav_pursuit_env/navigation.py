@@ -41,6 +41,7 @@ import numpy as np
 from scipy import stats
 
 from . import estimation as est
+from . import kernels
 from .dynamics import CHI, STATE_DIM, V, Model, target_model, wrap_angle
 from .maneuvers import InputProgram
 from .config import RandomTarget, Scenario
@@ -90,13 +91,43 @@ class ComponentSubset:
 
 def _unhealthy(state: np.ndarray, covariance: np.ndarray) -> np.ndarray:
     """Batch mask of filters whose state or covariance is not finite or not positive definite."""
-    finite = np.all(np.isfinite(state), axis=-1) & np.all(np.isfinite(covariance), axis=(-2, -1))
-    safe = np.where(finite[..., None, None], covariance, np.eye(covariance.shape[-1]))
-    try:
-        np.linalg.cholesky(safe)  # the cheap test; only a failure needs the per-filter eigenvalues
-    except np.linalg.LinAlgError:
-        return ~finite | (np.linalg.eigvalsh(safe)[..., 0] <= 0)
-    return ~finite
+    n = state.shape[-1]
+    finite = np.empty(state.shape[:-1], dtype=bool)
+    # the cheap test (compiled: finiteness and Cholesky); only a failure needs the eigenvalues
+    if kernels.unhealthy(np.ascontiguousarray(state).reshape(-1, n),
+                         np.ascontiguousarray(covariance).reshape(-1, n, n), finite.reshape(-1)):
+        return ~finite
+    safe = np.where(finite[..., None, None], covariance, np.eye(n))
+    return ~finite | (np.linalg.eigvalsh(safe)[..., 0] <= 0)
+
+
+def _compiled_model(process: est.ProcessModel) -> bool:
+    """Whether :func:`kernels.ekf_predict` implements ``process`` (the uncoloured vehicle models)."""
+    return isinstance(process, (est.VehicleProcessModel, est.UnknownInputTargetModel))
+
+
+_NO_COMMAND = np.zeros((1, 3))
+
+
+def _predict_compiled(f: est.ContinuousDiscreteEKF, command: np.ndarray | None, dt: float,
+                      active: np.ndarray | None) -> None:
+    """``f.predict(command, dt)`` (``estimation.cd_ekf_predict``) by :func:`kernels.ekf_predict`,
+    for the filters where ``active`` (batch shape; default all). New arrays, as ``predict`` makes."""
+    process = f.process
+    n = process.dim
+    state, covariance = np.array(f.state, dtype=float), np.array(f.covariance, dtype=float)
+    batch = state.shape[:-1]
+    unknown_input = isinstance(process, est.UnknownInputTargetModel)
+    if unknown_input or command is None:
+        cmd = np.broadcast_to(_NO_COMMAND, (int(np.prod(batch)), 3))
+    else:
+        cmd = np.broadcast_to(np.asarray(command, dtype=float), batch + (3,)).reshape(-1, 3)
+    mask = np.ones(batch, dtype=bool) if active is None else active
+    kernels.ekf_predict(state.reshape(-1, n), covariance.reshape(-1, n, n), np.ascontiguousarray(cmd),
+                        process.vehicle.kernel_params, bool(getattr(process, "relative_course", False)),
+                        unknown_input, np.ascontiguousarray(process.noise(state)), float(dt), f.substeps,
+                        mask.reshape(-1))
+    f.state, f.covariance = state, covariance
 
 
 class NavigationFilters:
@@ -318,12 +349,18 @@ class NavigationFilters:
         """Propagate every filter over one control period; ``own_command`` ``(B, N, 3)``,
         ``t`` (B,) the time at the start of the period (for a known target input)."""
         dt = self.scenario.dt
-        self.own.predict(own_command, dt)
+        if _compiled_model(self.own.process):
+            _predict_compiled(self.own, own_command, dt, None)
+        else:
+            self.own.predict(own_command, dt)
         started = self.target_started
         if not np.any(started):
             return
         # only running target filters are propagated (an unstarted one holds no estimate)
         f = self.target
+        if _compiled_model(f.process):
+            _predict_compiled(f, self.target_input(t) if self._program is not None else None, dt, started)
+            return
         u = self.target_input(t)[started] if self._program is not None else None
         f.state[started], f.covariance[started] = est.cd_ekf_predict(
             f.state[started], f.covariance[started], lambda x: f.process.rhs(x, u),

@@ -346,3 +346,38 @@ def test_unhealthy_flags_non_finite_and_indefinite_filters():
     assert kernels.unhealthy(x[1:].reshape(3, 9), P[:1].reshape(3, 9, 9), finite[:3])  # healthy batch factorises
     assert not kernels.unhealthy(x.reshape(6, 9), P.reshape(6, 9, 9), finite)
     np.testing.assert_array_equal(finite, [True, False, True, False, True, True])
+
+
+@pytest.mark.parametrize("sensor", ["gps", "onboard_seeker", "ground_seeker", "range_covariance"])
+@pytest.mark.parametrize("B,N", [(1, 1), (6, 3)])
+def test_update_matches_continuous_discrete_ekf_update(sensor, B, N):
+    rng = np.random.default_rng(B * N)
+    if sensor == "gps":
+        process, model = PROCESS_MODELS["own_relative_course"], est.GpsImuMeasurementModel()
+    else:
+        process, model = PROCESS_MODELS["unknown_input_target"], est.SeekerMeasurementModel(site=(5.0, -3.0, 0.0))
+    x, P = random_filters(rng, process, B, N)
+    x[0, 0, dyn.GAMMA] = 1.5  # the update can push it past pi/2: the alias guard's branch
+    context = {}
+    if sensor == "gps":
+        z = x[..., :6] + rng.normal(0.0, 0.5, (B, N, 6))
+        z[0, 0, dyn.GAMMA] = 2.2
+    else:
+        p_s = np.asarray(model.site)
+        if sensor != "ground_seeker":
+            p_s = x[..., :3] + rng.normal(0.0, 30.0, (B, N, 3))
+            L = rng.normal(0.0, 1.0, (B, N, 3, 3))
+            context = {"sensor_position": p_s, "sensor_covariance": L @ np.swapaxes(L, -1, -2)}
+        if sensor == "range_covariance":
+            context["covariance"] = rng.uniform(0.5, 2.0, (B, N, 3))[..., :, None] * np.eye(3)
+        z = sensors.seeker_h(x[..., :3] - p_s) + rng.normal(0.0, 0.02, (B, N, 3))
+    valid = rng.random((B, N)) < 0.8
+    valid[0, 0] = True
+    ref = est.ContinuousDiscreteEKF(process, model, x, P)
+    expected = ref.update(z, valid=valid, **context)
+    f = est.ContinuousDiscreteEKF(process, model, x, P)
+    got = navigation._update(f, z, valid, **context)
+    for name in expected._fields:
+        np.testing.assert_allclose(getattr(got, name), getattr(expected, name), rtol=1e-13, atol=1e-13, err_msg=name)
+    np.testing.assert_allclose(f.state, ref.state, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(f.covariance, ref.covariance, rtol=1e-13, atol=1e-13)

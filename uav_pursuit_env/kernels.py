@@ -538,3 +538,131 @@ def unhealthy(state: np.ndarray, covariance: np.ndarray, finite: np.ndarray) -> 
                     a -= L[i, k] * L[j, k]
                 L[i, j] = a / L[j, j]
     return factorised
+
+
+@njit(**_OPTIONS)
+def ekf_update_prepare(state: np.ndarray, covariance: np.ndarray, z: np.ndarray, z_pred: np.ndarray,
+                       seeker: bool, sensor: np.ndarray, sensor_covariance: np.ndarray, R: np.ndarray,
+                       y: np.ndarray, H: np.ndarray, R_eff: np.ndarray, HP: np.ndarray, S: np.ndarray) -> None:
+    """First half of ``estimation.cd_ekf_update`` (Eqs. 3.17-3.18) for filters ``(M, n)``:
+    innovation ``y = z - h(x^-)`` (angles wrapped), ``H``, ``R_eff``, ``H P`` and ``S = sym(H P H^T
+    + R_eff)``; the caller solves ``S K^T = H P`` with NumPy (LAPACK) and finishes with
+    :func:`ekf_update_finish`.
+
+    ``seeker``: ``estimation.SeekerMeasurementModel`` -- ``H = [H_p, 0]`` with ``H_p`` =
+    ``sensors.seeker_jacobian`` of ``x[:3] - sensor`` (ERRATA's rows), ``R_eff = R + H_p P_s H_p^T``
+    if ``sensor_covariance`` ``(M, 3, 3)`` is non-empty, azimuth and elevation wrapped; else
+    ``estimation.GpsImuMeasurementModel`` -- ``H = [I_6, 0]``, ``R_eff = R``, gamma and chi wrapped.
+    ``z_pred`` ``(M, m)`` is ``h(x^-)``, computed by the caller (NumPy's ``arctan2``/``arcsin``).
+    """
+    M, n = state.shape
+    m = z.shape[1]
+    with_sensor = sensor_covariance.shape[0] > 0
+    Ht = np.empty((n, m))
+    Hp, HpT, T, U = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    for k in range(M):
+        Hk = H[k]
+        Hk[:, :] = 0.0
+        if seeker:
+            px = state[k, 0] - sensor[k, 0]
+            py = state[k, 1] - sensor[k, 1]
+            pz = state[k, 2] - sensor[k, 2]
+            rho2 = px * px + py * py
+            rho = math.sqrt(rho2)
+            r2 = rho2 + pz * pz
+            r = math.sqrt(r2)
+            Hk[0, 0], Hk[0, 1], Hk[0, 2] = px / r, py / r, pz / r
+            Hk[1, 0], Hk[1, 1] = -py / rho2, px / rho2
+            Hk[2, 0] = -px * pz / (r2 * rho)
+            Hk[2, 1] = -py * pz / (r2 * rho)
+            Hk[2, 2] = rho / r2
+            if with_sensor:
+                Hp[:, :] = Hk[:, :3]
+                _matmul(Hp, sensor_covariance[k], T)
+                HpT[:, :] = Hp.T
+                _matmul(T, HpT, U)
+                for i in range(3):
+                    for j in range(3):
+                        R_eff[k, i, j] = R[k, i, j] + U[i, j]
+            else:
+                R_eff[k] = R[k]
+        else:
+            for i in range(6):
+                Hk[i, i] = 1.0
+            R_eff[k] = R[k]
+        for i in range(m):
+            y[k, i] = z[k, i] - z_pred[k, i]
+        if seeker:
+            y[k, 1], y[k, 2] = wrap(y[k, 1]), wrap(y[k, 2])
+        else:
+            y[k, 4], y[k, 5] = wrap(y[k, 4]), wrap(y[k, 5])
+        _matmul(Hk, covariance[k], HP[k])
+        Ht[:, :] = Hk.T
+        _matmul(HP[k], Ht, S[k])
+        for i in range(m):
+            for j in range(i, m):
+                a = S[k, i, j] + R_eff[k, i, j]
+                b = S[k, j, i] + R_eff[k, j, i]
+                S[k, i, j] = 0.5 * (a + b)
+                S[k, j, i] = 0.5 * (b + a)
+
+
+@njit(**_OPTIONS)
+def ekf_update_finish(state: np.ndarray, covariance: np.ndarray, gain_t: np.ndarray, correction: np.ndarray,
+                      H: np.ndarray, R_eff: np.ndarray, valid: np.ndarray, flip: np.ndarray,
+                      state_out: np.ndarray, covariance_out: np.ndarray) -> None:
+    """Second half of ``estimation.cd_ekf_update`` and ``ContinuousDiscreteEKF.update``'s alias guard.
+
+    With ``K = gain_t^T`` ``(M, n, m)`` and ``correction = K y`` (NumPy's ``einsum``, as the
+    reference computes it): ``x+ = x + K y``, Joseph form ``P+ = (I - K H) P (I - K H)^T + K R K^T``
+    symmetrised, gamma and chi wrapped, the prior kept where not ``valid``; then
+    ``estimation.alias_guard`` (ERRATA, "Angle aliasing") with the sign-flipped components ``flip``.
+    """
+    M, n = state.shape
+    m = H.shape[1]
+    K = np.empty((n, m))
+    I_KH = np.empty((n, n))
+    A = np.empty((n, n))
+    B = np.empty((n, n))
+    KR = np.empty((n, m))
+    C = np.empty((n, n))
+    s = np.empty(n)
+    for k in range(M):
+        x, P = state_out[k], covariance_out[k]
+        if valid[k]:
+            K[:, :] = gain_t[k].T
+            _matmul(K, H[k], I_KH)
+            for i in range(n):
+                for j in range(n):
+                    I_KH[i, j] = (1.0 if i == j else 0.0) - I_KH[i, j]
+            _matmul(I_KH, covariance[k], A)
+            B[:, :] = I_KH.T
+            _matmul(A, B, C)
+            _matmul(K, R_eff[k], KR)
+            _matmul(KR, gain_t[k], A)
+            for i in range(n):
+                for j in range(n):
+                    B[i, j] = C[i, j] + A[i, j]
+            for i in range(n):
+                for j in range(n):
+                    P[i, j] = 0.5 * (B[i, j] + B[j, i])
+            for i in range(n):
+                x[i] = state[k, i] + correction[k, i]
+            x[4], x[5] = wrap(x[4]), wrap(x[5])
+        else:
+            x[:] = state[k]
+            P[:, :] = covariance[k]
+        # alias guard: (gamma, chi) -> (sign(gamma) pi - gamma, chi + pi) where |gamma| > pi/2
+        gamma = wrap(x[4])
+        if abs(gamma) > _PI / 2:
+            x[4] = np.sign(gamma) * _PI - gamma
+            x[5] = wrap(x[5] + _PI)
+            s[:] = 1.0
+            s[4] = -1.0
+            for q in flip:
+                s[q] = -1.0
+            for q in flip:
+                x[q] = s[q] * x[q]
+            for i in range(n):
+                for j in range(n):
+                    P[i, j] = P[i, j] * s[i] * s[j]

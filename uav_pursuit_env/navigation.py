@@ -45,7 +45,7 @@ from . import kernels
 from .dynamics import CHI, STATE_DIM, V, Model, target_model, wrap_angle
 from .maneuvers import InputProgram
 from .config import RandomTarget, Scenario
-from .sensors import seeker_h_inverse
+from .sensors import seeker_h, seeker_h_inverse
 
 #: Default continuous-time process-noise densities of the filters on (v, gamma, chi) where the
 #: truth has none: small, covering the relative-course command mismatch and integration error.
@@ -128,6 +128,57 @@ def _predict_compiled(f: est.ContinuousDiscreteEKF, command: np.ndarray | None, 
                         unknown_input, np.ascontiguousarray(process.noise(state)), float(dt), f.substeps,
                         mask.reshape(-1))
     f.state, f.covariance = state, covariance
+
+
+def _update(f: est.ContinuousDiscreteEKF, measurement: np.ndarray, valid: np.ndarray,
+            sensor_position: np.ndarray | None = None, sensor_covariance: np.ndarray | None = None,
+            covariance: np.ndarray | None = None) -> est.UpdateResult:
+    """``f.update(measurement, valid, **context)`` -- the cd-EKF Joseph update and alias guard --
+    by :func:`kernels.ekf_update_prepare` / :func:`kernels.ekf_update_finish` for the env's GPS+IMU
+    and seeker filters of the uncoloured vehicle models; other models go through ``f.update``."""
+    model, process = f.measurement, f.process
+    seeker = isinstance(model, est.SeekerMeasurementModel) and model.sensor_state_index is None
+    gps = isinstance(model, est.GpsImuMeasurementModel) and model.state_offset == 0
+    if not (_compiled_model(process) and (seeker or gps) and f.guard_alias):
+        context = {k: v for k, v in (("sensor_position", sensor_position), ("sensor_covariance", sensor_covariance),
+                                      ("covariance", covariance)) if v is not None}
+        return f.update(measurement, valid=valid, **context)
+    x, P = f.state, f.covariance
+    batch, n, m = x.shape[:-1], process.dim, model.dim
+    M = int(np.prod(batch))
+    if seeker:
+        p_s = np.asarray(model.site if sensor_position is None else sensor_position, dtype=float)
+        z_pred = seeker_h(x[..., :3] - p_s)
+        sensor = np.ascontiguousarray(np.broadcast_to(p_s, batch + (3,))).reshape(M, 3)
+    else:
+        z_pred = x[..., :STATE_DIM]
+        sensor = _NO_COMMAND
+    R = model._R if covariance is None else np.asarray(covariance, dtype=float)
+    R = np.ascontiguousarray(np.broadcast_to(R, batch + (m, m))).reshape(M, m, m)
+    Ps = _NO_SENSOR_COVARIANCE if sensor_covariance is None else np.ascontiguousarray(
+        np.broadcast_to(sensor_covariance, batch + (3, 3)), dtype=float).reshape(M, 3, 3)
+    x2, P2 = np.ascontiguousarray(x, dtype=float).reshape(M, n), np.ascontiguousarray(P, dtype=float).reshape(M, n, n)
+    y, H, R_eff = np.empty((M, m)), np.empty((M, m, n)), np.empty((M, m, m))
+    HP, S = np.empty((M, m, n)), np.empty((M, m, m))
+    kernels.ekf_update_prepare(x2, P2, np.ascontiguousarray(measurement, dtype=float).reshape(M, m),
+                               np.ascontiguousarray(z_pred).reshape(M, m), seeker, sensor, Ps, R, y, H, R_eff, HP, S)
+    # the linear solve and K y as cd_ekf_update makes them (LAPACK, einsum), on the (B, N) arrays
+    S, y = S.reshape(batch + (m, m)), y.reshape(batch + (m,))
+    gain_t = np.linalg.solve(S, HP.reshape(batch + (m, n)))
+    correction = np.einsum("...ij,...j->...i", np.swapaxes(gain_t, -1, -2), y)
+    x_new, P_new = np.empty((M, n)), np.empty((M, n, n))
+    kernels.ekf_update_finish(x2, P2, np.ascontiguousarray(gain_t).reshape(M, m, n),
+                              np.ascontiguousarray(correction).reshape(M, n), H, R_eff,
+                              np.broadcast_to(np.asarray(valid, dtype=bool), batch).reshape(M),
+                              _ALIAS_FLIP[type(process)], x_new, P_new)
+    f.state, f.covariance = x_new.reshape(batch + (n,)), P_new.reshape(batch + (n, n))
+    return est.UpdateResult(f.state, f.covariance, y, S)
+
+
+_NO_SENSOR_COVARIANCE = np.zeros((0, 3, 3))
+#: Components whose sign the alias guard flips (estimation.*.alias_groups) of the compiled models.
+_ALIAS_FLIP = {est.VehicleProcessModel: np.zeros(0, dtype=np.int64),
+               est.UnknownInputTargetModel: np.array([est.INPUT_AH, est.INPUT_AV], dtype=np.int64)}
 
 
 class NavigationFilters:
@@ -382,10 +433,10 @@ class NavigationFilters:
         if self.repair:
             self._repair(gps)  # before a broken covariance reaches a linear solve
         if gps_valid is None:
-            self.own.update(np.where(valid[..., None], gps, self.own_state), valid=valid)
+            _update(self.own, np.where(valid[..., None], gps, self.own_state), valid)
         else:
             fix = valid & gps_valid
-            self.own.update(np.where(fix[..., None], gps, self.own_state), valid=fix)
+            _update(self.own, np.where(fix[..., None], gps, self.own_state), fix)
             imu_only = valid & ~gps_valid
             if np.any(imu_only):
                 imu = self._own_imu
@@ -406,7 +457,7 @@ class NavigationFilters:
                 variance = self._range_noise.variance(np.abs(seeker[..., 0]))
                 context["covariance"] = variance[..., :, None] * np.eye(3)
             if self._gate is None:
-                self.target.update(np.where(running[..., None], seeker, 0.0), valid=running, **context)
+                _update(self.target, np.where(running[..., None], seeker, 0.0), running, **context)
             else:
                 self._gated_update(seeker, running, context)
         self.start_target(pinned & ~self.target_started, seeker, target_prior)
@@ -417,7 +468,7 @@ class NavigationFilters:
         """Target update that rejects readings failing the chi-square innovation gate."""
         f = self.target
         prior_state, prior_cov = f.state.copy(), f.covariance.copy()
-        result = f.update(np.where(running[..., None], seeker, 0.0), valid=running, **context)
+        result = _update(f, np.where(running[..., None], seeker, 0.0), running, **context)
         nis = est.nis(result.innovation, result.innovation_covariance)
         reject = running & ~(nis <= self._gate)  # a non-finite NIS is rejected too
         f.state = np.where(reject[..., None], prior_state, f.state)

@@ -448,7 +448,7 @@ def _vehicle_model(x: np.ndarray, u0: float, u1: float, u2: float, p: np.ndarray
         F[5, 5] = 0.0 if relative_course else -p[P_C3]
 
 
-@njit(inline="always", **_OPTIONS)
+@njit(**_OPTIONS)
 def _riccati_rhs(s: np.ndarray, n: int, u0: float, u1: float, u2: float, p: np.ndarray, relative_course: bool,
                  unknown_input: bool, gqg: np.ndarray, F: np.ndarray, FP: np.ndarray, out: np.ndarray) -> None:
     """The packed ODE of ``estimation.cd_ekf_predict``: ``[f(x), F P + (F P)^T + G Q G^T]``."""

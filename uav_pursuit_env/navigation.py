@@ -106,24 +106,20 @@ def _compiled_model(process: est.ProcessModel) -> bool:
     return isinstance(process, (est.VehicleProcessModel, est.UnknownInputTargetModel))
 
 
-_NO_COMMAND = np.zeros((1, 3))
-
-
 def _predict_compiled(f: est.ContinuousDiscreteEKF, command: np.ndarray | None, dt: float,
                       active: np.ndarray | None) -> None:
     """``f.predict(command, dt)`` (``estimation.cd_ekf_predict``) by :func:`kernels.ekf_predict`,
     for the filters where ``active`` (batch shape; default all). New arrays, as ``predict`` makes."""
     process = f.process
     n = process.dim
-    state, covariance = np.array(f.state, dtype=float), np.array(f.covariance, dtype=float)
+    state = np.array(f.state, dtype=float, order="C")
+    covariance = np.array(f.covariance, dtype=float, order="C")
     batch = state.shape[:-1]
     unknown_input = isinstance(process, est.UnknownInputTargetModel)
-    if unknown_input or command is None:
-        cmd = np.broadcast_to(_NO_COMMAND, (int(np.prod(batch)), 3))
-    else:
-        cmd = np.broadcast_to(np.asarray(command, dtype=float), batch + (3,)).reshape(-1, 3)
-    mask = np.ones(batch, dtype=bool) if active is None else active
-    kernels.ekf_predict(state.reshape(-1, n), covariance.reshape(-1, n, n), np.ascontiguousarray(cmd),
+    # writable C-contiguous float64 / bool arrays throughout: one compiled signature
+    cmd = np.zeros(batch + (3,)) if unknown_input or command is None else _c_array(command, batch + (3,))
+    mask = np.ones(batch, dtype=bool) if active is None else np.array(active, dtype=bool, order="C")
+    kernels.ekf_predict(state.reshape(-1, n), covariance.reshape(-1, n, n), cmd.reshape(-1, 3),
                         process.vehicle.kernel_params, bool(getattr(process, "relative_course", False)),
                         unknown_input, np.ascontiguousarray(process.noise(state)), float(dt), f.substeps,
                         mask.reshape(-1))
@@ -149,14 +145,13 @@ def _update(f: est.ContinuousDiscreteEKF, measurement: np.ndarray, valid: np.nda
     if seeker:
         p_s = np.asarray(model.site if sensor_position is None else sensor_position, dtype=float)
         z_pred = seeker_h(x[..., :3] - p_s)
-        sensor = np.ascontiguousarray(np.broadcast_to(p_s, batch + (3,))).reshape(M, 3)
+        sensor = _c_array(p_s, batch + (3,)).reshape(M, 3)
     else:
         z_pred = x[..., :STATE_DIM]
-        sensor = _NO_COMMAND
-    R = model._R if covariance is None else np.asarray(covariance, dtype=float)
-    R = np.ascontiguousarray(np.broadcast_to(R, batch + (m, m))).reshape(M, m, m)
-    Ps = _NO_SENSOR_COVARIANCE if sensor_covariance is None else np.ascontiguousarray(
-        np.broadcast_to(sensor_covariance, batch + (3, 3)), dtype=float).reshape(M, 3, 3)
+        sensor = _NO_SENSOR
+    R = _c_array(model._R if covariance is None else covariance, batch + (m, m)).reshape(M, m, m)
+    Ps = (_NO_SENSOR_COVARIANCE if sensor_covariance is None
+          else _c_array(sensor_covariance, batch + (3, 3)).reshape(M, 3, 3))
     x2, P2 = np.ascontiguousarray(x, dtype=float).reshape(M, n), np.ascontiguousarray(P, dtype=float).reshape(M, n, n)
     y, H, R_eff = np.empty((M, m)), np.empty((M, m, n)), np.empty((M, m, m))
     HP, S = np.empty((M, m, n)), np.empty((M, m, m))
@@ -169,12 +164,19 @@ def _update(f: est.ContinuousDiscreteEKF, measurement: np.ndarray, valid: np.nda
     x_new, P_new = np.empty((M, n)), np.empty((M, n, n))
     kernels.ekf_update_finish(x2, P2, np.ascontiguousarray(gain_t).reshape(M, m, n),
                               np.ascontiguousarray(correction).reshape(M, n), H, R_eff,
-                              np.broadcast_to(np.asarray(valid, dtype=bool), batch).reshape(M),
+                              np.array(np.broadcast_to(valid, batch), dtype=bool, order="C").reshape(M),
                               _ALIAS_FLIP[type(process)], x_new, P_new)
     f.state, f.covariance = x_new.reshape(batch + (n,)), P_new.reshape(batch + (n, n))
     return est.UpdateResult(f.state, f.covariance, y, S)
 
 
+def _c_array(value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``value`` broadcast to ``shape`` as a new writable C-contiguous float64 array (the one type
+    the kernels are compiled for)."""
+    return np.array(np.broadcast_to(value, shape), dtype=float, order="C")
+
+
+_NO_SENSOR = np.zeros((1, 3))
 _NO_SENSOR_COVARIANCE = np.zeros((0, 3, 3))
 #: Components whose sign the alias guard flips (estimation.*.alias_groups) of the compiled models.
 _ALIAS_FLIP = {est.VehicleProcessModel: np.zeros(0, dtype=np.int64),

@@ -156,7 +156,7 @@ class PursuitWorld:
         self._command_params = _command_params(scenario)
         self._reward_params = _reward_params(scenario)
         # the reward's reference points relative to the target: the formation slots, or the target
-        self._slot_offsets = self._offsets if scenario.reward.reference == "slot" else np.zeros_like(self._offsets)
+        self._slot_offsets = self._offsets.copy() if scenario.reward.reference == "slot" else np.zeros((N, 3))
         self.rng = np.random.default_rng()
         # episode state
         self.steps = np.zeros(B, dtype=np.int64)
@@ -341,7 +341,7 @@ class PursuitWorld:
             command = prog.command(self._singer, self.target)
         else:
             command = prog(self.time, self.target)
-        return np.ascontiguousarray(np.broadcast_to(command, (self.batch_size, 3)), dtype=float)
+        return np.array(np.broadcast_to(command, (self.batch_size, 3)), dtype=float, order="C")
 
     def target_acceleration(self) -> np.ndarray:
         """True target acceleration ``(B, 3)`` under the current input."""

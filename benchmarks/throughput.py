@@ -42,8 +42,10 @@ import warnings
 from dataclasses import asdict, dataclass
 from typing import Any, Callable
 
+import numba
 import numpy as np
 
+import uav_pursuit_env
 from uav_pursuit_env.env import parallel_env
 from uav_pursuit_env.scenarios import make_scenario
 from uav_pursuit_env.world import PursuitWorld
@@ -453,11 +455,13 @@ def main(argv: list[str] | None = None) -> int:
 
         torch.set_num_threads(args.torch_threads)
     t_start = time.perf_counter()
-    meta = {"python": sys.version.split()[0], "numpy": np.__version__, "platform": platform.platform(),
-            "cpus": os.cpu_count(), "loadavg_start": os.getloadavg(), "budget_s": budget, "reps": reps,
-            "quick": args.quick}
+    package = os.path.dirname(uav_pursuit_env.__file__)
+    meta = {"python": sys.version.split()[0], "numpy": np.__version__, "numba": numba.__version__,
+            "platform": platform.platform(), "cpus": os.cpu_count(), "loadavg_start": os.getloadavg(),
+            "budget_s": budget, "reps": reps, "quick": args.quick, "package": package}
     print(f"uav-pursuit-env throughput: budget {budget:.1f} s x median of {reps} reps per case; "
-          f"numpy {np.__version__}, {os.cpu_count()} cpus, load {os.getloadavg()[0]:.2f}", flush=True)
+          f"numpy {np.__version__}, numba {numba.__version__}, {os.cpu_count()} cpus, "
+          f"load {os.getloadavg()[0]:.2f}; package {package}", flush=True)
 
     cases: list[Case] = []
     if "parallel" in sections:

@@ -24,9 +24,10 @@ import math
 import numpy as np
 from numba import njit
 
+from .observations import POSITION_SCALE, SPEED_SCALE
+
 #: Indices into a vehicle's packed parameter vector (VehicleModel.kernel_params).
 P_ACCELERATION, P_C1, P_C2, P_C3, P_V_MIN, P_V_MAX, P_GAMMA_LIMIT, P_SUBSTEPS = range(8)
-N_PARAMS = 8
 
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
@@ -222,16 +223,16 @@ def observe(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, other
             vel[i, 0], vel[i, 1], vel[i, 2] = vcg * cc, vcg * sc, v * sg
             o = out[b, i]
             for j in range(3):
-                o[j] = nav[b, i, j] / 100.0
-                o[3 + j] = vel[i, j] / 20.0
+                o[j] = nav[b, i, j] / POSITION_SCALE
+                o[3 + j] = vel[i, j] / SPEED_SCALE
                 o[11 + j] = offsets[i, j]
-            o[6] = v / 20.0
+            o[6] = v / SPEED_SCALE
             o[7], o[8], o[9], o[10] = sg, cg, sc, cc
             o[14] = frac[b]
             if measured:
                 m = 1.0 if pinning[topology[b], i] > 0 else 0.0
                 o[target_start] = m
-                o[target_start + 1] = seeker[b, i, 0] / 100.0 * m
+                o[target_start + 1] = seeker[b, i, 0] / POSITION_SCALE * m
                 o[target_start + 2] = seeker[b, i, 1] / _PI * m
                 o[target_start + 3] = seeker[b, i, 2] / (_PI / 2) * m
         if not neighbours:
@@ -245,8 +246,8 @@ def observe(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, other
                 s = neighbor_start + k * neighbor_dim
                 o[s] = m
                 for d in range(3):
-                    o[s + 1 + d] = (nav[b, j, d] - nav[b, i, d]) / 100.0 * m
-                    o[s + 4 + d] = (vel[j, d] - vel[i, d]) / 20.0 * m
+                    o[s + 1 + d] = (nav[b, j, d] - nav[b, i, d]) / POSITION_SCALE * m
+                    o[s + 4 + d] = (vel[j, d] - vel[i, d]) / SPEED_SCALE * m
                     o[s + 7 + d] = rel_offsets[i, k, d] * m
                 for d in range(M):
                     o[s + 10 + d] = messages[b, j, d] * m

@@ -90,8 +90,10 @@ def _reward_params(scenario: Scenario) -> np.ndarray:
     rw = scenario.reward
     ground = np.nan if scenario.ground_altitude is None else scenario.ground_altitude
     radius = np.nan if scenario.collision_radius is None else scenario.collision_radius
-    return np.array([rw.distance_weight, rw.distance_scale, rw.effort_weight, rw.collision_penalty,
-                     rw.ground_penalty, rw.team_weight, ground, radius, scenario.max_steps], dtype=float)
+    params = np.array([rw.distance_weight, rw.distance_scale, rw.effort_weight, rw.collision_penalty,
+                       rw.ground_penalty, rw.team_weight, ground, radius, scenario.max_steps], dtype=float)
+    assert params.size == kernels.N_REWARD_PARAMS
+    return params
 
 
 def _sigma(covariance: np.ndarray) -> np.ndarray:

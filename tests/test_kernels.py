@@ -77,10 +77,17 @@ def test_vehicle_step_freezes_done_episodes_and_adds_projected_process_noise():
     np.testing.assert_array_equal(got[~live], x[~live])
 
 
-@pytest.mark.parametrize("angle", [0.0, np.pi, -np.pi, 3 * np.pi, -3 * np.pi, 1e-17, -1e-17, 7.5, -7.5, 1e6, -2e5,
-                                   np.nextafter(np.pi, 4.0), np.nextafter(-np.pi, -4.0)])
+@pytest.mark.parametrize("angle", [0.0, -0.0, np.pi, -np.pi, 3 * np.pi, -3 * np.pi, 1e-17, -1e-17, 7.5, -7.5, 1e6, -2e5,
+                                   np.nextafter(np.pi, 4.0), np.nextafter(-np.pi, -4.0), 3 * np.pi - 1e-15,
+                                   np.nextafter(-np.pi, 0.0), -np.pi + 2 * np.pi * (1 - 2**-52)])
 def test_wrap_matches_wrap_angle_exactly(angle):
     assert kernels.wrap(angle) == dyn.wrap_angle(angle)
+    assert np.signbit(kernels.wrap(angle)) == np.signbit(dyn.wrap_angle(angle))
+
+
+def test_wrap_matches_wrap_angle_on_many_angles():
+    angles = np.random.default_rng(0).uniform(-20.0, 20.0, 20000)
+    np.testing.assert_array_equal([kernels.wrap(a) for a in angles], dyn.wrap_angle(angles))
 
 
 # -- sensors --------------------------------------------------------------------------------------

@@ -40,7 +40,14 @@ _OPTIONS = {"cache": True, "error_model": "numpy"}
 
 @njit(inline="always", **_OPTIONS)
 def _mod_2pi(a: float) -> float:
-    """NumPy's floating ``np.mod(a, 2 pi)``: ``fmod`` shifted into [0, 2 pi)."""
+    """NumPy's floating ``np.mod(a, 2 pi)``: ``fmod`` shifted into [0, 2 pi).
+
+    ``fmod(a, 2 pi)`` is exact and equals ``a`` for ``|a| < 2 pi``, so that case (every angle of a
+    step) skips the libm call with the same result."""
+    if 0.0 < a < _TWO_PI:
+        return a
+    if -_TWO_PI < a < 0.0:
+        return a + _TWO_PI
     m = np.fmod(a, _TWO_PI)
     if m != 0.0:
         if m < 0.0:

@@ -41,10 +41,11 @@ import numpy as np
 from scipy import stats
 
 from . import estimation as est
+from . import kernels
 from .dynamics import CHI, STATE_DIM, V, Model, target_model, wrap_angle
 from .maneuvers import InputProgram
 from .config import RandomTarget, Scenario
-from .sensors import seeker_h_inverse
+from .sensors import seeker_h, seeker_h_inverse
 
 #: Default continuous-time process-noise densities of the filters on (v, gamma, chi) where the
 #: truth has none: small, covering the relative-course command mismatch and integration error.
@@ -90,13 +91,96 @@ class ComponentSubset:
 
 def _unhealthy(state: np.ndarray, covariance: np.ndarray) -> np.ndarray:
     """Batch mask of filters whose state or covariance is not finite or not positive definite."""
-    finite = np.all(np.isfinite(state), axis=-1) & np.all(np.isfinite(covariance), axis=(-2, -1))
-    safe = np.where(finite[..., None, None], covariance, np.eye(covariance.shape[-1]))
-    try:
-        np.linalg.cholesky(safe)  # the cheap test; only a failure needs the per-filter eigenvalues
-    except np.linalg.LinAlgError:
-        return ~finite | (np.linalg.eigvalsh(safe)[..., 0] <= 0)
-    return ~finite
+    n = state.shape[-1]
+    finite = np.empty(state.shape[:-1], dtype=bool)
+    # the cheap test (compiled: finiteness and Cholesky); only a failure needs the eigenvalues
+    if kernels.unhealthy(np.ascontiguousarray(state).reshape(-1, n),
+                         np.ascontiguousarray(covariance).reshape(-1, n, n), finite.reshape(-1)):
+        return ~finite
+    safe = np.where(finite[..., None, None], covariance, np.eye(n))
+    return ~finite | (np.linalg.eigvalsh(safe)[..., 0] <= 0)
+
+
+def _compiled_model(process: est.ProcessModel) -> bool:
+    """Whether :func:`kernels.ekf_predict` implements ``process`` (the uncoloured vehicle models)."""
+    return isinstance(process, (est.VehicleProcessModel, est.UnknownInputTargetModel))
+
+
+def _predict_compiled(f: est.ContinuousDiscreteEKF, command: np.ndarray | None, dt: float,
+                      active: np.ndarray | None) -> None:
+    """``f.predict(command, dt)`` (``estimation.cd_ekf_predict``) by :func:`kernels.ekf_predict`,
+    for the filters where ``active`` (batch shape; default all). New arrays, as ``predict`` makes."""
+    process = f.process
+    n = process.dim
+    state = np.array(f.state, dtype=float, order="C")
+    covariance = np.array(f.covariance, dtype=float, order="C")
+    batch = state.shape[:-1]
+    unknown_input = isinstance(process, est.UnknownInputTargetModel)
+    # writable C-contiguous float64 / bool arrays throughout: one compiled signature
+    cmd = np.zeros(batch + (3,)) if unknown_input or command is None else _c_array(command, batch + (3,))
+    mask = np.ones(batch, dtype=bool) if active is None else np.array(active, dtype=bool, order="C")
+    kernels.ekf_predict(state.reshape(-1, n), covariance.reshape(-1, n, n), cmd.reshape(-1, 3),
+                        process.vehicle.kernel_params, bool(getattr(process, "relative_course", False)),
+                        unknown_input, np.ascontiguousarray(process.noise(state)), float(dt), f.substeps,
+                        mask.reshape(-1))
+    f.state, f.covariance = state, covariance
+
+
+def _update(f: est.ContinuousDiscreteEKF, measurement: np.ndarray, valid: np.ndarray,
+            sensor_position: np.ndarray | None = None, sensor_covariance: np.ndarray | None = None,
+            covariance: np.ndarray | None = None) -> est.UpdateResult:
+    """``f.update(measurement, valid, **context)`` -- the cd-EKF Joseph update and alias guard --
+    by :func:`kernels.ekf_update_prepare` / :func:`kernels.ekf_update_finish` for the env's GPS+IMU
+    and seeker filters of the uncoloured vehicle models; other models go through ``f.update``."""
+    model, process = f.measurement, f.process
+    seeker = isinstance(model, est.SeekerMeasurementModel) and model.sensor_state_index is None
+    gps = isinstance(model, est.GpsImuMeasurementModel) and model.state_offset == 0
+    if not (_compiled_model(process) and (seeker or gps) and f.guard_alias):
+        context = {k: v for k, v in (("sensor_position", sensor_position), ("sensor_covariance", sensor_covariance),
+                                      ("covariance", covariance)) if v is not None}
+        return f.update(measurement, valid=valid, **context)
+    x, P = f.state, f.covariance
+    batch, n, m = x.shape[:-1], process.dim, model.dim
+    M = int(np.prod(batch))
+    if seeker:
+        p_s = np.asarray(model.site if sensor_position is None else sensor_position, dtype=float)
+        z_pred = seeker_h(x[..., :3] - p_s)
+        sensor = _c_array(p_s, batch + (3,)).reshape(M, 3)
+    else:
+        z_pred = x[..., :STATE_DIM]
+        sensor = _NO_SENSOR
+    R = _c_array(model._R if covariance is None else covariance, batch + (m, m)).reshape(M, m, m)
+    Ps = (_NO_SENSOR_COVARIANCE if sensor_covariance is None
+          else _c_array(sensor_covariance, batch + (3, 3)).reshape(M, 3, 3))
+    x2, P2 = np.ascontiguousarray(x, dtype=float).reshape(M, n), np.ascontiguousarray(P, dtype=float).reshape(M, n, n)
+    y, H, R_eff = np.empty((M, m)), np.empty((M, m, n)), np.empty((M, m, m))
+    HP, S = np.empty((M, m, n)), np.empty((M, m, m))
+    kernels.ekf_update_prepare(x2, P2, np.ascontiguousarray(measurement, dtype=float).reshape(M, m),
+                               np.ascontiguousarray(z_pred).reshape(M, m), seeker, sensor, Ps, R, y, H, R_eff, HP, S)
+    # the linear solve and K y as cd_ekf_update makes them (LAPACK, einsum), on the (B, N) arrays
+    S, y = S.reshape(batch + (m, m)), y.reshape(batch + (m,))
+    gain_t = np.linalg.solve(S, HP.reshape(batch + (m, n)))
+    correction = np.einsum("...ij,...j->...i", np.swapaxes(gain_t, -1, -2), y)
+    x_new, P_new = np.empty((M, n)), np.empty((M, n, n))
+    kernels.ekf_update_finish(x2, P2, np.ascontiguousarray(gain_t).reshape(M, m, n),
+                              np.ascontiguousarray(correction).reshape(M, n), H, R_eff,
+                              np.array(np.broadcast_to(valid, batch), dtype=bool, order="C").reshape(M),
+                              _ALIAS_FLIP[type(process)], x_new, P_new)
+    f.state, f.covariance = x_new.reshape(batch + (n,)), P_new.reshape(batch + (n, n))
+    return est.UpdateResult(f.state, f.covariance, y, S)
+
+
+def _c_array(value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``value`` broadcast to ``shape`` as a new writable C-contiguous float64 array (the one type
+    the kernels are compiled for)."""
+    return np.array(np.broadcast_to(value, shape), dtype=float, order="C")
+
+
+_NO_SENSOR = np.zeros((1, 3))
+_NO_SENSOR_COVARIANCE = np.zeros((0, 3, 3))
+#: Components whose sign the alias guard flips (estimation.*.alias_groups) of the compiled models.
+_ALIAS_FLIP = {est.VehicleProcessModel: np.zeros(0, dtype=np.int64),
+               est.UnknownInputTargetModel: np.array([est.INPUT_AH, est.INPUT_AV], dtype=np.int64)}
 
 
 class NavigationFilters:
@@ -318,12 +402,18 @@ class NavigationFilters:
         """Propagate every filter over one control period; ``own_command`` ``(B, N, 3)``,
         ``t`` (B,) the time at the start of the period (for a known target input)."""
         dt = self.scenario.dt
-        self.own.predict(own_command, dt)
+        if _compiled_model(self.own.process):
+            _predict_compiled(self.own, own_command, dt, None)
+        else:
+            self.own.predict(own_command, dt)
         started = self.target_started
         if not np.any(started):
             return
         # only running target filters are propagated (an unstarted one holds no estimate)
         f = self.target
+        if _compiled_model(f.process):
+            _predict_compiled(f, self.target_input(t) if self._program is not None else None, dt, started)
+            return
         u = self.target_input(t)[started] if self._program is not None else None
         f.state[started], f.covariance[started] = est.cd_ekf_predict(
             f.state[started], f.covariance[started], lambda x: f.process.rhs(x, u),
@@ -345,10 +435,10 @@ class NavigationFilters:
         if self.repair:
             self._repair(gps)  # before a broken covariance reaches a linear solve
         if gps_valid is None:
-            self.own.update(np.where(valid[..., None], gps, self.own_state), valid=valid)
+            _update(self.own, np.where(valid[..., None], gps, self.own_state), valid)
         else:
             fix = valid & gps_valid
-            self.own.update(np.where(fix[..., None], gps, self.own_state), valid=fix)
+            _update(self.own, np.where(fix[..., None], gps, self.own_state), fix)
             imu_only = valid & ~gps_valid
             if np.any(imu_only):
                 imu = self._own_imu
@@ -369,7 +459,7 @@ class NavigationFilters:
                 variance = self._range_noise.variance(np.abs(seeker[..., 0]))
                 context["covariance"] = variance[..., :, None] * np.eye(3)
             if self._gate is None:
-                self.target.update(np.where(running[..., None], seeker, 0.0), valid=running, **context)
+                _update(self.target, np.where(running[..., None], seeker, 0.0), running, **context)
             else:
                 self._gated_update(seeker, running, context)
         self.start_target(pinned & ~self.target_started, seeker, target_prior)
@@ -380,7 +470,7 @@ class NavigationFilters:
         """Target update that rejects readings failing the chi-square innovation gate."""
         f = self.target
         prior_state, prior_cov = f.state.copy(), f.covariance.copy()
-        result = f.update(np.where(running[..., None], seeker, 0.0), valid=running, **context)
+        result = _update(f, np.where(running[..., None], seeker, 0.0), running, **context)
         nis = est.nis(result.innovation, result.innovation_covariance)
         reject = running & ~(nis <= self._gate)  # a non-finite NIS is rejected too
         f.state = np.where(reject[..., None], prior_state, f.state)

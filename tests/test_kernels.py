@@ -1,0 +1,390 @@
+"""The compiled kernels (uav_pursuit_env.kernels) against the NumPy library functions they stand in for."""
+
+import numpy as np
+import pytest
+
+from uav_pursuit_env import dynamics as dyn
+from uav_pursuit_env import kernels
+
+NO_NOISE = np.zeros(0)
+NO_NORMALS = np.zeros((1, 1, 3))
+
+
+def random_vehicles(rng, B, K):
+    """States ``(B, K, 6)`` with chi near the wrap, gamma near +-80 deg and speeds near the limits."""
+    x = np.empty((B, K, 6))
+    x[..., :3] = rng.uniform(-300, 300, (B, K, 3))
+    x[..., dyn.V] = rng.uniform(2.0, 30.0, (B, K))
+    x[..., dyn.GAMMA] = rng.uniform(-1.3, 1.3, (B, K))
+    x[..., dyn.CHI] = rng.uniform(-np.pi, np.pi, (B, K))
+    flat = x.reshape(-1, 6)
+    edge = [(dyn.CHI, np.pi - 1e-9), (dyn.CHI, -np.pi + 1e-9), (dyn.CHI, np.pi), (dyn.GAMMA, np.deg2rad(84.9)),
+            (dyn.V, 0.51)]
+    for row, (col, value) in enumerate(edge[: len(flat)]):
+        flat[row, col] = value
+    return x
+
+
+def random_commands(rng, vehicle, B, K):
+    u = np.empty((B, K, 3))
+    u[..., 0] = rng.uniform(0.0, 45.0, (B, K))
+    if vehicle.model is dyn.Model.AUTOPILOT:
+        u[..., 1] = rng.uniform(-1.6, 1.6, (B, K))
+        u[..., 2] = rng.uniform(-4.0, 4.0, (B, K))  # beyond +-pi: the course error is wrapped
+    else:
+        u[..., 1:] = rng.uniform(-3.0, 3.0, (B, K, 2))
+    return vehicle.saturate(u)
+
+
+VEHICLES = {
+    "autopilot": dyn.VehicleModel(),
+    "fast_autopilot": dyn.VehicleModel(gains=(100.0, 100.0, 100.0), substeps=10, speed_limits=(4.0, 40.0)),
+    "target": dyn.target_model(),
+    "acceleration_chaser": dyn.VehicleModel(dyn.Model.ACCELERATION, gains=(2.0, 1.0, 1.0), substeps=3),
+}
+
+
+@pytest.mark.parametrize("name", sorted(VEHICLES))
+@pytest.mark.parametrize("B,K", [(1, 1), (1, 3), (7, 1), (64, 4)])
+def test_vehicle_step_matches_vehicle_model_step(name, B, K):
+    vehicle = VEHICLES[name]
+    rng = np.random.default_rng(B * 10 + K)
+    x = random_vehicles(rng, B, K)
+    u = random_commands(rng, vehicle, B, K)
+    expected = vehicle.step(x, u, 0.05)
+    got = x.copy()
+    kernels.vehicle_step(got, u, vehicle.kernel_params, 0.05, np.ones(B, dtype=bool), NO_NOISE, NO_NORMALS)
+    np.testing.assert_allclose(got, expected, rtol=1e-13, atol=1e-13)
+    assert np.all(np.abs(got[..., dyn.CHI]) <= np.pi)
+
+
+def test_vehicle_step_freezes_done_episodes_and_adds_projected_process_noise():
+    vehicle = VEHICLES["autopilot"]
+    rng = np.random.default_rng(5)
+    B, K = 6, 3
+    x = random_vehicles(rng, B, K)
+    u = random_commands(rng, vehicle, B, K)
+    live = np.array([True, False, True, True, False, True])
+    std = np.array([0.3, 0.05, 0.2])
+    normals = rng.standard_normal((B, K, 3)) * 10.0  # large, so that the projection binds
+    expected = vehicle.step(x, u, 0.05)
+    expected[..., 3:] += normals * std
+    vehicle.project(expected)
+    expected[~live] = x[~live]
+    got = x.copy()
+    kernels.vehicle_step(got, u, vehicle.kernel_params, 0.05, live, std, normals)
+    np.testing.assert_allclose(got, expected, rtol=1e-13, atol=1e-13)
+    np.testing.assert_array_equal(got[~live], x[~live])
+
+
+@pytest.mark.parametrize("angle", [0.0, -0.0, np.pi, -np.pi, 3 * np.pi, -3 * np.pi, 1e-17, -1e-17, 7.5, -7.5, 1e6, -2e5,
+                                   np.nextafter(np.pi, 4.0), np.nextafter(-np.pi, -4.0), 3 * np.pi - 1e-15,
+                                   np.nextafter(-np.pi, 0.0), -np.pi + 2 * np.pi * (1 - 2**-52)])
+def test_wrap_matches_wrap_angle_exactly(angle):
+    assert kernels.wrap(angle) == dyn.wrap_angle(angle)
+    assert np.signbit(kernels.wrap(angle)) == np.signbit(dyn.wrap_angle(angle))
+
+
+def test_wrap_matches_wrap_angle_on_many_angles():
+    angles = np.random.default_rng(0).uniform(-20.0, 20.0, 20000)
+    np.testing.assert_array_equal([kernels.wrap(a) for a in angles], dyn.wrap_angle(angles))
+
+
+# -- sensors --------------------------------------------------------------------------------------
+from uav_pursuit_env import sensors  # noqa: E402
+from uav_pursuit_env.config import ActionLimits, RewardConfig  # noqa: E402
+from uav_pursuit_env.maneuvers import PiecewiseConstant, random_schedule  # noqa: E402
+from uav_pursuit_env.observations import ObservationLayout  # noqa: E402
+from uav_pursuit_env.scenarios import make_scenario  # noqa: E402
+from uav_pursuit_env.world import PursuitWorld  # noqa: E402
+
+SEEKER_NOISES = {
+    "white": sensors.WhiteNoise(sensors.SEEKER_WHITE_VARIANCE),
+    "colored": sensors.ColoredNoise(2.0, sensors.SEEKER_COLORED_VARIANCE),
+    "range": sensors.RangeDependentVariance(),
+}
+
+
+def kernel_readings(seeker, gps_sensor, target, chasers, rng, seeker_state, gps_state):
+    """The world's kernel path (PursuitWorld._measure) for one batch."""
+    B, N = chasers.shape[:2]
+    gps_values, gps_scale = gps_sensor.noise.draw_scaled(rng, gps_state)
+    geometry = np.empty((B, N, 4))
+    kernels.seeker_geometry(target, chasers, seeker.site, seeker.mode == "onboard", geometry)
+    values, scale = seeker.noise.draw_scaled(rng, seeker_state, range=geometry[..., 0])
+    gps, readings = np.empty((B, N, 6)), np.empty((B, N, 3))
+    kernels.measure(chasers, np.ascontiguousarray(gps_values), gps_scale, np.ascontiguousarray(geometry[..., 0]),
+                    np.arctan2(geometry[..., 1], geometry[..., 2]), np.arcsin(geometry[..., 3]),
+                    np.ascontiguousarray(values), scale, gps, readings)
+    return gps, readings
+
+
+@pytest.mark.parametrize("noise", sorted(SEEKER_NOISES))
+@pytest.mark.parametrize("mode", ["onboard", "ground"])
+@pytest.mark.parametrize("B,N", [(1, 1), (5, 3)])
+def test_measure_matches_seeker_and_gps_measure_with_the_same_draws(noise, mode, B, N):
+    seeker = sensors.Seeker(mode, site=(10.0, -20.0, 0.0), noise=SEEKER_NOISES[noise])
+    gps_sensor = sensors.GpsImu(sensors.ColoredNoise(2.0, sensors.GPS_IMU_COLORED_VARIANCE) if noise == "colored"
+                                else None)
+    rng = np.random.default_rng(B + N)
+    target = random_vehicles(rng, B, 1)[:, 0]
+    chasers = random_vehicles(rng, B, N)
+    chasers[0, 0, :3] = target[0, :3] + [0.0, 0.0, 5.0]  # straight below the target: elevation pi/2
+    seeker_state = seeker.initial_noise_state(rng, (B, N))
+    gps_state = gps_sensor.initial_noise_state(rng, (B, N))
+    seed = 7
+    gps_ref = gps_sensor.measure(chasers, np.random.default_rng(seed), gps_state)
+    ref_rng = np.random.default_rng(seed)
+    gps_sensor.noise.draw(ref_rng, gps_state)  # the GPS draws come first, as in the world
+    seeker_ref = seeker.measure(target[:, None, :], chasers, ref_rng, seeker_state)
+    gps, readings = kernel_readings(seeker, gps_sensor, target, chasers, np.random.default_rng(seed), seeker_state,
+                                    gps_state)
+    np.testing.assert_array_equal(gps, gps_ref)
+    np.testing.assert_array_equal(readings, np.broadcast_to(seeker_ref, readings.shape))
+    assert np.all(np.abs(readings[..., 2]) <= np.pi / 2) and np.all(np.abs(readings[..., 1]) <= np.pi)
+
+
+@pytest.mark.parametrize("el", [0.3, np.pi / 2 + 0.2, -np.pi / 2 - 0.2, 1.5 * np.pi + 0.1, -7.0, np.pi / 2])
+def test_fold_elevation_matches_sensors(el):
+    assert kernels._fold_elevation(el) == sensors.fold_elevation(el)
+
+
+# -- actions, commands, target input ---------------------------------------------------------------
+@pytest.mark.parametrize("chaser", [dyn.VehicleModel(),
+                                    dyn.VehicleModel(speed_limits=(6.0, 30.0), gamma_limit=0.5,
+                                                     command_low=(8.0, -0.2, -5.0), command_high=(25.0, 0.3, 5.0)),
+                                    dyn.VehicleModel(dyn.Model.ACCELERATION, command_low=(5.0, -3.0, -2.0),
+                                                     command_high=(30.0, 3.0, 2.0))])
+@pytest.mark.parametrize("B,N", [(1, 1), (4, 3)])
+def test_commands_match_command_from_action_and_saturate(chaser, B, N):
+    sc = make_scenario("pursuit", chaser=chaser, action_limits=ActionLimits(speed=(2.0, 45.0), a_h=5.0, a_v=4.0))
+    world = PursuitWorld(sc)
+    rng = np.random.default_rng(3)
+    raw = rng.uniform(-1.6, 1.6, (B, N, 5))
+    clipped, flags = np.empty_like(raw), np.empty((B, N), dtype=bool)
+    kernels.clip_actions(raw, clipped, flags)
+    np.testing.assert_array_equal(clipped, np.clip(raw, -1, 1))
+    np.testing.assert_array_equal(flags, np.any(np.clip(raw, -1, 1) != raw, axis=-1))
+    course = rng.uniform(-np.pi, np.pi, (B, N))
+    course[0, 0] = np.pi
+    command, saturated = np.empty((B, N, 3)), np.empty((B, N, 3))
+    sat_flags = np.empty((B, N), dtype=bool)
+    kernels.commands(clipped, course, world._command_params, command, saturated, sat_flags)
+    ref = sc.command_from_action(clipped, course)
+    ref_sat = chaser.saturate(ref)
+    np.testing.assert_array_equal(command, ref)
+    np.testing.assert_array_equal(saturated, ref_sat)
+    np.testing.assert_array_equal(sat_flags, np.any(np.abs(ref_sat - ref) > 1e-12, axis=-1))
+
+
+@pytest.mark.parametrize("B", [1, 6])
+def test_scheduled_command_matches_piecewise_constant(B):
+    rng = np.random.default_rng(B)
+    schedule = random_schedule(rng, 5, (8.0, 16.0), 1.0, 1.0, batch=(B,))
+    target = random_vehicles(rng, B, 1)[:, 0]
+    target[0, dyn.GAMMA] = 0.6  # beyond the soft limit
+    t = rng.uniform(0.0, 30.0, B)  # past the schedule's end too
+    t[0] = 8.0  # on a segment boundary
+    out = np.empty((B, 3))
+    kernels.scheduled_command(schedule, t, 4.0, PiecewiseConstant(schedule).gamma_soft_limit, target, out)
+    np.testing.assert_array_equal(out, PiecewiseConstant(schedule, 4.0)(t, target))
+
+
+# -- rewards ----------------------------------------------------------------------------------------
+def reference_rewards(chasers, target, offsets, actions, live, steps, reward, ground, radius, max_steps):
+    """The NumPy formulas of PursuitWorld.step's reward section."""
+    slot_error = chasers[..., :3] - (target[:, None, :3] + offsets)
+    distance = np.linalg.norm(slot_error, axis=-1)
+    crashed = np.zeros_like(distance, dtype=bool) if ground is None else chasers[..., 2] < ground
+    collided = np.zeros_like(crashed)
+    if radius is not None and chasers.shape[1] > 1:
+        gaps = np.linalg.norm(chasers[:, :, None, :3] - chasers[:, None, :, :3], axis=-1)
+        n = chasers.shape[1]
+        gaps[:, np.arange(n), np.arange(n)] = np.inf
+        collided = np.any(gaps < radius, axis=-1)
+    effort = np.sum(actions[..., :3] ** 2, axis=-1)
+    r = (-reward.distance_weight * distance / reward.distance_scale - reward.effort_weight * effort
+         - reward.collision_penalty * collided - reward.ground_penalty * crashed)
+    if reward.team_weight:
+        r = (1 - reward.team_weight) * r + reward.team_weight * r.mean(axis=1, keepdims=True)
+    terminated = np.any(crashed | collided, axis=1) & live
+    truncated = (steps >= max_steps) & live & ~terminated
+    return slot_error, distance, crashed, collided, effort, np.where(live[:, None], r, 0.0), terminated, truncated
+
+
+@pytest.mark.parametrize("team_weight", [0.0, 0.4])
+@pytest.mark.parametrize("checks", [(None, None), (0.0, 60.0)])
+@pytest.mark.parametrize("B,N", [(1, 1), (6, 3)])
+def test_rewards_match_numpy_formulas(team_weight, checks, B, N):
+    ground, radius = checks
+    rng = np.random.default_rng(N)
+    chasers = random_vehicles(rng, B, N)
+    target = random_vehicles(rng, B, 1)[:, 0]
+    if N > 1:
+        chasers[0, 1, :3] = chasers[0, 0, :3] + 1.0  # a collision
+    offsets = rng.normal(0.0, 10.0, (N, 3))
+    actions = rng.uniform(-1, 1, (B, N, 9))
+    live = rng.random(B) < 0.7
+    live[0] = True
+    steps = rng.integers(0, 12, B)
+    reward = RewardConfig(effort_weight=0.3, team_weight=team_weight)
+    sc = make_scenario("cooperative" if N == 3 else "pursuit", reward=reward, ground_altitude=ground,
+                       collision_radius=radius, max_steps=10)
+    params = PursuitWorld(sc)._reward_params
+    outs = [np.empty((B, N, 3)), np.empty((B, N)), np.empty((B, N)), np.empty((B, N), bool), np.empty((B, N), bool),
+            np.empty((B, N)), np.empty((B, N)), np.empty(B, bool), np.empty(B, bool)]
+    kernels.rewards(chasers, target, offsets, actions, live, steps, params, *outs)
+    slot_error, distance, distance_to_target, crashed, collided, effort, r, terminated, truncated = outs
+    ref = reference_rewards(chasers, target, offsets, actions, live, steps, reward, ground, radius, 10)
+    for got, expected in zip((slot_error, distance, crashed, collided, effort, r, terminated, truncated), ref):
+        np.testing.assert_allclose(got, expected, rtol=1e-15, atol=0)
+    np.testing.assert_array_equal(distance_to_target, np.linalg.norm(chasers[..., :3] - target[:, None, :3], axis=-1))
+    if ground is not None and B > 1:
+        assert crashed.any() and collided.any()  # the checks were exercised
+
+
+# -- observations -----------------------------------------------------------------------------------
+def reference_observation(world):
+    """Measurement-mode observations from the layout and dynamics.velocity (fault-free)."""
+    lay, sc = world.layout, world.scenario
+    nav = world._gps
+    vel = dyn.velocity(nav)
+    A, b = world.topology_at(world.time)
+    out = np.zeros((world.batch_size, world.n, lay.size))
+    s, t, nb = lay.split(out)
+    s[..., 0:3], s[..., 3:6], s[..., 6] = nav[..., :3] / 100.0, vel / 20.0, nav[..., dyn.V] / 20.0
+    g, c = nav[..., dyn.GAMMA], nav[..., dyn.CHI]
+    s[..., 7], s[..., 8], s[..., 9], s[..., 10] = np.sin(g), np.cos(g), np.sin(c), np.cos(c)
+    s[..., 11:14] = np.asarray(sc.offsets) / 100.0
+    s[..., 14] = (world.steps / sc.max_steps)[:, None]
+    pinned = (b > 0)[..., None]
+    t[..., 0:1] = pinned
+    t[..., 1] = world._seeker[..., 0] / 100.0
+    t[..., 2] = world._seeker[..., 1] / np.pi
+    t[..., 3] = world._seeker[..., 2] / (np.pi / 2)
+    t *= pinned
+    others = world._others
+    for i in range(world.n):
+        for k, j in enumerate(others[i]):
+            m = (A[:, i, j] > 0)[:, None]
+            nb[:, i, k, 0:1] = m
+            nb[:, i, k, 1:4] = (nav[:, j, :3] - nav[:, i, :3]) / 100.0 * m
+            nb[:, i, k, 4:7] = (vel[:, j] - vel[:, i]) / 20.0 * m
+            nb[:, i, k, 7:10] = (np.asarray(sc.offsets)[j] - np.asarray(sc.offsets)[i]) / 100.0 * m
+            nb[:, i, k, 10:] = world.messages[:, j] * m
+    return np.clip(out, -1000.0, 1000.0)
+
+
+@pytest.mark.parametrize("n_chasers,B", [(1, 1), (3, 1), (4, 5)])
+def test_observe_matches_the_layout(n_chasers, B):
+    sc = make_scenario("cooperative", n_chasers=n_chasers)
+    world = PursuitWorld(sc, batch_size=B)
+    world.seed(0)
+    world.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        obs, *_ = world.step(rng.uniform(-1, 1, (B, n_chasers, world.action_dim)))
+    np.testing.assert_allclose(obs, reference_observation(world), rtol=1e-15, atol=1e-15)
+    assert ObservationLayout.for_scenario(sc).size == obs.shape[-1]
+
+
+# -- estimation -------------------------------------------------------------------------------------
+from uav_pursuit_env import estimation as est  # noqa: E402
+from uav_pursuit_env import navigation  # noqa: E402
+
+PROCESS_MODELS = {
+    "own_relative_course": est.VehicleProcessModel(VEHICLES["fast_autopilot"], (0.1, 0.01, 0.02), relative_course=True),
+    "own_autopilot": est.VehicleProcessModel(VEHICLES["autopilot"], (0.1, 0.01, 0.02)),
+    "known_input_target": est.VehicleProcessModel(),
+    "unknown_input_target": est.UnknownInputTargetModel(),
+}
+
+
+def random_filters(rng, process, B, N):
+    x = np.zeros((B, N, process.dim))
+    x[..., :6] = random_vehicles(rng, B, N)
+    x[..., 3] = rng.uniform(5.0, 20.0, (B, N))
+    if process.dim == 9:
+        x[..., 6:] = rng.normal([12.0, 0.0, 0.0], [2.0, 1.0, 1.0], (B, N, 3))
+    L = rng.normal(0.0, 0.5, (B, N, process.dim, process.dim))
+    P = L @ np.swapaxes(L, -1, -2) + 0.1 * np.eye(process.dim)
+    return x, P
+
+
+@pytest.mark.parametrize("name", sorted(PROCESS_MODELS))
+@pytest.mark.parametrize("B,N,substeps", [(1, 1, 1), (4, 3, 3)])
+def test_ekf_predict_matches_cd_ekf_predict(name, B, N, substeps):
+    process = PROCESS_MODELS[name]
+    rng = np.random.default_rng(substeps)
+    x, P = random_filters(rng, process, B, N)
+    command = random_commands(rng, process.vehicle, B, N)
+    active = rng.random((B, N)) < 0.7
+    active[0, 0] = True
+    f = est.ContinuousDiscreteEKF(process, est.GpsImuMeasurementModel(), x, P, substeps=substeps)
+    navigation._predict_compiled(f, command, 0.05, active)
+    ref = est.ContinuousDiscreteEKF(process, est.GpsImuMeasurementModel(), x, P, substeps=substeps)
+    ref.predict(None if process.dim == 9 else command, 0.05)
+    expected_x = np.where(active[..., None], ref.state, x)
+    expected_P = np.where(active[..., None, None], ref.covariance, P)
+    np.testing.assert_allclose(f.state, expected_x, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(f.covariance, expected_P, rtol=1e-13, atol=1e-13)
+    np.testing.assert_array_equal(f.covariance, np.swapaxes(f.covariance, -1, -2))
+
+
+def test_matmul_matches_numpy():
+    rng = np.random.default_rng(0)
+    for shape in [(6, 6, 6), (9, 9, 9), (3, 6, 9)]:
+        a, b = rng.normal(size=shape[:2]), rng.normal(size=shape[1:])
+        out = np.empty(shape[::2])
+        kernels._matmul(a, b, out)
+        np.testing.assert_allclose(out, a @ b, rtol=1e-14, atol=1e-14)
+
+
+def test_unhealthy_flags_non_finite_and_indefinite_filters():
+    rng = np.random.default_rng(1)
+    x, P = random_filters(rng, PROCESS_MODELS["unknown_input_target"], 2, 3)
+    x[0, 1, 2] = np.nan
+    P[1, 0, 4, 4] = np.inf
+    P[1, 2] = np.diag([1.0, 1.0, -1e-3, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])  # finite, indefinite
+    expected = np.zeros((2, 3), dtype=bool)
+    expected[0, 1] = expected[1, 0] = expected[1, 2] = True
+    np.testing.assert_array_equal(navigation._unhealthy(x, P), expected)
+    finite = np.empty(6, dtype=bool)
+    assert kernels.unhealthy(x[1:].reshape(3, 9), P[:1].reshape(3, 9, 9), finite[:3])  # healthy batch factorises
+    assert not kernels.unhealthy(x.reshape(6, 9), P.reshape(6, 9, 9), finite)
+    np.testing.assert_array_equal(finite, [True, False, True, False, True, True])
+
+
+@pytest.mark.parametrize("sensor", ["gps", "onboard_seeker", "ground_seeker", "range_covariance"])
+@pytest.mark.parametrize("B,N", [(1, 1), (6, 3)])
+def test_update_matches_continuous_discrete_ekf_update(sensor, B, N):
+    rng = np.random.default_rng(B * N)
+    if sensor == "gps":
+        process, model = PROCESS_MODELS["own_relative_course"], est.GpsImuMeasurementModel()
+    else:
+        process, model = PROCESS_MODELS["unknown_input_target"], est.SeekerMeasurementModel(site=(5.0, -3.0, 0.0))
+    x, P = random_filters(rng, process, B, N)
+    x[0, 0, dyn.GAMMA] = 1.5  # the update can push it past pi/2: the alias guard's branch
+    context = {}
+    if sensor == "gps":
+        z = x[..., :6] + rng.normal(0.0, 0.5, (B, N, 6))
+        z[0, 0, dyn.GAMMA] = 2.2
+    else:
+        p_s = np.asarray(model.site)
+        if sensor != "ground_seeker":
+            p_s = x[..., :3] + rng.normal(0.0, 30.0, (B, N, 3))
+            L = rng.normal(0.0, 1.0, (B, N, 3, 3))
+            context = {"sensor_position": p_s, "sensor_covariance": L @ np.swapaxes(L, -1, -2)}
+        if sensor == "range_covariance":
+            context["covariance"] = rng.uniform(0.5, 2.0, (B, N, 3))[..., :, None] * np.eye(3)
+        z = sensors.seeker_h(x[..., :3] - p_s) + rng.normal(0.0, 0.02, (B, N, 3))
+    valid = rng.random((B, N)) < 0.8
+    valid[0, 0] = True
+    ref = est.ContinuousDiscreteEKF(process, model, x, P)
+    expected = ref.update(z, valid=valid, **context)
+    f = est.ContinuousDiscreteEKF(process, model, x, P)
+    got = navigation._update(f, z, valid, **context)
+    for name in expected._fields:
+        np.testing.assert_allclose(getattr(got, name), getattr(expected, name), rtol=1e-13, atol=1e-13, err_msg=name)
+    np.testing.assert_allclose(f.state, ref.state, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(f.covariance, ref.covariance, rtol=1e-13, atol=1e-13)

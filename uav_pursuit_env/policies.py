@@ -187,6 +187,7 @@ class ScriptedPolicy:
         self.target_prior = _check_prior("target_prior", target_prior, (STATE_DIM, STATE_DIM + 3))
         self.own_prior = _check_prior("own_prior", own_prior, (STATE_DIM,))
         self._batch: int | None = None
+        self._filters: NavigationFilters | None = None
 
     # -- public API --------------------------------------------------------------------------
     def reset(self) -> None:
@@ -314,6 +315,12 @@ class ScriptedPolicy:
         :meth:`act_batch` (residual RL corrects them), so its own-state EKF predicts with them."""
         own_course = self._course
         self._last_command = self.scenario.chaser.saturate(self.scenario.command_from_action(actions, own_course))
+
+    @property
+    def filters(self) -> NavigationFilters | None:
+        """The policy's own EKFs in measurement mode, from its first ``act_batch`` on (None in the
+        other modes): the estimates and covariances it acts on, e.g. for NEES studies."""
+        return self._filters
 
     # -- internals ---------------------------------------------------------------------------
     def _allocate(self, B: int) -> None:

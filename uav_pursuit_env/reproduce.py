@@ -11,7 +11,7 @@ episodes and the :class:`~uav_pursuit_env.policies.ScriptedPolicy` acting on the
 of the preset's mode (``truth`` for complete target information, ``measurement`` for the
 estimation cases, with ``known_target_input=True`` as in Eq. 3.16 and the stated initial
 estimates of ``THESIS_PRIORS``). The harness reads the truth from the world and the estimates
-from the policy's filters (``policy._filters``: ``NavigationFilters``) to compute errors and NEES.
+from the policy's filters (``policy.filters``: ``NavigationFilters``) to compute errors and NEES.
 
 Monte Carlo (estimation cases): B = K + 1 episodes in one batched world. Episode 0 starts its
 filters from the dissertation's stated initial estimates (the figures and the single-run
@@ -263,7 +263,7 @@ def simulate(scenario: Scenario, batch: int = 1, seed: int = 0, prior: Estimator
 
 def _stabilise_riccati(policy: ScriptedPolicy, scenario: Scenario) -> None:
     """Workaround (module docstring): keep the own EKF's RK4 Riccati step at c h <= 0.5."""
-    own = policy._filters.own
+    own = policy.filters.own
     need = math.ceil(max(scenario.chaser.gains) * scenario.dt / MAX_RICCATI_STEP)
     own.substeps = max(own.substeps, need)
 
@@ -275,7 +275,7 @@ def _sigma(covariance: np.ndarray) -> np.ndarray:
 
 
 def _record_estimates(rec: dict[str, np.ndarray], k: int, policy: ScriptedPolicy, world: PursuitWorld) -> None:
-    f = policy._filters
+    f = policy.filters
     P_own = f.own_covariance
     rec["own_est"][:, k] = f.own_state
     rec["own_sigma"][:, k] = _sigma(P_own)

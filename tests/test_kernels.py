@@ -388,3 +388,59 @@ def test_update_matches_continuous_discrete_ekf_update(sensor, B, N):
         np.testing.assert_allclose(getattr(got, name), getattr(expected, name), rtol=1e-13, atol=1e-13, err_msg=name)
     np.testing.assert_allclose(f.state, ref.state, rtol=1e-13, atol=1e-13)
     np.testing.assert_allclose(f.covariance, ref.covariance, rtol=1e-13, atol=1e-13)
+
+
+def test_lu_solve_matches_numpy_solve_and_flags_singular_systems():
+    rng = np.random.default_rng(3)
+    for m, p in [(3, 9), (6, 6), (6, 1)]:
+        for _ in range(20):
+            S = rng.normal(size=(m, m))
+            S[0, 0] = 0.0  # needs a row exchange
+            rhs = rng.normal(size=(m, p))
+            LU, out = np.empty((m, m)), np.empty((m, p))
+            assert kernels._lu_solve(S, rhs, LU, out)
+            np.testing.assert_allclose(out, np.linalg.solve(S, rhs), rtol=1e-12, atol=1e-12)
+    singular = np.array([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 1.0]])
+    assert not kernels._lu_solve(singular, np.ones((3, 2)), np.empty((3, 3)), np.empty((3, 2)))
+
+
+@pytest.mark.parametrize("n", [6, 9])
+def test_nees_matches_estimation_nees(n):
+    rng = np.random.default_rng(n)
+    L = rng.normal(size=(4, 3, n, n))
+    P = L @ np.swapaxes(L, -1, -2) + 0.1 * np.eye(n)
+    e = rng.normal(size=(4, 3, n))
+    np.testing.assert_allclose(navigation.nees(e, P), est.nees(e, P), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(navigation.nees(e[0, 0], P[0, 0]), est.nees(e[0, 0], P[0, 0]), rtol=1e-12, atol=0)
+    with pytest.raises(ValueError, match="covariance must have shape"):
+        navigation.nees(e, P[..., :-1, :-1])
+    P[1, 2] = 0.0
+    with pytest.raises(np.linalg.LinAlgError, match="covariance 5"):
+        navigation.nees(e, P)
+
+
+def test_update_with_a_singular_innovation_covariance_raises():
+    process, model = PROCESS_MODELS["unknown_input_target"], est.SeekerMeasurementModel(site=(5.0, -3.0, 0.0))
+    x, P = random_filters(np.random.default_rng(4), process, 2, 3)
+    P[1, 1] = 0.0
+    f = est.ContinuousDiscreteEKF(process, model, x, P)
+    z = sensors.seeker_h(x[..., :3] - np.asarray(model.site))
+    with pytest.raises(np.linalg.LinAlgError, match="filter 4"):
+        navigation._update(f, z, np.ones((2, 3), dtype=bool), covariance=np.zeros((2, 3, 3, 3)))
+
+
+@pytest.mark.parametrize("n,m", [(9, 3), (6, 6)])
+def test_joseph_matches_the_explicit_form_for_any_gain(n, m):
+    rng = np.random.default_rng(n)
+    L = rng.normal(size=(n, n))
+    P = L @ L.T + 0.1 * np.eye(n)
+    H = np.zeros((m, n))
+    H[:, :m] = rng.normal(size=(m, m))
+    R = np.diag(rng.uniform(0.5, 2.0, m))
+    K = rng.normal(size=(n, m))  # not the optimal gain: the Joseph form holds for any K
+    out = np.empty((n, n))
+    kernels._joseph(P, K, np.ascontiguousarray(K.T), H, H @ P, R, np.empty((n, n)), np.empty((n, m)), out)
+    G = np.eye(n) - K @ H
+    expected = G @ P @ G.T + K @ R @ K.T
+    np.testing.assert_allclose(out, 0.5 * (expected + expected.T), rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+    np.testing.assert_array_equal(out, out.T)

@@ -3,7 +3,9 @@
 ``tests/data/fault_free_traces.npz`` was written by :func:`record` (``python tests/test_regression.py --record``)
 on the code base *before* issue 7 (faults) was implemented, and re-recorded once after, when the
 own-state EKF learnt that the env's course action is relative (``relative_course``: an intended
-change of every filtering trace). With no faults configured (the default), every scenario must
+change of every filtering trace), and once more when the env's filter update and NEES moved into
+compiled code (issue 6: a compiled solve and Joseph form round differently from LAPACK/einsum; the
+traces moved by at most 3.4e-14 absolute on O(1) observations, 3.4e-12 relative on NEES). With no faults configured (the default), every scenario must
 behave as recorded: the same observations, rewards, diagnostics
 and the same number of random draws (the generator's final state is compared exactly, so a fault
 process that draws while switched off fails here). Floating-point values are compared to 1e-12

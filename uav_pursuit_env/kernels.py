@@ -402,18 +402,40 @@ def rewards(chasers: np.ndarray, target: np.ndarray, offsets: np.ndarray, action
 
 
 # -- estimation: the env's continuous-discrete EKFs ----------------------------------------------------
+@njit(inline="always", **_OPTIONS)
+def _fill(out: np.ndarray, value: float) -> None:
+    """``out[:, :] = value`` as a plain loop (numba's slice assignment costs tens of ns per call)."""
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            out[i, j] = value
+
+
+@njit(inline="always", **_OPTIONS)
+def _copy(src: np.ndarray, out: np.ndarray, transpose: bool) -> None:
+    """``out[:, :] = src.T if transpose else src`` as a plain loop (see :func:`_fill`)."""
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            out[i, j] = src[j, i] if transpose else src[i, j]
+
+
 @njit(fastmath={"contract"}, **_OPTIONS)
 def _matmul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
-    """``out = A @ B`` for small matrices, each entry accumulated in order with fused multiply-adds --
-    the order of the BLAS kernel NumPy's ``@`` uses for these sizes, hence bit-identical results
-    (checked by tests/test_kernels.py)."""
+    """``out = A @ B`` for small matrices, each entry accumulated over ``k`` in order with fused
+    multiply-adds -- the order of the BLAS kernel NumPy's ``@`` uses for these sizes, hence
+    bit-identical results (checked by tests/test_kernels.py).
+
+    Terms with ``A[i, k] == 0`` are skipped: the Jacobians and ``H`` are mostly zeros, and adding
+    ``fma(0, b, acc)`` leaves ``acc`` unchanged for finite ``b`` (``acc`` starts at +0 and a
+    round-to-nearest sum is never -0 unless both terms are), so the result keeps its bits."""
     n, m, p = A.shape[0], A.shape[1], B.shape[1]
     for i in range(n):
         for j in range(p):
-            acc = 0.0
-            for k in range(m):
-                acc += A[i, k] * B[k, j]
-            out[i, j] = acc
+            out[i, j] = 0.0
+        for k in range(m):
+            a = A[i, k]
+            if a != 0.0:
+                for j in range(p):
+                    out[i, j] += a * B[k, j]
 
 
 @njit(inline="always", **_OPTIONS)
@@ -460,7 +482,7 @@ def _vehicle_model(x: np.ndarray, u0: float, u1: float, u2: float, p: np.ndarray
 def _riccati_rhs(s: np.ndarray, n: int, u0: float, u1: float, u2: float, p: np.ndarray, relative_course: bool,
                  unknown_input: bool, gqg: np.ndarray, F: np.ndarray, FP: np.ndarray, out: np.ndarray) -> None:
     """The packed ODE of ``estimation.cd_ekf_predict``: ``[f(x), F P + (F P)^T + G Q G^T]``."""
-    F[:, :] = 0.0
+    _fill(F, 0.0)
     _vehicle_model(s[:n], u0, u1, u2, p, relative_course, unknown_input, out[:n], F)
     _matmul(F, s[n:].reshape((n, n)), FP)
     for i in range(n):
@@ -549,28 +571,120 @@ def unhealthy(state: np.ndarray, covariance: np.ndarray, finite: np.ndarray) -> 
 
 
 @njit(**_OPTIONS)
-def ekf_update_prepare(state: np.ndarray, covariance: np.ndarray, z: np.ndarray, z_pred: np.ndarray,
-                       seeker: bool, sensor: np.ndarray, sensor_covariance: np.ndarray, R: np.ndarray,
-                       y: np.ndarray, H: np.ndarray, R_eff: np.ndarray, HP: np.ndarray, S: np.ndarray) -> None:
-    """First half of ``estimation.cd_ekf_update`` (Eqs. 3.17-3.18) for filters ``(M, n)``:
-    innovation ``y = z - h(x^-)`` (angles wrapped), ``H``, ``R_eff``, ``H P`` and ``S = sym(H P H^T
-    + R_eff)``; the caller solves ``S K^T = H P`` with NumPy (LAPACK) and finishes with
-    :func:`ekf_update_finish`.
+def _lu_solve(S: np.ndarray, rhs: np.ndarray, LU: np.ndarray, out: np.ndarray) -> bool:
+    """``out = solve(S, rhs)`` (``np.linalg.solve``, LAPACK ``gesv``): LU factorisation of the small
+    ``S`` ``(m, m)`` with partial pivoting (row of the largest ``|pivot|``, as ``getrf``), then
+    forward and back substitution for every column of ``rhs`` ``(m, p)``. Returns False if a pivot is
+    exactly zero (singular ``S``: NumPy's ``LinAlgError``)."""
+    m, p = S.shape[0], rhs.shape[1]
+    _copy(S, LU, False)
+    _copy(rhs, out, False)
+    for c in range(m):
+        piv = c
+        for r in range(c + 1, m):
+            if abs(LU[r, c]) > abs(LU[piv, c]):
+                piv = r
+        if LU[piv, c] == 0.0:
+            return False
+        if piv != c:
+            for j in range(m):
+                LU[c, j], LU[piv, j] = LU[piv, j], LU[c, j]
+            for j in range(p):
+                out[c, j], out[piv, j] = out[piv, j], out[c, j]
+        for r in range(c + 1, m):
+            f = LU[r, c] / LU[c, c]
+            LU[r, c] = f
+            for j in range(c + 1, m):
+                LU[r, j] -= f * LU[c, j]
+            for j in range(p):
+                out[r, j] -= f * out[c, j]
+    for c in range(m - 1, -1, -1):
+        for j in range(p):
+            a = out[c, j]
+            for k in range(c + 1, m):
+                a -= LU[c, k] * out[k, j]
+            out[c, j] = a / LU[c, c]
+    return True
+
+
+@njit(fastmath={"contract"}, **_OPTIONS)
+def _minus_product(A: np.ndarray, X: np.ndarray, Y: np.ndarray, out: np.ndarray) -> None:
+    """``out = A - X @ Y`` for ``X`` ``(n, m)``, ``Y`` ``(m, p)``, rows accumulated over ``m`` in order."""
+    n, m, p = X.shape[0], X.shape[1], Y.shape[1]
+    for i in range(n):
+        for j in range(p):
+            out[i, j] = A[i, j]
+        for q in range(m):
+            c = X[i, q]
+            for j in range(p):
+                out[i, j] -= c * Y[q, j]
+
+
+@njit(fastmath={"contract"}, **_OPTIONS)
+def _joseph(P: np.ndarray, K: np.ndarray, K_t: np.ndarray, H: np.ndarray, HP: np.ndarray, R: np.ndarray,
+            GP: np.ndarray, W: np.ndarray, out: np.ndarray) -> None:
+    """The Joseph-form covariance update of ``estimation.cd_ekf_update``,
+    ``out = sym((I - K H) P (I - K H)^T + K R K^T)``, for any gain ``K`` ``(n, m)`` (not only the
+    optimal one), given ``K_t = K^T`` and ``HP = H P``.
+
+    Evaluated in the exactly equal factored form ``G P - (G P H^T - K R) K^T`` with ``G P = P - K (H P)``
+    (``R`` symmetric), which never forms ``I - K H`` and skips the zeros of ``H``: three products of
+    ``n x n x m`` or less instead of NumPy's four ``n x n x n`` ones. The result differs from NumPy's
+    only by rounding (the lead's decision on issue 6: ulp-level changes of the filter update are an
+    implementation change)."""
+    n, m = K.shape
+    _minus_product(P, K, HP, GP)
+    for i in range(n):
+        for q in range(m):
+            acc = 0.0
+            for j in range(n):
+                h = H[q, j]
+                if h != 0.0:
+                    acc += GP[i, j] * h
+            for l in range(m):
+                acc -= K[i, l] * R[l, q]
+            W[i, q] = acc
+    _minus_product(GP, W, K_t, out)
+    for i in range(n):
+        for j in range(i + 1, n):
+            a = 0.5 * (out[i, j] + out[j, i])
+            out[i, j] = a
+            out[j, i] = a
+
+
+@njit(**_OPTIONS)
+def ekf_update(state: np.ndarray, covariance: np.ndarray, z: np.ndarray, z_pred: np.ndarray, seeker: bool,
+               sensor: np.ndarray, sensor_covariance: np.ndarray, R: np.ndarray, valid: np.ndarray, flip: np.ndarray,
+               state_out: np.ndarray, covariance_out: np.ndarray, y: np.ndarray, S: np.ndarray) -> int:
+    """``estimation.cd_ekf_update`` (Eqs. 3.17-3.18) and ``ContinuousDiscreteEKF.update``'s alias guard
+    for filters ``(M, n)``, ``(M, n, n)``, written into ``state_out``, ``covariance_out``, with the
+    innovation ``y`` ``(M, m)`` and its covariance ``S`` ``(M, m, m)``.
+
+    Innovation ``y = z - h(x^-)`` (angles wrapped; ``z_pred`` ``(M, m)`` is ``h(x^-)``, computed by
+    the caller with NumPy's ``arctan2``/``arcsin``), ``S = sym(H P H^T + R_eff)``, gain from ``S K^T
+    = H P`` (:func:`_lu_solve`, in place of ``np.linalg.solve``), ``x+ = x + K y``, Joseph form
+    ``P+ = (I - K H) P (I - K H)^T + K R_eff K^T`` symmetrised, gamma and chi wrapped, the prior kept
+    where not ``valid``; then ``estimation.alias_guard`` (ERRATA, "Angle aliasing") with the
+    sign-flipped components ``flip``.
 
     ``seeker``: ``estimation.SeekerMeasurementModel`` -- ``H = [H_p, 0]`` with ``H_p`` =
     ``sensors.seeker_jacobian`` of ``x[:3] - sensor`` (ERRATA's rows), ``R_eff = R + H_p P_s H_p^T``
     if ``sensor_covariance`` ``(M, 3, 3)`` is non-empty, azimuth and elevation wrapped; else
     ``estimation.GpsImuMeasurementModel`` -- ``H = [I_6, 0]``, ``R_eff = R``, gamma and chi wrapped.
-    ``z_pred`` ``(M, m)`` is ``h(x^-)``, computed by the caller (NumPy's ``arctan2``/``arcsin``).
+
+    Returns the index of the first valid filter whose ``S`` is singular (nothing written from it
+    on), or -1.
     """
     M, n = state.shape
     m = z.shape[1]
     with_sensor = sensor_covariance.shape[0] > 0
-    Ht = np.empty((n, m))
+    H, Ht, R_eff = np.empty((m, n)), np.empty((n, m)), np.empty((m, m))
+    HP, gain_t, LU = np.empty((m, n)), np.empty((m, n)), np.empty((m, m))
     Hp, HpT, T, U = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    K, W, GP = np.empty((n, m)), np.empty((n, m)), np.empty((n, n))
+    sign = np.empty(n)
     for k in range(M):
-        Hk = H[k]
-        Hk[:, :] = 0.0
+        _fill(H, 0.0)
         if seeker:
             px = state[k, 0] - sensor[k, 0]
             py = state[k, 1] - sensor[k, 1]
@@ -579,98 +693,88 @@ def ekf_update_prepare(state: np.ndarray, covariance: np.ndarray, z: np.ndarray,
             rho = math.sqrt(rho2)
             r2 = rho2 + pz * pz
             r = math.sqrt(r2)
-            Hk[0, 0], Hk[0, 1], Hk[0, 2] = px / r, py / r, pz / r
-            Hk[1, 0], Hk[1, 1] = -py / rho2, px / rho2
-            Hk[2, 0] = -px * pz / (r2 * rho)
-            Hk[2, 1] = -py * pz / (r2 * rho)
-            Hk[2, 2] = rho / r2
+            H[0, 0], H[0, 1], H[0, 2] = px / r, py / r, pz / r
+            H[1, 0], H[1, 1] = -py / rho2, px / rho2
+            H[2, 0] = -px * pz / (r2 * rho)
+            H[2, 1] = -py * pz / (r2 * rho)
+            H[2, 2] = rho / r2
             if with_sensor:
-                Hp[:, :] = Hk[:, :3]
+                _copy(H, Hp, False)
                 _matmul(Hp, sensor_covariance[k], T)
-                HpT[:, :] = Hp.T
+                _copy(H, HpT, True)
                 _matmul(T, HpT, U)
                 for i in range(3):
                     for j in range(3):
-                        R_eff[k, i, j] = R[k, i, j] + U[i, j]
+                        R_eff[i, j] = R[k, i, j] + U[i, j]
             else:
-                R_eff[k] = R[k]
+                _copy(R[k], R_eff, False)
         else:
             for i in range(6):
-                Hk[i, i] = 1.0
-            R_eff[k] = R[k]
+                H[i, i] = 1.0
+            _copy(R[k], R_eff, False)
         for i in range(m):
             y[k, i] = z[k, i] - z_pred[k, i]
         if seeker:
             y[k, 1], y[k, 2] = wrap(y[k, 1]), wrap(y[k, 2])
         else:
             y[k, 4], y[k, 5] = wrap(y[k, 4]), wrap(y[k, 5])
-        _matmul(Hk, covariance[k], HP[k])
-        Ht[:, :] = Hk.T
-        _matmul(HP[k], Ht, S[k])
+        _matmul(H, covariance[k], HP)
+        _copy(H, Ht, True)
+        _matmul(HP, Ht, S[k])
         for i in range(m):
             for j in range(i, m):
-                a = S[k, i, j] + R_eff[k, i, j]
-                b = S[k, j, i] + R_eff[k, j, i]
+                a = S[k, i, j] + R_eff[i, j]
+                b = S[k, j, i] + R_eff[j, i]
                 S[k, i, j] = 0.5 * (a + b)
                 S[k, j, i] = 0.5 * (b + a)
-
-
-@njit(**_OPTIONS)
-def ekf_update_finish(state: np.ndarray, covariance: np.ndarray, gain_t: np.ndarray, correction: np.ndarray,
-                      H: np.ndarray, R_eff: np.ndarray, valid: np.ndarray, flip: np.ndarray,
-                      state_out: np.ndarray, covariance_out: np.ndarray) -> None:
-    """Second half of ``estimation.cd_ekf_update`` and ``ContinuousDiscreteEKF.update``'s alias guard.
-
-    With ``K = gain_t^T`` ``(M, n, m)`` and ``correction = K y`` (NumPy's ``einsum``, as the
-    reference computes it): ``x+ = x + K y``, Joseph form ``P+ = (I - K H) P (I - K H)^T + K R K^T``
-    symmetrised, gamma and chi wrapped, the prior kept where not ``valid``; then
-    ``estimation.alias_guard`` (ERRATA, "Angle aliasing") with the sign-flipped components ``flip``.
-    """
-    M, n = state.shape
-    m = H.shape[1]
-    K = np.empty((n, m))
-    I_KH = np.empty((n, n))
-    A = np.empty((n, n))
-    B = np.empty((n, n))
-    KR = np.empty((n, m))
-    C = np.empty((n, n))
-    s = np.empty(n)
-    for k in range(M):
         x, P = state_out[k], covariance_out[k]
         if valid[k]:
-            K[:, :] = gain_t[k].T
-            _matmul(K, H[k], I_KH)
+            if not _lu_solve(S[k], HP, LU, gain_t):
+                return k
+            _copy(gain_t, K, True)
+            _joseph(covariance[k], K, gain_t, H, HP, R_eff, GP, W, P)
             for i in range(n):
-                for j in range(n):
-                    I_KH[i, j] = (1.0 if i == j else 0.0) - I_KH[i, j]
-            _matmul(I_KH, covariance[k], A)
-            B[:, :] = I_KH.T
-            _matmul(A, B, C)
-            _matmul(K, R_eff[k], KR)
-            _matmul(KR, gain_t[k], A)
-            for i in range(n):
-                for j in range(n):
-                    B[i, j] = C[i, j] + A[i, j]
-            for i in range(n):
-                for j in range(n):
-                    P[i, j] = 0.5 * (B[i, j] + B[j, i])
-            for i in range(n):
-                x[i] = state[k, i] + correction[k, i]
+                a = 0.0
+                for j in range(m):
+                    a += K[i, j] * y[k, j]
+                x[i] = state[k, i] + a
             x[4], x[5] = wrap(x[4]), wrap(x[5])
         else:
-            x[:] = state[k]
-            P[:, :] = covariance[k]
+            for i in range(n):
+                x[i] = state[k, i]
+            _copy(covariance[k], P, False)
         # alias guard: (gamma, chi) -> (sign(gamma) pi - gamma, chi + pi) where |gamma| > pi/2
         gamma = wrap(x[4])
         if abs(gamma) > _PI / 2:
             x[4] = np.sign(gamma) * _PI - gamma
             x[5] = wrap(x[5] + _PI)
-            s[:] = 1.0
-            s[4] = -1.0
+            for i in range(n):
+                sign[i] = 1.0
+            sign[4] = -1.0
             for q in flip:
-                s[q] = -1.0
+                sign[q] = -1.0
             for q in flip:
-                x[q] = s[q] * x[q]
+                x[q] = sign[q] * x[q]
             for i in range(n):
                 for j in range(n):
-                    P[i, j] = P[i, j] * s[i] * s[j]
+                    P[i, j] = P[i, j] * sign[i] * sign[j]
+    return -1
+
+
+@njit(**_OPTIONS)
+def quadratic_form(vector: np.ndarray, matrix: np.ndarray, out: np.ndarray) -> int:
+    """``estimation.nees`` / ``nis`` of vectors ``e`` ``(M, n)`` and matrices ``P`` ``(M, n, n)``:
+    ``out[k] = e^T P^-1 e`` by :func:`_lu_solve` (in place of ``np.linalg.solve`` and ``einsum``).
+    Returns the index of the first singular ``P`` (nothing written from it on), or -1."""
+    M, n = vector.shape
+    rhs, sol, LU = np.empty((n, 1)), np.empty((n, 1)), np.empty((n, n))
+    for k in range(M):
+        for i in range(n):
+            rhs[i, 0] = vector[k, i]
+        if not _lu_solve(matrix[k], rhs, LU, sol):
+            return k
+        acc = 0.0
+        for i in range(n):
+            acc += vector[k, i] * sol[i, 0]
+        out[k] = acc
+    return -1

@@ -130,8 +130,8 @@ def _update(f: est.ContinuousDiscreteEKF, measurement: np.ndarray, valid: np.nda
             sensor_position: np.ndarray | None = None, sensor_covariance: np.ndarray | None = None,
             covariance: np.ndarray | None = None) -> est.UpdateResult:
     """``f.update(measurement, valid, **context)`` -- the cd-EKF Joseph update and alias guard --
-    by :func:`kernels.ekf_update_prepare` / :func:`kernels.ekf_update_finish` for the env's GPS+IMU
-    and seeker filters of the uncoloured vehicle models; other models go through ``f.update``."""
+    by :func:`kernels.ekf_update` (one compiled pass per filter) for the env's GPS+IMU and seeker
+    filters of the uncoloured vehicle models; other models go through ``f.update``."""
     model, process = f.measurement, f.process
     seeker = isinstance(model, est.SeekerMeasurementModel) and model.sensor_state_index is None
     gps = isinstance(model, est.GpsImuMeasurementModel) and model.state_offset == 0
@@ -152,22 +152,33 @@ def _update(f: est.ContinuousDiscreteEKF, measurement: np.ndarray, valid: np.nda
     R = _c_array(model._R if covariance is None else covariance, batch + (m, m)).reshape(M, m, m)
     Ps = (_NO_SENSOR_COVARIANCE if sensor_covariance is None
           else _c_array(sensor_covariance, batch + (3, 3)).reshape(M, 3, 3))
-    x2, P2 = np.ascontiguousarray(x, dtype=float).reshape(M, n), np.ascontiguousarray(P, dtype=float).reshape(M, n, n)
-    y, H, R_eff = np.empty((M, m)), np.empty((M, m, n)), np.empty((M, m, m))
-    HP, S = np.empty((M, m, n)), np.empty((M, m, m))
-    kernels.ekf_update_prepare(x2, P2, np.ascontiguousarray(measurement, dtype=float).reshape(M, m),
-                               np.ascontiguousarray(z_pred).reshape(M, m), seeker, sensor, Ps, R, y, H, R_eff, HP, S)
-    # the linear solve and K y as cd_ekf_update makes them (LAPACK, einsum), on the (B, N) arrays
-    S, y = S.reshape(batch + (m, m)), y.reshape(batch + (m,))
-    gain_t = np.linalg.solve(S, HP.reshape(batch + (m, n)))
-    correction = np.einsum("...ij,...j->...i", np.swapaxes(gain_t, -1, -2), y)
     x_new, P_new = np.empty((M, n)), np.empty((M, n, n))
-    kernels.ekf_update_finish(x2, P2, np.ascontiguousarray(gain_t).reshape(M, m, n),
-                              np.ascontiguousarray(correction).reshape(M, n), H, R_eff,
-                              np.array(np.broadcast_to(valid, batch), dtype=bool, order="C").reshape(M),
-                              _ALIAS_FLIP[type(process)], x_new, P_new)
+    y, S = np.empty((M, m)), np.empty((M, m, m))
+    singular = kernels.ekf_update(
+        np.ascontiguousarray(x, dtype=float).reshape(M, n), np.ascontiguousarray(P, dtype=float).reshape(M, n, n),
+        np.ascontiguousarray(measurement, dtype=float).reshape(M, m), np.ascontiguousarray(z_pred).reshape(M, m),
+        seeker, sensor, Ps, R, np.array(np.broadcast_to(valid, batch), dtype=bool, order="C").reshape(M),
+        _ALIAS_FLIP[type(process)], x_new, P_new, y, S)
+    if singular >= 0:
+        raise np.linalg.LinAlgError(f"Singular matrix: innovation covariance of filter {singular} (flattened batch)")
     f.state, f.covariance = x_new.reshape(batch + (n,)), P_new.reshape(batch + (n, n))
+    y, S = y.reshape(batch + (m,)), S.reshape(batch + (m, m))
     return est.UpdateResult(f.state, f.covariance, y, S)
+
+
+def nees(error: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+    """:func:`~uav_pursuit_env.estimation.nees` ``e^T P^-1 e`` ``(...)`` of errors ``(..., n)`` by
+    :func:`kernels.quadratic_form` (the same up to rounding of the compiled solve)."""
+    e = np.ascontiguousarray(error, dtype=float)
+    n = e.shape[-1]
+    P = np.ascontiguousarray(covariance, dtype=float)
+    if P.shape != e.shape + (n,):
+        raise ValueError(f"covariance must have shape {e.shape + (n,)} to match error, got {P.shape}")
+    out = np.empty(e.shape[:-1])
+    singular = kernels.quadratic_form(e.reshape(-1, n), P.reshape(-1, n, n), out.reshape(-1))
+    if singular >= 0:
+        raise np.linalg.LinAlgError(f"Singular matrix: covariance {singular} (flattened batch)")
+    return out
 
 
 def _c_array(value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:

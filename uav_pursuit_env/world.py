@@ -35,8 +35,7 @@ from .observations import (
     ObservationLayout,
     others_index,
 )
-from .estimation import nees
-from .navigation import NavigationFilters
+from .navigation import NavigationFilters, nees
 from .config import RandomTarget, Scenario
 from .sensor_faults import SensorFaultProcess
 from .sensors import RANGE

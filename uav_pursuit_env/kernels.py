@@ -478,7 +478,7 @@ def _vehicle_model(x: np.ndarray, u0: float, u1: float, u2: float, p: np.ndarray
         F[5, 5] = 0.0 if relative_course else -p[P_C3]
 
 
-@njit(**_OPTIONS)
+@njit(inline="always", **_OPTIONS)
 def _riccati_rhs(s: np.ndarray, n: int, u0: float, u1: float, u2: float, p: np.ndarray, relative_course: bool,
                  unknown_input: bool, gqg: np.ndarray, F: np.ndarray, FP: np.ndarray, out: np.ndarray) -> None:
     """The packed ODE of ``estimation.cd_ekf_predict``: ``[f(x), F P + (F P)^T + G Q G^T]``."""
@@ -570,7 +570,7 @@ def unhealthy(state: np.ndarray, covariance: np.ndarray, finite: np.ndarray) -> 
     return factorised
 
 
-@njit(**_OPTIONS)
+@njit(inline="always", **_OPTIONS)
 def _lu_solve(S: np.ndarray, rhs: np.ndarray, LU: np.ndarray, out: np.ndarray) -> bool:
     """``out = solve(S, rhs)`` (``np.linalg.solve``, LAPACK ``gesv``): LU factorisation of the small
     ``S`` ``(m, m)`` with partial pivoting (row of the largest ``|pivot|``, as ``getrf``), then
@@ -607,7 +607,7 @@ def _lu_solve(S: np.ndarray, rhs: np.ndarray, LU: np.ndarray, out: np.ndarray) -
     return True
 
 
-@njit(fastmath={"contract"}, **_OPTIONS)
+@njit(inline="always", fastmath={"contract"}, **_OPTIONS)
 def _minus_product(A: np.ndarray, X: np.ndarray, Y: np.ndarray, out: np.ndarray) -> None:
     """``out = A - X @ Y`` for ``X`` ``(n, m)``, ``Y`` ``(m, p)``, rows accumulated over ``m`` in order."""
     n, m, p = X.shape[0], X.shape[1], Y.shape[1]
@@ -671,6 +671,7 @@ def ekf_update(state: np.ndarray, covariance: np.ndarray, z: np.ndarray, z_pred:
     ``sensors.seeker_jacobian`` of ``x[:3] - sensor`` (ERRATA's rows), ``R_eff = R + H_p P_s H_p^T``
     if ``sensor_covariance`` ``(M, 3, 3)`` is non-empty, azimuth and elevation wrapped; else
     ``estimation.GpsImuMeasurementModel`` -- ``H = [I_6, 0]``, ``R_eff = R``, gamma and chi wrapped.
+    ``R`` is ``(M, m, m)``, or ``(1, m, m)`` for one ``R`` shared by every filter.
 
     Returns the index of the first valid filter whose ``S`` is singular (nothing written from it
     on), or -1.
@@ -678,6 +679,7 @@ def ekf_update(state: np.ndarray, covariance: np.ndarray, z: np.ndarray, z_pred:
     M, n = state.shape
     m = z.shape[1]
     with_sensor = sensor_covariance.shape[0] > 0
+    per_filter_R = R.shape[0] > 1
     H, Ht, R_eff = np.empty((m, n)), np.empty((n, m)), np.empty((m, m))
     HP, gain_t, LU = np.empty((m, n)), np.empty((m, n)), np.empty((m, m))
     Hp, HpT, T, U = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
@@ -705,13 +707,13 @@ def ekf_update(state: np.ndarray, covariance: np.ndarray, z: np.ndarray, z_pred:
                 _matmul(T, HpT, U)
                 for i in range(3):
                     for j in range(3):
-                        R_eff[i, j] = R[k, i, j] + U[i, j]
+                        R_eff[i, j] = R[k if per_filter_R else 0, i, j] + U[i, j]
             else:
-                _copy(R[k], R_eff, False)
+                _copy(R[k if per_filter_R else 0], R_eff, False)
         else:
             for i in range(6):
                 H[i, i] = 1.0
-            _copy(R[k], R_eff, False)
+            _copy(R[k if per_filter_R else 0], R_eff, False)
         for i in range(m):
             y[k, i] = z[k, i] - z_pred[k, i]
         if seeker:

@@ -149,7 +149,8 @@ def _update(f: est.ContinuousDiscreteEKF, measurement: np.ndarray, valid: np.nda
     else:
         z_pred = x[..., :STATE_DIM]
         sensor = _NO_SENSOR
-    R = _c_array(model._R if covariance is None else covariance, batch + (m, m)).reshape(M, m, m)
+    # the model's constant R is passed once, (1, m, m): the kernel reads R[0] for every filter
+    R = np.ascontiguousarray(model._R, dtype=float)[None] if covariance is None else _c_array(covariance, batch + (m, m)).reshape(M, m, m)
     Ps = (_NO_SENSOR_COVARIANCE if sensor_covariance is None
           else _c_array(sensor_covariance, batch + (3, 3)).reshape(M, 3, 3))
     x_new, P_new = np.empty((M, n)), np.empty((M, n, n))
@@ -157,7 +158,7 @@ def _update(f: est.ContinuousDiscreteEKF, measurement: np.ndarray, valid: np.nda
     singular = kernels.ekf_update(
         np.ascontiguousarray(x, dtype=float).reshape(M, n), np.ascontiguousarray(P, dtype=float).reshape(M, n, n),
         np.ascontiguousarray(measurement, dtype=float).reshape(M, m), np.ascontiguousarray(z_pred).reshape(M, m),
-        seeker, sensor, Ps, R, np.array(np.broadcast_to(valid, batch), dtype=bool, order="C").reshape(M),
+        seeker, sensor, Ps, R, _c_mask(valid, batch).reshape(M),
         _ALIAS_FLIP[type(process)], x_new, P_new, y, S)
     if singular >= 0:
         raise np.linalg.LinAlgError(f"Singular matrix: innovation covariance of filter {singular} (flattened batch)")
@@ -179,6 +180,13 @@ def nees(error: np.ndarray, covariance: np.ndarray) -> np.ndarray:
     if singular >= 0:
         raise np.linalg.LinAlgError(f"Singular matrix: covariance {singular} (flattened batch)")
     return out
+
+
+def _c_mask(mask: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``mask`` as a C-contiguous bool array of ``shape`` (no copy if it already is one)."""
+    if isinstance(mask, np.ndarray) and mask.dtype == bool and mask.shape == shape and mask.flags.c_contiguous:
+        return mask
+    return np.array(np.broadcast_to(mask, shape), dtype=bool, order="C")
 
 
 def _c_array(value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:

@@ -93,7 +93,7 @@ def test_wrap_matches_wrap_angle_on_many_angles():
 # -- sensors --------------------------------------------------------------------------------------
 from uav_pursuit_env import sensors  # noqa: E402
 from uav_pursuit_env.config import ActionLimits, RewardConfig  # noqa: E402
-from uav_pursuit_env.maneuvers import PiecewiseConstant, random_schedule  # noqa: E402
+from uav_pursuit_env.maneuvers import THESIS_INPUT, PiecewiseConstant, random_schedule  # noqa: E402
 from uav_pursuit_env.observations import ObservationLayout  # noqa: E402
 from uav_pursuit_env.scenarios import make_scenario  # noqa: E402
 from uav_pursuit_env.world import PursuitWorld  # noqa: E402
@@ -444,3 +444,20 @@ def test_joseph_matches_the_explicit_form_for_any_gain(n, m):
     expected = G @ P @ G.T + K @ R @ K.T
     np.testing.assert_allclose(out, 0.5 * (expected + expected.T), rtol=1e-12, atol=1e-12 * np.abs(expected).max())
     np.testing.assert_array_equal(out, out.T)
+
+
+@pytest.mark.parametrize("known_input", [False, True])
+def test_target_kinematics_matches_estimation_target_kinematics(known_input):
+    sc = make_scenario("cooperative", target_program=THESIS_INPUT) if known_input else make_scenario("cooperative")
+    f = navigation.NavigationFilters(sc, (5, sc.n_chasers), known_target_input=known_input)
+    rng = np.random.default_rng(5)
+    n = f.target.state.shape[-1]
+    x, _ = random_filters(rng, PROCESS_MODELS["unknown_input_target"], 5, sc.n_chasers)
+    f.target.state = np.ascontiguousarray(x[..., :n])
+    f.target_started = rng.random((5, sc.n_chasers)) < 0.6
+    t = rng.uniform(0.0, 30.0, 5)
+    got = f.target_kinematics(t)
+    u = f.target_input(t)
+    expected = est.target_kinematics(f.target_state, u, f._target_vehicle)
+    for g, e in zip(got, expected):
+        np.testing.assert_allclose(g, np.where(f.target_started[..., None], e, 0.0), rtol=1e-12, atol=0)

@@ -154,6 +154,28 @@ def _fold_elevation(el: float) -> float:
 
 
 @njit(**_OPTIONS)
+def target_kinematics(state: np.ndarray, command: np.ndarray, params: np.ndarray, active: np.ndarray,
+                      position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray) -> None:
+    """``estimation.target_kinematics`` of target estimates ``state`` ``(M, >=6)`` under the input
+    ``command`` ``(M, 3)`` of the vehicle ``params``: position, ``dynamics.velocity`` (Eq. 2.1's
+    first rows) and ``dynamics.acceleration`` (its time derivative along :func:`_rhs`), each
+    ``(M, 3)``, in NumPy's operation order; zeros where not ``active``."""
+    for k in range(state.shape[0]):
+        if not active[k]:
+            for j in range(3):
+                position[k, j] = velocity[k, j] = acceleration[k, j] = 0.0
+            continue
+        x0, x1, x2, v, g, c = state[k, 0], state[k, 1], state[k, 2], state[k, 3], state[k, 4], state[k, 5]
+        _, _, _, vd, gd, cd = _rhs(x0, x1, x2, v, g, c, command[k, 0], command[k, 1], command[k, 2], params)
+        cg, sg, cc, sc = math.cos(g), math.sin(g), math.cos(c), math.sin(c)
+        position[k, 0], position[k, 1], position[k, 2] = x0, x1, x2
+        velocity[k, 0], velocity[k, 1], velocity[k, 2] = v * cg * cc, v * cg * sc, v * sg
+        acceleration[k, 0] = vd * cg * cc - v * gd * sg * cc - v * cd * cg * sc
+        acceleration[k, 1] = vd * cg * sc - v * gd * sg * sc + v * cd * cg * cc
+        acceleration[k, 2] = vd * sg + v * gd * cg
+
+
+@njit(**_OPTIONS)
 def seeker_geometry(target: np.ndarray, chasers: np.ndarray, site: np.ndarray, onboard: bool,
                     out: np.ndarray) -> None:
     """The parts of ``sensors.seeker_h`` (Eq. 2.9) before its angles, for every chaser: ``out``

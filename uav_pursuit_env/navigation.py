@@ -340,13 +340,14 @@ class NavigationFilters:
 
     def target_kinematics(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Estimated target position, velocity and acceleration, each ``(B, N, 3)`` (zeros where the
-        target filter has not started)."""
-        out = [np.zeros(self.batch_shape + (3,)) for _ in range(3)]
-        started = self.target_started
-        if np.any(started):
-            u = self.target_input(t)[started]
-            for k, value in enumerate(est.target_kinematics(self.target_state[started], u, self._target_vehicle)):
-                out[k][started] = value
+        target filter has not started): ``estimation.target_kinematics`` by
+        :func:`kernels.target_kinematics`."""
+        out = [np.empty(self.batch_shape + (3,)) for _ in range(3)]
+        M, x = int(np.prod(self.batch_shape)), self.target.state
+        u = _c_array(self.target_input(t), self.batch_shape + (3,))
+        kernels.target_kinematics(np.ascontiguousarray(x).reshape(M, x.shape[-1]), u.reshape(M, 3),
+                                  self._target_vehicle.kernel_params, _c_mask(self.target_started, self.batch_shape).reshape(M),
+                                  *(o.reshape(M, 3) for o in out))
         return tuple(out)
 
     # -- filtering ---------------------------------------------------------------------------

@@ -412,8 +412,13 @@ def test_nees_matches_estimation_nees(n):
     e = rng.normal(size=(4, 3, n))
     np.testing.assert_allclose(navigation.nees(e, P), est.nees(e, P), rtol=1e-12, atol=0)
     np.testing.assert_allclose(navigation.nees(e[0, 0], P[0, 0]), est.nees(e[0, 0], P[0, 0]), rtol=1e-12, atol=0)
+    where = rng.random((4, 3)) < 0.5
+    np.testing.assert_allclose(navigation.nees(e, P, where=where), np.where(where, est.nees(e, P), np.nan),
+                               rtol=1e-12, atol=0)
     with pytest.raises(ValueError, match="covariance must have shape"):
         navigation.nees(e, P[..., :-1, :-1])
+    with pytest.raises(ValueError, match="where must have shape"):
+        navigation.nees(e, P, where=where[0])
     P[1, 2] = 0.0
     with pytest.raises(np.linalg.LinAlgError, match="covariance 5"):
         navigation.nees(e, P)

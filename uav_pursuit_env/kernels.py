@@ -786,13 +786,17 @@ def ekf_update(state: np.ndarray, covariance: np.ndarray, z: np.ndarray, z_pred:
 
 
 @njit(**_OPTIONS)
-def quadratic_form(vector: np.ndarray, matrix: np.ndarray, out: np.ndarray) -> int:
+def quadratic_form(vector: np.ndarray, matrix: np.ndarray, active: np.ndarray, out: np.ndarray) -> int:
     """``estimation.nees`` / ``nis`` of vectors ``e`` ``(M, n)`` and matrices ``P`` ``(M, n, n)``:
-    ``out[k] = e^T P^-1 e`` by :func:`_lu_solve` (in place of ``np.linalg.solve`` and ``einsum``).
-    Returns the index of the first singular ``P`` (nothing written from it on), or -1."""
+    ``out[k] = e^T P^-1 e`` by :func:`_lu_solve` (in place of ``np.linalg.solve`` and ``einsum``)
+    where ``active[k]``, NaN elsewhere. Returns the index of the first singular active ``P``
+    (nothing written from it on), or -1."""
     M, n = vector.shape
     rhs, sol, LU = np.empty((n, 1)), np.empty((n, 1)), np.empty((n, n))
     for k in range(M):
+        if not active[k]:
+            out[k] = np.nan
+            continue
         for i in range(n):
             rhs[i, 0] = vector[k, i]
         if not _lu_solve(matrix[k], rhs, LU, sol):

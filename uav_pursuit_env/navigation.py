@@ -141,7 +141,7 @@ def _update(f: est.ContinuousDiscreteEKF, measurement: np.ndarray, valid: np.nda
         return f.update(measurement, valid=valid, **context)
     x, P = f.state, f.covariance
     batch, n, m = x.shape[:-1], process.dim, model.dim
-    M = int(np.prod(batch))
+    M = x.size // n
     if seeker:
         p_s = np.asarray(model.site if sensor_position is None else sensor_position, dtype=float)
         z_pred = seeker_h(x[..., :3] - p_s)
@@ -167,16 +167,21 @@ def _update(f: est.ContinuousDiscreteEKF, measurement: np.ndarray, valid: np.nda
     return est.UpdateResult(f.state, f.covariance, y, S)
 
 
-def nees(error: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+def nees(error: np.ndarray, covariance: np.ndarray, where: np.ndarray | None = None) -> np.ndarray:
     """:func:`~uav_pursuit_env.estimation.nees` ``e^T P^-1 e`` ``(...)`` of errors ``(..., n)`` by
-    :func:`kernels.quadratic_form` (the same up to rounding of the compiled solve)."""
+    :func:`kernels.quadratic_form` (the same up to rounding of the compiled solve); NaN where the
+    mask ``where`` ``(...)`` is false (default: computed everywhere)."""
     e = np.ascontiguousarray(error, dtype=float)
     n = e.shape[-1]
     P = np.ascontiguousarray(covariance, dtype=float)
     if P.shape != e.shape + (n,):
         raise ValueError(f"covariance must have shape {e.shape + (n,)} to match error, got {P.shape}")
-    out = np.empty(e.shape[:-1])
-    singular = kernels.quadratic_form(e.reshape(-1, n), P.reshape(-1, n, n), out.reshape(-1))
+    batch = e.shape[:-1]
+    if where is not None and np.shape(where) != batch:
+        raise ValueError(f"where must have shape {batch} to match error, got {np.shape(where)}")
+    active = np.ones(batch, dtype=bool) if where is None else _c_mask(where, batch)
+    out = np.empty(batch)
+    singular = kernels.quadratic_form(e.reshape(-1, n), P.reshape(-1, n, n), active.reshape(-1), out.reshape(-1))
     if singular >= 0:
         raise np.linalg.LinAlgError(f"Singular matrix: covariance {singular} (flattened batch)")
     return out
@@ -343,7 +348,8 @@ class NavigationFilters:
         target filter has not started): ``estimation.target_kinematics`` by
         :func:`kernels.target_kinematics`."""
         out = [np.empty(self.batch_shape + (3,)) for _ in range(3)]
-        M, x = int(np.prod(self.batch_shape)), self.target.state
+        x = self.target.state
+        M = x.size // x.shape[-1]
         u = _c_array(self.target_input(t), self.batch_shape + (3,))
         kernels.target_kinematics(np.ascontiguousarray(x).reshape(M, x.shape[-1]), u.reshape(M, 3),
                                   self._target_vehicle.kernel_params, _c_mask(self.target_started, self.batch_shape).reshape(M),
@@ -427,7 +433,7 @@ class NavigationFilters:
         else:
             self.own.predict(own_command, dt)
         started = self.target_started
-        if not np.any(started):
+        if not started.any():
             return
         # only running target filters are propagated (an unstarted one holds no estimate)
         f = self.target
@@ -470,7 +476,7 @@ class NavigationFilters:
         if seeker_valid is not None:
             pinned = pinned & seeker_valid
         running = pinned & self.target_started
-        if np.any(running):
+        if running.any():
             context = {}
             if self.scenario.seeker == "onboard":
                 context["sensor_position"] = self.own_state[..., :3]
@@ -498,7 +504,7 @@ class NavigationFilters:
         self.rejected = reject
         self._consecutive = np.where(reject, self._consecutive + 1, np.where(running, 0, self._consecutive))
         lost = self._consecutive >= self.max_rejections
-        if np.any(lost):
+        if lost.any():
             # the track is lost: restart from the reading (start_target runs next)
             self.target_started &= ~lost
             self._consecutive[lost] = 0
@@ -507,13 +513,13 @@ class NavigationFilters:
         """Restart filters whose estimate is no longer finite and positive definite."""
         own_bad = _unhealthy(self.own.state, self.own.covariance)
         target_bad = self.target_started & _unhealthy(self.target.state, self.target.covariance)
-        if np.any(own_bad):
+        if own_bad.any():
             n_own = self.own.state.shape[-1]
             x = np.zeros(own_bad.shape + (n_own,))
             x[..., :STATE_DIM] = gps
             self.own.state = np.where(own_bad[..., None], x, self.own.state)
             self.own.covariance = np.where(own_bad[..., None, None], self._own_prior, self.own.covariance)
-        if np.any(target_bad):
+        if target_bad.any():
             n_target = self.target.state.shape[-1]
             self.target.state = np.where(target_bad[..., None], 0.0, self.target.state)
             self.target.covariance = np.where(target_bad[..., None, None], np.eye(n_target), self.target.covariance)

@@ -619,8 +619,5 @@ class PursuitWorld:
         tgt_err = self.target[:, None, :] - f.target_state
         tgt_err[..., GAMMA:] = wrap_angle(tgt_err[..., GAMMA:])
         started = f.target_started
-        tgt_nees = np.full(started.shape, np.nan)
-        if np.any(started):
-            tgt_nees[started] = nees(tgt_err[started], f.target_covariance[started])
         info.target_error = np.where(started[..., None], tgt_err, np.nan)
-        info.target_nees = tgt_nees
+        info.target_nees = nees(tgt_err, f.target_covariance, where=started)  # NaN where not started

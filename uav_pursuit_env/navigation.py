@@ -130,8 +130,8 @@ def _update(f: est.ContinuousDiscreteEKF, measurement: np.ndarray, valid: np.nda
             sensor_position: np.ndarray | None = None, sensor_covariance: np.ndarray | None = None,
             covariance: np.ndarray | None = None) -> est.UpdateResult:
     """``f.update(measurement, valid, **context)`` -- the cd-EKF Joseph update and alias guard --
-    by :func:`kernels.ekf_update_prepare` / :func:`kernels.ekf_update_finish` for the env's GPS+IMU
-    and seeker filters of the uncoloured vehicle models; other models go through ``f.update``."""
+    by :func:`kernels.ekf_update` (one compiled pass per filter) for the env's GPS+IMU and seeker
+    filters of the uncoloured vehicle models; other models go through ``f.update``."""
     model, process = f.measurement, f.process
     seeker = isinstance(model, est.SeekerMeasurementModel) and model.sensor_state_index is None
     gps = isinstance(model, est.GpsImuMeasurementModel) and model.state_offset == 0
@@ -141,7 +141,7 @@ def _update(f: est.ContinuousDiscreteEKF, measurement: np.ndarray, valid: np.nda
         return f.update(measurement, valid=valid, **context)
     x, P = f.state, f.covariance
     batch, n, m = x.shape[:-1], process.dim, model.dim
-    M = int(np.prod(batch))
+    M = x.size // n
     if seeker:
         p_s = np.asarray(model.site if sensor_position is None else sensor_position, dtype=float)
         z_pred = seeker_h(x[..., :3] - p_s)
@@ -149,25 +149,49 @@ def _update(f: est.ContinuousDiscreteEKF, measurement: np.ndarray, valid: np.nda
     else:
         z_pred = x[..., :STATE_DIM]
         sensor = _NO_SENSOR
-    R = _c_array(model._R if covariance is None else covariance, batch + (m, m)).reshape(M, m, m)
+    # the model's constant R is passed once, (1, m, m): the kernel reads R[0] for every filter
+    R = np.ascontiguousarray(model._R, dtype=float)[None] if covariance is None else _c_array(covariance, batch + (m, m)).reshape(M, m, m)
     Ps = (_NO_SENSOR_COVARIANCE if sensor_covariance is None
           else _c_array(sensor_covariance, batch + (3, 3)).reshape(M, 3, 3))
-    x2, P2 = np.ascontiguousarray(x, dtype=float).reshape(M, n), np.ascontiguousarray(P, dtype=float).reshape(M, n, n)
-    y, H, R_eff = np.empty((M, m)), np.empty((M, m, n)), np.empty((M, m, m))
-    HP, S = np.empty((M, m, n)), np.empty((M, m, m))
-    kernels.ekf_update_prepare(x2, P2, np.ascontiguousarray(measurement, dtype=float).reshape(M, m),
-                               np.ascontiguousarray(z_pred).reshape(M, m), seeker, sensor, Ps, R, y, H, R_eff, HP, S)
-    # the linear solve and K y as cd_ekf_update makes them (LAPACK, einsum), on the (B, N) arrays
-    S, y = S.reshape(batch + (m, m)), y.reshape(batch + (m,))
-    gain_t = np.linalg.solve(S, HP.reshape(batch + (m, n)))
-    correction = np.einsum("...ij,...j->...i", np.swapaxes(gain_t, -1, -2), y)
     x_new, P_new = np.empty((M, n)), np.empty((M, n, n))
-    kernels.ekf_update_finish(x2, P2, np.ascontiguousarray(gain_t).reshape(M, m, n),
-                              np.ascontiguousarray(correction).reshape(M, n), H, R_eff,
-                              np.array(np.broadcast_to(valid, batch), dtype=bool, order="C").reshape(M),
-                              _ALIAS_FLIP[type(process)], x_new, P_new)
+    y, S = np.empty((M, m)), np.empty((M, m, m))
+    singular = kernels.ekf_update(
+        np.ascontiguousarray(x, dtype=float).reshape(M, n), np.ascontiguousarray(P, dtype=float).reshape(M, n, n),
+        np.ascontiguousarray(measurement, dtype=float).reshape(M, m), np.ascontiguousarray(z_pred).reshape(M, m),
+        seeker, sensor, Ps, R, _c_mask(valid, batch).reshape(M),
+        _ALIAS_FLIP[type(process)], x_new, P_new, y, S)
+    if singular >= 0:
+        raise np.linalg.LinAlgError(f"Singular matrix: innovation covariance of filter {singular} (flattened batch)")
     f.state, f.covariance = x_new.reshape(batch + (n,)), P_new.reshape(batch + (n, n))
+    y, S = y.reshape(batch + (m,)), S.reshape(batch + (m, m))
     return est.UpdateResult(f.state, f.covariance, y, S)
+
+
+def nees(error: np.ndarray, covariance: np.ndarray, where: np.ndarray | None = None) -> np.ndarray:
+    """:func:`~uav_pursuit_env.estimation.nees` ``e^T P^-1 e`` ``(...)`` of errors ``(..., n)`` by
+    :func:`kernels.quadratic_form` (the same up to rounding of the compiled solve); NaN where the
+    mask ``where`` ``(...)`` is false (default: computed everywhere)."""
+    e = np.ascontiguousarray(error, dtype=float)
+    n = e.shape[-1]
+    P = np.ascontiguousarray(covariance, dtype=float)
+    if P.shape != e.shape + (n,):
+        raise ValueError(f"covariance must have shape {e.shape + (n,)} to match error, got {P.shape}")
+    batch = e.shape[:-1]
+    if where is not None and np.shape(where) != batch:
+        raise ValueError(f"where must have shape {batch} to match error, got {np.shape(where)}")
+    active = np.ones(batch, dtype=bool) if where is None else _c_mask(where, batch)
+    out = np.empty(batch)
+    singular = kernels.quadratic_form(e.reshape(-1, n), P.reshape(-1, n, n), active.reshape(-1), out.reshape(-1))
+    if singular >= 0:
+        raise np.linalg.LinAlgError(f"Singular matrix: covariance {singular} (flattened batch)")
+    return out
+
+
+def _c_mask(mask: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``mask`` as a C-contiguous bool array of ``shape`` (no copy if it already is one)."""
+    if isinstance(mask, np.ndarray) and mask.dtype == bool and mask.shape == shape and mask.flags.c_contiguous:
+        return mask
+    return np.array(np.broadcast_to(mask, shape), dtype=bool, order="C")
 
 
 def _c_array(value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -321,13 +345,15 @@ class NavigationFilters:
 
     def target_kinematics(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Estimated target position, velocity and acceleration, each ``(B, N, 3)`` (zeros where the
-        target filter has not started)."""
-        out = [np.zeros(self.batch_shape + (3,)) for _ in range(3)]
-        started = self.target_started
-        if np.any(started):
-            u = self.target_input(t)[started]
-            for k, value in enumerate(est.target_kinematics(self.target_state[started], u, self._target_vehicle)):
-                out[k][started] = value
+        target filter has not started): ``estimation.target_kinematics`` by
+        :func:`kernels.target_kinematics`."""
+        out = [np.empty(self.batch_shape + (3,)) for _ in range(3)]
+        x = self.target.state
+        M = x.size // x.shape[-1]
+        u = _c_array(self.target_input(t), self.batch_shape + (3,))
+        kernels.target_kinematics(np.ascontiguousarray(x).reshape(M, x.shape[-1]), u.reshape(M, 3),
+                                  self._target_vehicle.kernel_params, _c_mask(self.target_started, self.batch_shape).reshape(M),
+                                  *(o.reshape(M, 3) for o in out))
         return tuple(out)
 
     # -- filtering ---------------------------------------------------------------------------
@@ -407,7 +433,7 @@ class NavigationFilters:
         else:
             self.own.predict(own_command, dt)
         started = self.target_started
-        if not np.any(started):
+        if not started.any():
             return
         # only running target filters are propagated (an unstarted one holds no estimate)
         f = self.target
@@ -450,7 +476,7 @@ class NavigationFilters:
         if seeker_valid is not None:
             pinned = pinned & seeker_valid
         running = pinned & self.target_started
-        if np.any(running):
+        if running.any():
             context = {}
             if self.scenario.seeker == "onboard":
                 context["sensor_position"] = self.own_state[..., :3]
@@ -478,7 +504,7 @@ class NavigationFilters:
         self.rejected = reject
         self._consecutive = np.where(reject, self._consecutive + 1, np.where(running, 0, self._consecutive))
         lost = self._consecutive >= self.max_rejections
-        if np.any(lost):
+        if lost.any():
             # the track is lost: restart from the reading (start_target runs next)
             self.target_started &= ~lost
             self._consecutive[lost] = 0
@@ -487,13 +513,13 @@ class NavigationFilters:
         """Restart filters whose estimate is no longer finite and positive definite."""
         own_bad = _unhealthy(self.own.state, self.own.covariance)
         target_bad = self.target_started & _unhealthy(self.target.state, self.target.covariance)
-        if np.any(own_bad):
+        if own_bad.any():
             n_own = self.own.state.shape[-1]
             x = np.zeros(own_bad.shape + (n_own,))
             x[..., :STATE_DIM] = gps
             self.own.state = np.where(own_bad[..., None], x, self.own.state)
             self.own.covariance = np.where(own_bad[..., None, None], self._own_prior, self.own.covariance)
-        if np.any(target_bad):
+        if target_bad.any():
             n_target = self.target.state.shape[-1]
             self.target.state = np.where(target_bad[..., None], 0.0, self.target.state)
             self.target.covariance = np.where(target_bad[..., None, None], np.eye(n_target), self.target.covariance)

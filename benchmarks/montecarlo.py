@@ -53,6 +53,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{args.policy} on {args.scenario!r} ({args.obs_mode}): {args.episodes} episodes in {tasks} tasks of "
           f"<= {args.chunk_size}; {os.cpu_count()} cores here, jobs {args.jobs}")
     rows = []
+    _timed(**{**common, "episodes": 1})  # warm-up, untimed: imports and loading the compiled kernels
     serial, reference = _timed(**common)
     rows.append(("local, 1 process", serial, True))
     pooled, out = _timed(**common, jobs=args.jobs)

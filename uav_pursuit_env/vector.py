@@ -27,7 +27,7 @@ from gymnasium.vector.utils import batch_space
 
 from .observations import OBS_BOUND, ObservationLayout
 from .scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
-from .world import PursuitWorld, StepInfo
+from .world import PursuitWorld, StepInfo, check_actions
 
 try:
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv as _SB3VecEnv
@@ -43,25 +43,7 @@ except ImportError as _sb3_error:  # SB3 is the optional "rl" extra
             ) from _SB3_IMPORT_ERROR
 
 
-def check_actions(actions: Any, shape: tuple[int, int]) -> np.ndarray:
-    """A batch of actions as a float64 array of ``shape``, or a clear error naming ``actions``."""
-    if isinstance(actions, (str, bytes)) or actions is None:
-        raise TypeError(f"actions must be a numeric array of shape {shape}, got {type(actions).__name__}")
-    try:
-        arr = np.asarray(actions)
-    except ValueError as exc:  # ragged nested sequences
-        raise ValueError(f"actions must be a numeric array of shape {shape}: {exc}") from None
-    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
-        raise TypeError(f"actions must be a real numeric array of shape {shape}, got dtype {arr.dtype}")
-    if arr.shape != shape:
-        raise ValueError(f"actions must have shape {shape} (num_envs, action_dim), got {arr.shape}")
-    arr = arr.astype(np.float64)
-    finite = np.isfinite(arr)
-    if not finite.all():
-        rows = np.flatnonzero(~finite.all(axis=1)).tolist()
-        raise ValueError(f"actions must be finite (NaN/inf actions are rejected), got non-finite rows {rows} "
-                         f"of an array of shape {shape}")
-    return arr
+VEC_AXES = "(num_envs, action_dim)"
 
 
 @dataclass
@@ -225,7 +207,7 @@ class PursuitVecEnv(_Views, _SB3VecEnv):
         return self._core.reset()
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = check_actions(actions, self._core.action_shape)
+        self._actions = check_actions(actions, self._core.action_shape, VEC_AXES)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         if self._actions is None:
@@ -319,7 +301,7 @@ class PursuitGymVectorEnv(_Views, gymnasium.vector.VectorEnv):
     def step(self, actions: np.ndarray):
         if not self._started:
             raise RuntimeError("step() called before reset()")
-        tr = self._core.step(check_actions(actions, self._core.action_shape))
+        tr = self._core.step(check_actions(actions, self._core.action_shape, VEC_AXES))
         infos: dict[str, Any] = {}
         if tr.final_obs is not None:
             mask = np.repeat(tr.finished, self.n_agents)

@@ -18,12 +18,13 @@ scenarios step exactly as without them.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from . import kernels
 from . import topology as topo
-from .dynamics import CHI, GAMMA, STATE_DIM, V, Model, VehicleModel, acceleration, velocity, wrap_angle
+from .dynamics import CHI, GAMMA, STATE_DIM, Model, VehicleModel, acceleration, velocity, wrap_angle
 from .links import LinkChannel
 from .maneuvers import GAMMA_SOFT_LIMIT, EvasiveTarget, SingerTarget, random_schedule
 from .observations import (
@@ -38,7 +39,6 @@ from .observations import (
 from .navigation import NavigationFilters, nees
 from .config import RandomTarget, Scenario
 from .sensor_faults import SensorFaultProcess
-from .sensors import RANGE
 
 ACTION_DIM = 3
 #: Chi-square probability of the env-run target filters' outlier gate under sensor faults.
@@ -98,6 +98,29 @@ def _reward_params(scenario: Scenario) -> np.ndarray:
 def _sigma(covariance: np.ndarray) -> np.ndarray:
     """Scaled 1-sigma ``(..., 6)`` of vehicle covariances ``(..., 6, 6)``."""
     return np.sqrt(np.diagonal(covariance, axis1=-2, axis2=-1)) / _SIGMA_SCALE
+
+
+def check_actions(actions: Any, shape: tuple[int, ...], axes: str) -> np.ndarray:
+    """A batch of actions as a float64 array of ``shape`` (whose axes ``axes`` names, e.g.
+    ``"(B, N, action_dim)"``), or a ``TypeError`` / ``ValueError`` naming ``actions``, what was
+    expected and, for NaN/inf, which rows hold them."""
+    if isinstance(actions, (str, bytes)) or actions is None:
+        raise TypeError(f"actions must be a numeric array of shape {shape}, got {type(actions).__name__}")
+    try:
+        arr = np.asarray(actions)
+    except ValueError as exc:  # ragged nested sequences
+        raise ValueError(f"actions must be a numeric array of shape {shape}: {exc}") from None
+    if arr.dtype.kind not in "biuf":
+        raise TypeError(f"actions must be a real numeric array of shape {shape}, got dtype {arr.dtype}")
+    if arr.shape != shape:
+        raise ValueError(f"actions must have shape {shape} {axes}, got {arr.shape}")
+    arr = arr.astype(np.float64)
+    finite = np.isfinite(arr).all(axis=-1)
+    if not finite.all():
+        rows = [tuple(r) if len(r) > 1 else r[0] for r in np.argwhere(~finite).tolist()]
+        raise ValueError(f"actions must be finite (NaN/inf actions are rejected), got non-finite rows {rows} "
+                         f"of an array of shape {shape}")
+    return arr
 
 
 @dataclass
@@ -593,21 +616,8 @@ class PursuitWorld:
         return self.observe(), rewards, terminated, truncated, info
 
     def _check_actions(self, actions: np.ndarray) -> np.ndarray:
-        """``actions`` as given if they are a finite real ``(B, N, action_dim)`` array, else a clear error."""
-        shape = (self.batch_size, self.n, self.action_dim)
-        if isinstance(actions, (str, bytes)) or actions is None:
-            raise TypeError(f"actions must be a numeric array of shape {shape}, got {type(actions).__name__}")
-        try:
-            arr = np.asarray(actions)
-        except ValueError as exc:  # ragged nested sequences
-            raise ValueError(f"actions must be a numeric array of shape {shape}: {exc}") from None
-        if arr.dtype.kind not in "biuf":
-            raise TypeError(f"actions must be a real numeric array of shape {shape}, got dtype {arr.dtype}")
-        if arr.shape != shape:
-            raise ValueError(f"actions must have shape {shape} (B, N, action_dim), got {arr.shape}")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError("actions must be finite (NaN/inf actions are rejected)")
-        return arr
+        """``actions`` as a finite float ``(B, N, action_dim)`` array, else a clear error."""
+        return check_actions(actions, (self.batch_size, self.n, self.action_dim), "(B, N, action_dim)")
 
     def _estimation_info(self, info: StepInfo) -> None:
         """Errors (truth - estimate) and NEES of the env-run filters (estimate mode)."""

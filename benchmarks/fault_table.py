@@ -20,23 +20,10 @@ import numpy as np
 from uav_pursuit_env import topology as topo
 from uav_pursuit_env.config import FaultConfig, LinkFaults, SensorFaults
 from uav_pursuit_env.maneuvers import EvasiveTarget, SingerTarget
-from uav_pursuit_env.policies import ScriptedPolicy
+from uav_pursuit_env.policies import fly_batch
 from uav_pursuit_env.scenarios import make_scenario
-from uav_pursuit_env.world import PursuitWorld
 
 RATIO = 2.0
-
-
-def sparse_switching(dwell: float = 1.0) -> topo.SwitchingTopology:
-    """Three members of one link each (0 -> 1, 1 -> 2, 2 -> 0), none reaching everyone alone;
-    their union is the ring pinned at agent 0, which has a spanning tree."""
-    links = [(1, 0), (2, 1), (0, 2)]
-    members = []
-    for i, j in links:
-        A = np.zeros((3, 3))
-        A[i, j] = 1.0
-        members.append(topo.Topology(A, np.eye(3)[0], require_reachable=False))
-    return topo.SwitchingTopology(members, [0.0, dwell, 2 * dwell], cyclic=True, period=3 * dwell)
 
 
 #: (name, setting text, reference case, scenario overrides, chasers excluded from the figure)
@@ -54,9 +41,9 @@ CASES = [
      dict(faults=FaultConfig(links=LinkFaults(radio_failures=((1, 5.0),)))), ()),
     ("radio failure", "chaser 1 at t = 5 s (chasers 0, 2)", "fault-free",
      dict(faults=FaultConfig(links=LinkFaults(radio_failures=((1, 5.0),)))), (1,)),
-    ("switching, fault-free", "one link per member, 1 s dwell, union = ring", None, dict(topology=sparse_switching()), ()),
+    ("switching, fault-free", "one link per member, 1 s dwell, union = ring", None, dict(topology=topo.ring_one_link_at_a_time()), ()),
     ("switching + i.i.d. loss", "as above, 20 % loss", "switching, fault-free",
-     dict(topology=sparse_switching(), faults=FaultConfig(links=LinkFaults(loss=0.2))), ()),
+     dict(topology=topo.ring_one_link_at_a_time(), faults=FaultConfig(links=LinkFaults(loss=0.2))), ()),
     ("seeker dropout", "20 % per period", "fault-free", dict(faults=FaultConfig(sensors=SensorFaults(dropout=0.2))), ()),
     ("seeker field of view", "half-angle 90 deg about the velocity", "fault-free",
      dict(faults=FaultConfig(sensors=SensorFaults(field_of_view=float(np.pi / 2)))), ()),
@@ -84,16 +71,9 @@ def last_quarter_distance(overrides: dict, exclude: tuple[int, ...], seeds: list
     keep = [i for i in range(scenario.n_chasers) if i not in exclude]
     figures, ended = [], 0
     for seed in seeds:
-        world = PursuitWorld(scenario, batch)
-        world.seed(seed)
-        policy = ScriptedPolicy(scenario)
-        obs = world.reset()
-        distances = []
-        for _ in range(scenario.max_steps):
-            obs, _, terminated, _, info = world.step(policy.act_batch(obs))
-            ended += int(np.count_nonzero(terminated))
-            distances.append(info.distance_to_slot[:, keep])
-        d = np.array(distances)
+        distances, terminated = fly_batch(scenario, batch, seed)
+        ended += terminated
+        d = distances[:, :, keep]
         figures.append(d[3 * len(d) // 4 :].mean())
     return float(np.mean(figures)), ended
 

@@ -18,7 +18,7 @@ from uav_pursuit_env.dynamics import velocity
 from uav_pursuit_env.maneuvers import EvasiveTarget, SingerTarget
 from uav_pursuit_env.navigation import NavigationFilters
 from uav_pursuit_env.observations import POSITION_SCALE
-from uav_pursuit_env.policies import ScriptedPolicy
+from uav_pursuit_env.policies import ScriptedPolicy, fly_batch
 from uav_pursuit_env.scenarios import make_scenario
 from uav_pursuit_env.sensor_faults import SensorFaultProcess
 from uav_pursuit_env.sensors import Seeker, seeker_h
@@ -403,15 +403,7 @@ def test_new_targets_fly_in_the_world_and_the_policy_tracks_them(program):
 
 # -- the scripted policy under faults (the acceptance figures) -----------------------
 def last_quarter(scenario, seed=0, batch=4, **policy_kw):
-    world = PursuitWorld(scenario, batch)
-    world.seed(seed)
-    policy = ScriptedPolicy(scenario, **policy_kw)
-    obs = world.reset()
-    d = []
-    for _ in range(scenario.max_steps):
-        obs, *_, info = world.step(policy.act_batch(obs))
-        d.append(info.distance_to_slot)
-    d = np.array(d)
+    d, _ = fly_batch(scenario, batch, seed, ScriptedPolicy(scenario, **policy_kw))
     return d[3 * len(d) // 4 :].mean(), d[0].mean()
 
 
@@ -422,17 +414,8 @@ def test_twenty_percent_packet_loss_keeps_tracking_within_twice_the_loss_free_er
     assert start > 20 * lossy
 
 
-def sparse_switching():
-    members = []
-    for i, j in ((1, 0), (2, 1), (0, 2)):
-        A = np.zeros((3, 3))
-        A[i, j] = 1.0
-        members.append(topo.Topology(A, np.eye(3)[0], require_reachable=False))
-    return topo.SwitchingTopology(members, [0.0, 1.0, 2.0], cyclic=True, period=3.0)
-
-
 def test_switching_graphs_with_a_spanning_tree_union_still_converge_under_loss():
-    schedule = sparse_switching()
+    schedule = topo.ring_one_link_at_a_time()
     assert all(not topo.pinned_reachable(m.adjacency, m.pinning) for m in schedule.topologies)
     assert topo.has_spanning_tree(schedule.union().adjacency)
     free, _ = last_quarter(make_scenario("cooperative", max_steps=400, topology=schedule))
@@ -449,7 +432,7 @@ def target_rms(scenario, seed=1, batch=4, **policy_kw):
     for k in range(scenario.max_steps):
         obs, *_ = world.step(policy.act_batch(obs))
         if k >= 100:  # after the approach
-            f = policy._filters
+            f = policy.filters
             errors.append(np.linalg.norm(f.target_state[:, 0, :3] - world.target[:, :3], axis=-1))
     return float(np.sqrt(np.mean(np.square(errors))))
 

@@ -10,22 +10,14 @@ import uav_pursuit_env
 from uav_pursuit_env import control
 from uav_pursuit_env.dynamics import CHI, acceleration, velocity
 from uav_pursuit_env.maneuvers import THESIS_INPUT
-from uav_pursuit_env.policies import ScriptedPolicy
+from uav_pursuit_env.policies import ScriptedPolicy, fly_batch
 from uav_pursuit_env.scenarios import make_scenario
 from uav_pursuit_env.world import PursuitWorld
 
 
 def run_batch(scenario, batch, seed):
     """Distances to slot (T, B, N) of the scripted policy over whole episodes of a batch."""
-    world = PursuitWorld(scenario, batch)
-    world.seed(seed)
-    policy = ScriptedPolicy(scenario)
-    obs = world.reset()
-    distances = []
-    for _ in range(scenario.max_steps):
-        obs, _, _, _, info = world.step(policy.act_batch(obs))
-        distances.append(info.distance_to_slot)
-    return np.array(distances)
+    return fly_batch(scenario, batch, seed)[0]
 
 
 # Bound for measurement mode, from the noise levels: the distance to the slot is the norm of the

@@ -289,3 +289,13 @@ def test_graph_predicates_agree_with_algebra_on_arbitrary_graphs():
         assert reach == (np.linalg.matrix_rank(tp.pinned_laplacian(A, b)) == n)
         seen[reach] += 1
     assert min(seen.values()) > 30  # both outcomes well exercised
+
+
+def test_ring_one_link_at_a_time_needs_the_union_to_reach_everyone():
+    schedule = tp.ring_one_link_at_a_time(4, dwell=0.5)
+    assert [m.adjacency.sum() for m in schedule.topologies] == [1.0] * 4
+    assert not any(tp.pinned_reachable(m.adjacency, m.pinning) for m in schedule.topologies)
+    np.testing.assert_array_equal(schedule.union().adjacency, tp.ring(4).adjacency)
+    assert schedule.index(1.75) == 3 and schedule.index(2.0) == 0  # cyclic, period 4 x 0.5 s
+    with pytest.raises(ValueError, match="dwell must be a positive number"):
+        tp.ring_one_link_at_a_time(3, dwell=0.0)

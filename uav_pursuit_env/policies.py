@@ -366,3 +366,22 @@ class ScriptedPolicy:
             f.start_target(start, seeker, self.target_prior)
             self._started[idx] = True
         return (f.own_state, *f.target_kinematics(t))
+
+
+def fly_batch(scenario: Scenario, batch: int, seed: int, policy: Any = None) -> tuple[np.ndarray, int]:
+    """Fly whole episodes of a :class:`~uav_pursuit_env.world.PursuitWorld` of ``batch`` episodes
+    seeded ``seed`` with ``policy`` (anything with ``act_batch``; default: a fresh
+    :class:`ScriptedPolicy`). Returns the distances to slot ``(max_steps, batch, N)`` (episodes that
+    ended early stay frozen at their last state) and the number of episodes that terminated."""
+    from .world import PursuitWorld  # the world imports this module for residual mode
+
+    world = PursuitWorld(scenario, batch)
+    world.seed(seed)
+    policy = ScriptedPolicy(scenario) if policy is None else policy
+    obs = world.reset()
+    distances, ended = [], 0
+    for _ in range(scenario.max_steps):
+        obs, _, terminated, _, info = world.step(policy.act_batch(obs))
+        ended += int(np.count_nonzero(terminated))
+        distances.append(info.distance_to_slot)
+    return np.array(distances), ended

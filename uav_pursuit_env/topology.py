@@ -51,6 +51,7 @@ __all__ = [
     "complete",
     "star",
     "random_connected",
+    "ring_one_link_at_a_time",
     "thesis_topology_1",
     "thesis_topology_2",
     "thesis_switching_3",
@@ -435,6 +436,22 @@ def _thesis_switching(adjacencies: Sequence[np.ndarray], dwell: float, cyclic: b
     return SwitchingTopology(
         members, [k * dwell for k in range(n)], cyclic=cyclic, period=n * dwell if cyclic else None
     )
+
+
+def ring_one_link_at_a_time(n: int = 3, dwell: float = 1.0) -> SwitchingTopology:
+    """A hard switching schedule: member k holds the single ring link "agent k+1 (mod n) hears
+    agent k", each for ``dwell`` seconds, cyclically, pinned at agent 0. No member reaches every
+    agent alone, but their union is the directed ring, which has a spanning tree (the case
+    Section 4.2's union-graph condition admits)."""
+    n = _check_count(n, 2)
+    if not (np.isfinite(dwell) and dwell > 0):
+        raise ValueError(f"dwell must be a positive number of seconds, got {dwell!r}")
+    members = []
+    for k in range(n):
+        A = np.zeros((n, n))
+        A[(k + 1) % n, k] = 1.0
+        members.append(Topology(A, _pin_first(n), require_reachable=False))
+    return SwitchingTopology(members, [k * dwell for k in range(n)], cyclic=True, period=n * dwell)
 
 
 def thesis_switching_3(dwell: float = _THESIS_DWELL, cyclic: bool = True) -> SwitchingTopology:

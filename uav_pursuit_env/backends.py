@@ -3,7 +3,8 @@
 The Monte Carlo harnesses (``python -m uav_pursuit_env.reproduce``, ``python -m baselines.evaluate``)
 hand :func:`run_tasks` a picklable function and one argument tuple per task. Every task is
 deterministic in its arguments (seeds travel with them), so all backends return the same results,
-in the order given; only the wall-clock differs.
+in the order given; only the wall-clock differs. Tasks in worker processes run the compiled kernels
+on one thread (:func:`_one_thread`): the workers already fill the cores.
 
 * ``"local"`` -- ``jobs == 1``: one after the other in this process; ``jobs > 1``: a
   ``ProcessPoolExecutor`` with ``jobs`` workers.
@@ -70,7 +71,7 @@ def run_tasks(
         _run_ray(fn, tasks, jobs, address, done)
     elif jobs > 1 and len(tasks) > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(fn, *args): i for i, args in enumerate(tasks)}
+            futures = {pool.submit(_one_thread, fn, *args): i for i, args in enumerate(tasks)}
             for fut in as_completed(futures):
                 done(futures[fut], fut.result())
     else:
@@ -82,9 +83,18 @@ def run_tasks(
 def _run_ray(fn: Callable[..., Any], tasks: Iterable[tuple], jobs: int, address: str | None,
              done: Callable[[int, Any], None]) -> None:
     ray = init_ray(address, num_cpus=jobs)
-    remote = ray.remote(fn)
-    pending = {remote.remote(*args): i for i, args in enumerate(tasks)}
+    remote = ray.remote(_one_thread)
+    pending = {remote.remote(fn, *args): i for i, args in enumerate(tasks)}
     while pending:
         ready, _ = ray.wait(list(pending), num_returns=1)
         for ref in ready:
             done(pending.pop(ref), ray.get(ref))
+
+
+def _one_thread(fn: Callable[..., Any], *args: Any) -> Any:
+    """``fn(*args)`` in a worker process, with numba's kernels on one thread (the results are
+    bit-identical on any number: ``uav_pursuit_env.kernels``)."""
+    import numba
+
+    numba.set_num_threads(1)
+    return fn(*args)

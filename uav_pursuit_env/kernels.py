@@ -15,14 +15,31 @@ and with it every seeded episode, is unchanged.
 
 Vehicle parameters are packed by :meth:`~uav_pursuit_env.dynamics.VehicleModel.kernel_params`
 into a float64 vector (indices ``P_*`` below).
+
+Threads: the kernels that dominate a large batch (:func:`vehicle_step`, :func:`observe`, the EKF
+kernels) are :class:`ThreadedKernel` s -- one body compiled twice, serially and with numba's
+``parallel=True`` over contiguous blocks of rows, used from ``min_rows`` rows per thread on. Rows
+are independent and each is computed by the same instructions in either build, so results are
+bit-identical whatever the thread count. ``numba.set_num_threads(1)`` (or ``NUMBA_NUM_THREADS=1``)
+turns threading off; numba's own threading-layer choice (``NUMBA_THREADING_LAYER``) is respected.
+A forked child process (process pools, ``AsyncVectorEnv``) runs every kernel serially: GNU
+OpenMP, numba's usual layer on Linux, does not survive a fork, and the parent's threads would
+oversubscribe the cores anyway. A call made while another thread is inside a threaded kernel
+runs serially (numba's ``workqueue`` layer does not allow concurrent launches).
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import os
+import threading
+import types
+from typing import Callable
 
+import numba
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .observations import POSITION_SCALE, SPEED_SCALE
 
@@ -36,6 +53,61 @@ _TWO_PI = 2.0 * math.pi
 #: Options of every kernel: cached compilation, NumPy's floating-point error model (0/0 is NaN,
 #: as in the NumPy functions the kernels stand in for, instead of Python's ZeroDivisionError).
 _OPTIONS = {"cache": True, "error_model": "numpy"}
+
+#: Cleared in a forked child (see the module docstring), so that it never starts threads.
+_threads_allowed = True
+#: Held while a threaded kernel runs: a concurrent caller runs the serial build instead.
+_launch_lock = threading.Lock()
+
+
+def _serial_after_fork() -> None:
+    global _threads_allowed, _launch_lock
+    _threads_allowed = False
+    _launch_lock = threading.Lock()
+
+
+os.register_at_fork(after_in_child=_serial_after_fork)
+
+
+class ThreadedKernel:
+    """A kernel over independent rows -- the leading axis of its first argument -- whose body
+    takes a last argument ``chunks`` and splits the rows into that many contiguous blocks with
+    ``prange`` (:func:`_block`). Compiled twice from the one body: ``serial`` (``prange`` is a
+    plain ``range``) and ``threaded`` (numba ``parallel=True``). A call without ``chunks`` picks
+    ``min(numba.get_num_threads(), rows // min_rows)`` blocks, and the serial build with one block
+    when that is below 2, in a forked child, or while another call is threading."""
+
+    def __init__(self, body: Callable, min_rows: int) -> None:
+        functools.update_wrapper(self, body)
+        self.serial = njit(**_OPTIONS)(body)
+        # numba's on-disk cache tells functions apart by qualified name, not by compile flags: the
+        # threaded build gets a name of its own, or it would load the serial one (or vice versa)
+        twin = types.FunctionType(body.__code__, body.__globals__, body.__name__ + "_threaded", body.__defaults__,
+                                  body.__closure__)
+        twin.__qualname__ = body.__qualname__ + "_threaded"
+        self.threaded = njit(parallel=True, **_OPTIONS)(twin)
+        self.min_rows = min_rows
+
+    def __call__(self, *args):
+        if args[0].shape[0] >= 2 * self.min_rows and _threads_allowed:
+            chunks = min(numba.get_num_threads(), args[0].shape[0] // self.min_rows)
+            if chunks > 1 and _launch_lock.acquire(blocking=False):
+                try:
+                    return self.threaded(*args, chunks)
+                finally:
+                    _launch_lock.release()
+        return self.serial(*args, 1)
+
+
+def threaded(min_rows: int) -> Callable[[Callable], ThreadedKernel]:
+    """Decorator: the function as a :class:`ThreadedKernel` threading from ``min_rows`` rows per thread."""
+    return lambda body: ThreadedKernel(body, min_rows)
+
+
+@njit(inline="always", **_OPTIONS)
+def _block(chunk: int, chunks: int, rows: int) -> tuple[int, int]:
+    """Rows ``[lo, hi)`` of block ``chunk`` of ``chunks`` contiguous, near-equal blocks."""
+    return chunk * rows // chunks, (chunk + 1) * rows // chunks
 
 
 @njit(inline="always", **_OPTIONS)
@@ -97,9 +169,9 @@ def _project(v, g, c, p):
     return v, g, wrap(c)
 
 
-@njit(**_OPTIONS)
+@threaded(min_rows=128)
 def vehicle_step(state: np.ndarray, command: np.ndarray, params: np.ndarray, dt: float,
-                 live: np.ndarray, std: np.ndarray, normals: np.ndarray) -> None:
+                 live: np.ndarray, std: np.ndarray, normals: np.ndarray, chunks: int) -> None:
     """Advance vehicles ``state`` ``(B, K, 6)`` in place by one control period ``dt``.
 
     The zero-order-held ``command`` ``(B, K, 3)`` (already saturated) drives Eq. 2.1 or Eq. 2.6
@@ -115,33 +187,35 @@ def vehicle_step(state: np.ndarray, command: np.ndarray, params: np.ndarray, dt:
     hh = 0.5 * h
     h6 = h / 6.0
     noisy = std.shape[0] > 0
-    for b in range(B):
-        if not live[b]:
-            continue
-        for k in range(K):
-            u0, u1, u2 = command[b, k, 0], command[b, k, 1], command[b, k, 2]
-            x0, x1, x2, x3, x4, x5 = (state[b, k, 0], state[b, k, 1], state[b, k, 2],
-                                      state[b, k, 3], state[b, k, 4], state[b, k, 5])
-            for _ in range(n_sub):
-                a0, a1, a2, a3, a4, a5 = _rhs(x0, x1, x2, x3, x4, x5, u0, u1, u2, params)
-                b0, b1, b2, b3, b4, b5 = _rhs(x0 + hh * a0, x1 + hh * a1, x2 + hh * a2,
-                                              x3 + hh * a3, x4 + hh * a4, x5 + hh * a5, u0, u1, u2, params)
-                c0, c1, c2, c3, c4, c5 = _rhs(x0 + hh * b0, x1 + hh * b1, x2 + hh * b2,
-                                              x3 + hh * b3, x4 + hh * b4, x5 + hh * b5, u0, u1, u2, params)
-                d0, d1, d2, d3, d4, d5 = _rhs(x0 + h * c0, x1 + h * c1, x2 + h * c2,
-                                              x3 + h * c3, x4 + h * c4, x5 + h * c5, u0, u1, u2, params)
-                x0 = x0 + h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
-                x1 = x1 + h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
-                x2 = x2 + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
-                x3 = x3 + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
-                x4 = x4 + h6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
-                x5 = x5 + h6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
-                x3, x4, x5 = _project(x3, x4, x5, params)
-            if noisy:
-                x3, x4, x5 = _project(x3 + normals[b, k, 0] * std[0], x4 + normals[b, k, 1] * std[1],
-                                      x5 + normals[b, k, 2] * std[2], params)
-            state[b, k, 0], state[b, k, 1], state[b, k, 2] = x0, x1, x2
-            state[b, k, 3], state[b, k, 4], state[b, k, 5] = x3, x4, x5
+    for chunk in prange(chunks):
+        lo, hi = _block(chunk, chunks, B)
+        for b in range(lo, hi):
+            if not live[b]:
+                continue
+            for k in range(K):
+                u0, u1, u2 = command[b, k, 0], command[b, k, 1], command[b, k, 2]
+                x0, x1, x2, x3, x4, x5 = (state[b, k, 0], state[b, k, 1], state[b, k, 2],
+                                          state[b, k, 3], state[b, k, 4], state[b, k, 5])
+                for _ in range(n_sub):
+                    a0, a1, a2, a3, a4, a5 = _rhs(x0, x1, x2, x3, x4, x5, u0, u1, u2, params)
+                    b0, b1, b2, b3, b4, b5 = _rhs(x0 + hh * a0, x1 + hh * a1, x2 + hh * a2,
+                                                  x3 + hh * a3, x4 + hh * a4, x5 + hh * a5, u0, u1, u2, params)
+                    c0, c1, c2, c3, c4, c5 = _rhs(x0 + hh * b0, x1 + hh * b1, x2 + hh * b2,
+                                                  x3 + hh * b3, x4 + hh * b4, x5 + hh * b5, u0, u1, u2, params)
+                    d0, d1, d2, d3, d4, d5 = _rhs(x0 + h * c0, x1 + h * c1, x2 + h * c2,
+                                                  x3 + h * c3, x4 + h * c4, x5 + h * c5, u0, u1, u2, params)
+                    x0 = x0 + h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+                    x1 = x1 + h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+                    x2 = x2 + h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+                    x3 = x3 + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+                    x4 = x4 + h6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
+                    x5 = x5 + h6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
+                    x3, x4, x5 = _project(x3, x4, x5, params)
+                if noisy:
+                    x3, x4, x5 = _project(x3 + normals[b, k, 0] * std[0], x4 + normals[b, k, 1] * std[1],
+                                          x5 + normals[b, k, 2] * std[2], params)
+                state[b, k, 0], state[b, k, 1], state[b, k, 2] = x0, x1, x2
+                state[b, k, 3], state[b, k, 4], state[b, k, 5] = x3, x4, x5
 
 
 @njit(inline="always", **_OPTIONS)
@@ -223,11 +297,11 @@ def measure(chasers: np.ndarray, gps_values: np.ndarray, gps_scale: np.ndarray, 
             seeker[b, i, 2] = _fold_elevation(elevation[b, i] + seeker_values[b, i, 2] * seeker_scale[2])
 
 
-@njit(**_OPTIONS)
+@threaded(min_rows=256)
 def observe(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, others: np.ndarray, frac: np.ndarray,
             topology: np.ndarray, adjacency: np.ndarray, pinning: np.ndarray, messages: np.ndarray,
             neighbours: bool, seeker: np.ndarray, target_start: int, neighbor_start: int, neighbor_dim: int,
-            out: np.ndarray) -> None:
+            out: np.ndarray, chunks: int) -> None:
     """The blocks of ``PursuitWorld.observe`` shared by the fault-free path (``observations`` module
     layout), written into ``out`` ``(B, N, D)`` (zeros elsewhere), unclipped:
 
@@ -242,44 +316,46 @@ def observe(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, other
     """
     B, N = nav.shape[0], nav.shape[1]
     M = messages.shape[2]
-    vel = np.empty((N, 3))
     measured = seeker.shape[0] > 0
-    for b in range(B):
-        for i in range(N):
-            v, g, c = nav[b, i, 3], nav[b, i, 4], nav[b, i, 5]
-            cg, sg, cc, sc = math.cos(g), math.sin(g), math.cos(c), math.sin(c)
-            vcg = v * cg
-            vel[i, 0], vel[i, 1], vel[i, 2] = vcg * cc, vcg * sc, v * sg
-            o = out[b, i]
-            for j in range(3):
-                o[j] = nav[b, i, j] / POSITION_SCALE
-                o[3 + j] = vel[i, j] / SPEED_SCALE
-                o[11 + j] = offsets[i, j]
-            o[6] = v / SPEED_SCALE
-            o[7], o[8], o[9], o[10] = sg, cg, sc, cc
-            o[14] = frac[b]
-            if measured:
-                m = 1.0 if pinning[topology[b], i] > 0 else 0.0
-                o[target_start] = m
-                o[target_start + 1] = seeker[b, i, 0] / POSITION_SCALE * m
-                o[target_start + 2] = seeker[b, i, 1] / _PI * m
-                o[target_start + 3] = seeker[b, i, 2] / (_PI / 2) * m
-        if not neighbours:
-            continue
-        A = adjacency[topology[b]]
-        for i in range(N):
-            o = out[b, i]
-            for k in range(N - 1):
-                j = others[i, k]
-                m = 1.0 if A[i, j] > 0 else 0.0
-                s = neighbor_start + k * neighbor_dim
-                o[s] = m
-                for d in range(3):
-                    o[s + 1 + d] = (nav[b, j, d] - nav[b, i, d]) / POSITION_SCALE * m
-                    o[s + 4 + d] = (vel[j, d] - vel[i, d]) / SPEED_SCALE * m
-                    o[s + 7 + d] = rel_offsets[i, k, d] * m
-                for d in range(M):
-                    o[s + 10 + d] = messages[b, j, d] * m
+    for chunk in prange(chunks):
+        lo, hi = _block(chunk, chunks, B)
+        vel = np.empty((N, 3))
+        for b in range(lo, hi):
+            for i in range(N):
+                v, g, c = nav[b, i, 3], nav[b, i, 4], nav[b, i, 5]
+                cg, sg, cc, sc = math.cos(g), math.sin(g), math.cos(c), math.sin(c)
+                vcg = v * cg
+                vel[i, 0], vel[i, 1], vel[i, 2] = vcg * cc, vcg * sc, v * sg
+                o = out[b, i]
+                for j in range(3):
+                    o[j] = nav[b, i, j] / POSITION_SCALE
+                    o[3 + j] = vel[i, j] / SPEED_SCALE
+                    o[11 + j] = offsets[i, j]
+                o[6] = v / SPEED_SCALE
+                o[7], o[8], o[9], o[10] = sg, cg, sc, cc
+                o[14] = frac[b]
+                if measured:
+                    m = 1.0 if pinning[topology[b], i] > 0 else 0.0
+                    o[target_start] = m
+                    o[target_start + 1] = seeker[b, i, 0] / POSITION_SCALE * m
+                    o[target_start + 2] = seeker[b, i, 1] / _PI * m
+                    o[target_start + 3] = seeker[b, i, 2] / (_PI / 2) * m
+            if not neighbours:
+                continue
+            A = adjacency[topology[b]]
+            for i in range(N):
+                o = out[b, i]
+                for k in range(N - 1):
+                    j = others[i, k]
+                    m = 1.0 if A[i, j] > 0 else 0.0
+                    s = neighbor_start + k * neighbor_dim
+                    o[s] = m
+                    for d in range(3):
+                        o[s + 1 + d] = (nav[b, j, d] - nav[b, i, d]) / POSITION_SCALE * m
+                        o[s + 4 + d] = (vel[j, d] - vel[i, d]) / SPEED_SCALE * m
+                        o[s + 7 + d] = rel_offsets[i, k, d] * m
+                    for d in range(M):
+                        o[s + 10 + d] = messages[b, j, d] * m
 
 
 #: Indices into the packed action-to-command parameters (PursuitWorld._command_params).
@@ -512,10 +588,10 @@ def _riccati_rhs(s: np.ndarray, n: int, u0: float, u1: float, u2: float, p: np.n
             out[n + i * n + j] = FP[i, j] + FP[j, i] + gqg[i, j]
 
 
-@njit(**_OPTIONS)
+@threaded(min_rows=64)
 def ekf_predict(state: np.ndarray, covariance: np.ndarray, command: np.ndarray, params: np.ndarray,
                 relative_course: bool, unknown_input: bool, gqg: np.ndarray, dt: float, substeps: int,
-                active: np.ndarray) -> None:
+                active: np.ndarray, chunks: int) -> None:
     """``estimation.cd_ekf_predict`` (Eqs. 3.19 / 3.29 / 4.24) of the env's filters, in place:
     states ``(M, n)`` and covariances ``(M, n, n)`` of the filters with ``active[k]`` propagated over
     ``dt`` by ``substeps`` RK4 steps of the packed state-and-Riccati ODE (:func:`_riccati_rhs`, the
@@ -525,71 +601,77 @@ def ekf_predict(state: np.ndarray, covariance: np.ndarray, command: np.ndarray, 
     """
     M, n = state.shape
     size = n + n * n
-    s, tmp = np.empty(size), np.empty(size)
-    k1, k2, k3, k4 = np.empty(size), np.empty(size), np.empty(size), np.empty(size)
-    F, FP = np.empty((n, n)), np.empty((n, n))
     h = dt / substeps
     hh = 0.5 * h
     h6 = h / 6.0
-    for m in range(M):
-        if not active[m]:
-            continue
-        u0, u1, u2 = command[m, 0], command[m, 1], command[m, 2]
-        s[:n] = state[m]
-        s[n:] = covariance[m].ravel()
-        if h > 0:
-            for _ in range(substeps):
-                _riccati_rhs(s, n, u0, u1, u2, params, relative_course, unknown_input, gqg, F, FP, k1)
-                for i in range(size):
-                    tmp[i] = s[i] + hh * k1[i]
-                _riccati_rhs(tmp, n, u0, u1, u2, params, relative_course, unknown_input, gqg, F, FP, k2)
-                for i in range(size):
-                    tmp[i] = s[i] + hh * k2[i]
-                _riccati_rhs(tmp, n, u0, u1, u2, params, relative_course, unknown_input, gqg, F, FP, k3)
-                for i in range(size):
-                    tmp[i] = s[i] + h * k3[i]
-                _riccati_rhs(tmp, n, u0, u1, u2, params, relative_course, unknown_input, gqg, F, FP, k4)
-                for i in range(size):
-                    s[i] = s[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        for i in range(n):
-            state[m, i] = s[i]
-        state[m, 4], state[m, 5] = wrap(state[m, 4]), wrap(state[m, 5])
-        for i in range(n):
-            for j in range(n):
-                covariance[m, i, j] = 0.5 * (s[n + i * n + j] + s[n + j * n + i])
+    for chunk in prange(chunks):
+        lo, hi = _block(chunk, chunks, M)
+        s, tmp = np.empty(size), np.empty(size)
+        k1, k2, k3, k4 = np.empty(size), np.empty(size), np.empty(size), np.empty(size)
+        F, FP = np.empty((n, n)), np.empty((n, n))
+        for m in range(lo, hi):
+            if not active[m]:
+                continue
+            u0, u1, u2 = command[m, 0], command[m, 1], command[m, 2]
+            for i in range(n):
+                s[i] = state[m, i]
+                for j in range(n):
+                    s[n + i * n + j] = covariance[m, i, j]
+            if h > 0:
+                for _ in range(substeps):
+                    _riccati_rhs(s, n, u0, u1, u2, params, relative_course, unknown_input, gqg, F, FP, k1)
+                    for i in range(size):
+                        tmp[i] = s[i] + hh * k1[i]
+                    _riccati_rhs(tmp, n, u0, u1, u2, params, relative_course, unknown_input, gqg, F, FP, k2)
+                    for i in range(size):
+                        tmp[i] = s[i] + hh * k2[i]
+                    _riccati_rhs(tmp, n, u0, u1, u2, params, relative_course, unknown_input, gqg, F, FP, k3)
+                    for i in range(size):
+                        tmp[i] = s[i] + h * k3[i]
+                    _riccati_rhs(tmp, n, u0, u1, u2, params, relative_course, unknown_input, gqg, F, FP, k4)
+                    for i in range(size):
+                        s[i] = s[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            for i in range(n):
+                state[m, i] = s[i]
+            state[m, 4], state[m, 5] = wrap(state[m, 4]), wrap(state[m, 5])
+            for i in range(n):
+                for j in range(n):
+                    covariance[m, i, j] = 0.5 * (s[n + i * n + j] + s[n + j * n + i])
 
 
-@njit(**_OPTIONS)
-def unhealthy(state: np.ndarray, covariance: np.ndarray, finite: np.ndarray) -> bool:
+@threaded(min_rows=256)
+def unhealthy(state: np.ndarray, covariance: np.ndarray, finite: np.ndarray, chunks: int) -> bool:
     """The test of ``navigation._unhealthy`` for filters ``(M, n)``, ``(M, n, n)``: ``finite[m]``
     -- every entry finite; returns whether every finite covariance passed a Cholesky factorisation
     (all pivots positive, as LAPACK's ``potrf``). Only if not does the caller need eigenvalues."""
     M, n = state.shape
-    L = np.empty((n, n))
-    factorised = True
-    for m in range(M):
-        ok = True
-        for i in range(n):
-            ok = ok and math.isfinite(state[m, i])
+    factorised = np.ones(chunks, dtype=np.bool_)
+    for chunk in prange(chunks):
+        lo, hi = _block(chunk, chunks, M)
+        L = np.empty((n, n))
+        for m in range(lo, hi):
+            ok = True
+            for i in range(n):
+                ok = ok and math.isfinite(state[m, i])
+                for j in range(n):
+                    ok = ok and math.isfinite(covariance[m, i, j])
+            finite[m] = ok
+            if not ok or not factorised[chunk]:
+                continue
             for j in range(n):
-                ok = ok and math.isfinite(covariance[m, i, j])
-        finite[m] = ok
-        if not ok or not factorised:
-            continue
-        for j in range(n):
-            d = covariance[m, j, j]
-            for k in range(j):
-                d -= L[j, k] * L[j, k]
-            if not d > 0.0:
-                factorised = False
-                break
-            L[j, j] = math.sqrt(d)
-            for i in range(j + 1, n):
-                a = covariance[m, i, j]
+                d = covariance[m, j, j]
                 for k in range(j):
-                    a -= L[i, k] * L[j, k]
-                L[i, j] = a / L[j, j]
-    return factorised
+                    d -= L[j, k] * L[j, k]
+                if not d > 0.0:
+                    factorised[chunk] = False
+                    break
+                L[j, j] = math.sqrt(d)
+                for i in range(j + 1, n):
+                    a = covariance[m, i, j]
+                    for k in range(j):
+                        a -= L[i, k] * L[j, k]
+                    L[i, j] = a / L[j, j]
+    return factorised.all()
 
 
 @njit(inline="always", **_OPTIONS)
@@ -674,10 +756,11 @@ def _joseph(P: np.ndarray, K: np.ndarray, K_t: np.ndarray, H: np.ndarray, HP: np
             out[j, i] = a
 
 
-@njit(**_OPTIONS)
+@threaded(min_rows=64)
 def ekf_update(state: np.ndarray, covariance: np.ndarray, z: np.ndarray, z_pred: np.ndarray, seeker: bool,
                sensor: np.ndarray, sensor_covariance: np.ndarray, R: np.ndarray, valid: np.ndarray, flip: np.ndarray,
-               state_out: np.ndarray, covariance_out: np.ndarray, y: np.ndarray, S: np.ndarray) -> int:
+               state_out: np.ndarray, covariance_out: np.ndarray, y: np.ndarray, S: np.ndarray,
+               chunks: int) -> int:
     """``estimation.cd_ekf_update`` (Eqs. 3.17-3.18) and ``ContinuousDiscreteEKF.update``'s alias guard
     for filters ``(M, n)``, ``(M, n, n)``, written into ``state_out``, ``covariance_out``, with the
     innovation ``y`` ``(M, m)`` and its covariance ``S`` ``(M, m, m)``.
@@ -695,114 +778,128 @@ def ekf_update(state: np.ndarray, covariance: np.ndarray, z: np.ndarray, z_pred:
     ``estimation.GpsImuMeasurementModel`` -- ``H = [I_6, 0]``, ``R_eff = R``, gamma and chi wrapped.
     ``R`` is ``(M, m, m)``, or ``(1, m, m)`` for one ``R`` shared by every filter.
 
-    Returns the index of the first valid filter whose ``S`` is singular (nothing written from it
-    on), or -1.
+    Returns the index of the first valid filter whose ``S`` is singular (the outputs are then
+    incomplete), or -1.
     """
     M, n = state.shape
     m = z.shape[1]
     with_sensor = sensor_covariance.shape[0] > 0
     per_filter_R = R.shape[0] > 1
-    H, Ht, R_eff = np.empty((m, n)), np.empty((n, m)), np.empty((m, m))
-    HP, gain_t, LU = np.empty((m, n)), np.empty((m, n)), np.empty((m, m))
-    Hp, HpT, T, U = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
-    K, W, GP = np.empty((n, m)), np.empty((n, m)), np.empty((n, n))
-    sign = np.empty(n)
-    for k in range(M):
-        _fill(H, 0.0)
-        if seeker:
-            px = state[k, 0] - sensor[k, 0]
-            py = state[k, 1] - sensor[k, 1]
-            pz = state[k, 2] - sensor[k, 2]
-            rho2 = px * px + py * py
-            rho = math.sqrt(rho2)
-            r2 = rho2 + pz * pz
-            r = math.sqrt(r2)
-            H[0, 0], H[0, 1], H[0, 2] = px / r, py / r, pz / r
-            H[1, 0], H[1, 1] = -py / rho2, px / rho2
-            H[2, 0] = -px * pz / (r2 * rho)
-            H[2, 1] = -py * pz / (r2 * rho)
-            H[2, 2] = rho / r2
-            if with_sensor:
-                _copy(H, Hp, False)
-                _matmul(Hp, sensor_covariance[k], T)
-                _copy(H, HpT, True)
-                _matmul(T, HpT, U)
-                for i in range(3):
-                    for j in range(3):
-                        R_eff[i, j] = R[k if per_filter_R else 0, i, j] + U[i, j]
+    singular = np.full(chunks, -1)
+    for chunk in prange(chunks):
+        lo, hi = _block(chunk, chunks, M)
+        H, Ht, R_eff = np.empty((m, n)), np.empty((n, m)), np.empty((m, m))
+        HP, gain_t, LU = np.empty((m, n)), np.empty((m, n)), np.empty((m, m))
+        Hp, HpT, T, U = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+        K, W, GP = np.empty((n, m)), np.empty((n, m)), np.empty((n, n))
+        sign = np.empty(n)
+        for k in range(lo, hi):
+            _fill(H, 0.0)
+            if seeker:
+                px = state[k, 0] - sensor[k, 0]
+                py = state[k, 1] - sensor[k, 1]
+                pz = state[k, 2] - sensor[k, 2]
+                rho2 = px * px + py * py
+                rho = math.sqrt(rho2)
+                r2 = rho2 + pz * pz
+                r = math.sqrt(r2)
+                H[0, 0], H[0, 1], H[0, 2] = px / r, py / r, pz / r
+                H[1, 0], H[1, 1] = -py / rho2, px / rho2
+                H[2, 0] = -px * pz / (r2 * rho)
+                H[2, 1] = -py * pz / (r2 * rho)
+                H[2, 2] = rho / r2
+                if with_sensor:
+                    _copy(H, Hp, False)
+                    _matmul(Hp, sensor_covariance[k], T)
+                    _copy(H, HpT, True)
+                    _matmul(T, HpT, U)
+                    for i in range(3):
+                        for j in range(3):
+                            R_eff[i, j] = R[k if per_filter_R else 0, i, j] + U[i, j]
+                else:
+                    _copy(R[k if per_filter_R else 0], R_eff, False)
             else:
+                for i in range(6):
+                    H[i, i] = 1.0
                 _copy(R[k if per_filter_R else 0], R_eff, False)
-        else:
-            for i in range(6):
-                H[i, i] = 1.0
-            _copy(R[k if per_filter_R else 0], R_eff, False)
-        for i in range(m):
-            y[k, i] = z[k, i] - z_pred[k, i]
-        if seeker:
-            y[k, 1], y[k, 2] = wrap(y[k, 1]), wrap(y[k, 2])
-        else:
-            y[k, 4], y[k, 5] = wrap(y[k, 4]), wrap(y[k, 5])
-        _matmul(H, covariance[k], HP)
-        _copy(H, Ht, True)
-        _matmul(HP, Ht, S[k])
-        for i in range(m):
-            for j in range(i, m):
-                a = S[k, i, j] + R_eff[i, j]
-                b = S[k, j, i] + R_eff[j, i]
-                S[k, i, j] = 0.5 * (a + b)
-                S[k, j, i] = 0.5 * (b + a)
-        x, P = state_out[k], covariance_out[k]
-        if valid[k]:
-            if not _lu_solve(S[k], HP, LU, gain_t):
-                return k
-            _copy(gain_t, K, True)
-            _joseph(covariance[k], K, gain_t, H, HP, R_eff, GP, W, P)
-            for i in range(n):
-                a = 0.0
-                for j in range(m):
-                    a += K[i, j] * y[k, j]
-                x[i] = state[k, i] + a
-            x[4], x[5] = wrap(x[4]), wrap(x[5])
-        else:
-            for i in range(n):
-                x[i] = state[k, i]
-            _copy(covariance[k], P, False)
-        # alias guard: (gamma, chi) -> (sign(gamma) pi - gamma, chi + pi) where |gamma| > pi/2
-        gamma = wrap(x[4])
-        if abs(gamma) > _PI / 2:
-            x[4] = np.sign(gamma) * _PI - gamma
-            x[5] = wrap(x[5] + _PI)
-            for i in range(n):
-                sign[i] = 1.0
-            sign[4] = -1.0
-            for q in flip:
-                sign[q] = -1.0
-            for q in flip:
-                x[q] = sign[q] * x[q]
-            for i in range(n):
-                for j in range(n):
-                    P[i, j] = P[i, j] * sign[i] * sign[j]
+            for i in range(m):
+                y[k, i] = z[k, i] - z_pred[k, i]
+            if seeker:
+                y[k, 1], y[k, 2] = wrap(y[k, 1]), wrap(y[k, 2])
+            else:
+                y[k, 4], y[k, 5] = wrap(y[k, 4]), wrap(y[k, 5])
+            _matmul(H, covariance[k], HP)
+            _copy(H, Ht, True)
+            _matmul(HP, Ht, S[k])
+            for i in range(m):
+                for j in range(i, m):
+                    a = S[k, i, j] + R_eff[i, j]
+                    b = S[k, j, i] + R_eff[j, i]
+                    S[k, i, j] = 0.5 * (a + b)
+                    S[k, j, i] = 0.5 * (b + a)
+            x, P = state_out[k], covariance_out[k]
+            if valid[k]:
+                if not _lu_solve(S[k], HP, LU, gain_t):
+                    singular[chunk] = k
+                    break
+                _copy(gain_t, K, True)
+                _joseph(covariance[k], K, gain_t, H, HP, R_eff, GP, W, P)
+                for i in range(n):
+                    a = 0.0
+                    for j in range(m):
+                        a += K[i, j] * y[k, j]
+                    x[i] = state[k, i] + a
+                x[4], x[5] = wrap(x[4]), wrap(x[5])
+            else:
+                for i in range(n):
+                    x[i] = state[k, i]
+                _copy(covariance[k], P, False)
+            # alias guard: (gamma, chi) -> (sign(gamma) pi - gamma, chi + pi) where |gamma| > pi/2
+            gamma = wrap(x[4])
+            if abs(gamma) > _PI / 2:
+                x[4] = np.sign(gamma) * _PI - gamma
+                x[5] = wrap(x[5] + _PI)
+                for i in range(n):
+                    sign[i] = 1.0
+                sign[4] = -1.0
+                for q in flip:
+                    sign[q] = -1.0
+                for q in flip:
+                    x[q] = sign[q] * x[q]
+                for i in range(n):
+                    for j in range(n):
+                        P[i, j] = P[i, j] * sign[i] * sign[j]
+    for chunk in range(chunks):
+        if singular[chunk] >= 0:
+            return singular[chunk]
     return -1
 
 
-@njit(**_OPTIONS)
-def quadratic_form(vector: np.ndarray, matrix: np.ndarray, active: np.ndarray, out: np.ndarray) -> int:
+@threaded(min_rows=256)
+def quadratic_form(vector: np.ndarray, matrix: np.ndarray, active: np.ndarray, out: np.ndarray, chunks: int) -> int:
     """``estimation.nees`` / ``nis`` of vectors ``e`` ``(M, n)`` and matrices ``P`` ``(M, n, n)``:
     ``out[k] = e^T P^-1 e`` by :func:`_lu_solve` (in place of ``np.linalg.solve`` and ``einsum``)
     where ``active[k]``, NaN elsewhere. Returns the index of the first singular active ``P``
-    (nothing written from it on), or -1."""
+    (``out`` is then incomplete), or -1."""
     M, n = vector.shape
-    rhs, sol, LU = np.empty((n, 1)), np.empty((n, 1)), np.empty((n, n))
-    for k in range(M):
-        if not active[k]:
-            out[k] = np.nan
-            continue
-        for i in range(n):
-            rhs[i, 0] = vector[k, i]
-        if not _lu_solve(matrix[k], rhs, LU, sol):
-            return k
-        acc = 0.0
-        for i in range(n):
-            acc += vector[k, i] * sol[i, 0]
-        out[k] = acc
+    singular = np.full(chunks, -1)
+    for chunk in prange(chunks):
+        lo, hi = _block(chunk, chunks, M)
+        rhs, sol, LU = np.empty((n, 1)), np.empty((n, 1)), np.empty((n, n))
+        for k in range(lo, hi):
+            if not active[k]:
+                out[k] = np.nan
+                continue
+            for i in range(n):
+                rhs[i, 0] = vector[k, i]
+            if not _lu_solve(matrix[k], rhs, LU, sol):
+                singular[chunk] = k
+                break
+            acc = 0.0
+            for i in range(n):
+                acc += vector[k, i] * sol[i, 0]
+            out[k] = acc
+    for chunk in range(chunks):
+        if singular[chunk] >= 0:
+            return singular[chunk]
     return -1

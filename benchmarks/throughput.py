@@ -55,9 +55,10 @@ POOL = 16  # pre-drawn action sets cycled through
 MPE_MAX_CYCLES = 25  # mpe2's default episode length
 VMAS_MAX_STEPS = 100  # BenchMARL's episode length for VMAS simple_tag
 
+#: Issue 6's acceptance ratios; None: printed for information, the issue sets no target.
 TARGETS = {
     "parallel_measurement_vs_mpe2": 5.0,
-    "parallel_estimate_vs_mpe2": 3.0,
+    "parallel_estimate_vs_mpe2": None,
     "batched1024_measurement_vs_vmas": 10.0,
     "batched1024_estimate_vs_vmas": 3.0,
     "ppo_pursuitvecenv_vs_supersuit": 2.0,
@@ -384,8 +385,9 @@ def ratios(results: list[Result]) -> dict[str, dict[str, Any]]:
         value = getattr(num, attr) / getattr(den, attr)
         cpu = num.cpu_env_steps_per_s * num.N / (den.cpu_env_steps_per_s * den.N) if attr == "agent_steps_per_s" \
             else num.cpu_env_steps_per_s / den.cpu_env_steps_per_s
-        return key, {"ratio": value, "cpu_ratio": cpu, "target": TARGETS[key], "met": bool(value >= TARGETS[key]),
-                     "unit": attr}
+        target = TARGETS[key]
+        return key, {"ratio": value, "cpu_ratio": cpu, "target": target,
+                     "met": None if target is None else bool(value >= target), "unit": attr}
 
     mpe, vm = find(results, "mpe2 simple_tag", "-"), find(results, "VMAS simple_tag", "-", 1024)
     pairs = [
@@ -404,11 +406,12 @@ def ratios(results: list[Result]) -> dict[str, dict[str, Any]]:
 def print_ratios(rat: dict[str, dict[str, Any]]) -> None:
     print("\nRatios against peers (same run):")
     for key, r in rat.items():
+        target = "no target    " if r["target"] is None else f"target >= {r['target']:.0f}x"
         if r["ratio"] is None:
-            print(f"  {key:34s}      n/a   target >= {r['target']:.0f}x   ({r['why']})")
+            print(f"  {key:34s}      n/a   {target}   ({r['why']})")
         else:
-            verdict = "MET" if r["met"] else "NOT MET"
-            print(f"  {key:34s} {r['ratio']:8.2f}x  target >= {r['target']:.0f}x   {verdict:7s}  ({r['unit']}; "
+            verdict = "" if r["met"] is None else ("MET" if r["met"] else "NOT MET")
+            print(f"  {key:34s} {r['ratio']:8.2f}x  {target}   {verdict:7s}  ({r['unit']}; "
                   f"per CPU-second {r['cpu_ratio']:.2f}x)")
 
 

@@ -224,3 +224,28 @@ def test_switching_topology_changes_masks_in_time():
     np.testing.assert_array_equal(masks[50], topo.thesis_switching_3().at(2.55).adjacency)
     np.testing.assert_array_equal(masks[150], topo.thesis_switching_3().at(7.55).adjacency)
     np.testing.assert_array_equal(masks[250], topo.thesis_switching_3().at(12.55).adjacency)
+
+
+@pytest.mark.parametrize("terminal_charge", [True, False])
+def test_a_crash_is_charged_the_remaining_steps_at_its_distance(terminal_charge):
+    from uav_pursuit_env.config import RewardConfig
+    from uav_pursuit_env.dynamics import GAMMA, Z
+    from uav_pursuit_env.scenarios import make_scenario
+    from uav_pursuit_env.world import PursuitWorld
+
+    sc = make_scenario("cooperative", obs_mode="truth", reward=RewardConfig(terminal_charge=terminal_charge))
+    world = PursuitWorld(sc, batch_size=2)
+    world.seed(0)
+    world.reset()
+    world.chasers[0, 1, Z], world.chasers[0, 1, GAMMA] = 0.05, -0.5  # diving, 5 cm above the ground
+    actions = np.zeros((2, world.n, world.action_dim))
+    actions[:, :, 1] = -1.0  # full dive
+    _, reward, terminated, truncated, info = world.step(actions)
+    assert terminated.tolist() == [True, False] and info.crashed[0, 1]
+    remaining = sc.max_steps - 1
+    d = info.distance_to_slot / sc.reward.distance_scale
+    charge = remaining * d[0] if terminal_charge else 0.0
+    np.testing.assert_allclose(reward[0], -d[0] - charge - sc.reward.ground_penalty * info.crashed[0], rtol=1e-12)
+    np.testing.assert_allclose(reward[1], -d[1], rtol=1e-12)  # the other episode flies on, uncharged
+    if terminal_charge:  # crashing now never costs less than flying the rest of the episode at this distance
+        assert reward[0, 1] <= -(remaining + 1) * d[0, 1]

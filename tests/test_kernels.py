@@ -205,17 +205,22 @@ def reference_rewards(chasers, target, offsets, actions, live, steps, reward, gr
     effort = np.sum(actions[..., :3] ** 2, axis=-1)
     r = (-reward.distance_weight * distance / reward.distance_scale - reward.effort_weight * effort
          - reward.collision_penalty * collided - reward.ground_penalty * crashed)
+    ended = np.any(crashed | collided, axis=1)
+    if reward.terminal_charge:
+        remaining = np.maximum(max_steps - steps, 0)[:, None]
+        r = r - np.where(ended[:, None], remaining * (reward.distance_weight * distance / reward.distance_scale), 0.0)
     if reward.team_weight:
         r = (1 - reward.team_weight) * r + reward.team_weight * r.mean(axis=1, keepdims=True)
-    terminated = np.any(crashed | collided, axis=1) & live
+    terminated = ended & live
     truncated = (steps >= max_steps) & live & ~terminated
     return slot_error, distance, crashed, collided, effort, np.where(live[:, None], r, 0.0), terminated, truncated
 
 
+@pytest.mark.parametrize("terminal_charge", [True, False])
 @pytest.mark.parametrize("team_weight", [0.0, 0.4])
 @pytest.mark.parametrize("checks", [(None, None), (0.0, 60.0)])
 @pytest.mark.parametrize("B,N", [(1, 1), (6, 3)])
-def test_rewards_match_numpy_formulas(team_weight, checks, B, N):
+def test_rewards_match_numpy_formulas(terminal_charge, team_weight, checks, B, N):
     ground, radius = checks
     rng = np.random.default_rng(N)
     chasers = random_vehicles(rng, B, N)
@@ -227,7 +232,7 @@ def test_rewards_match_numpy_formulas(team_weight, checks, B, N):
     live = rng.random(B) < 0.7
     live[0] = True
     steps = rng.integers(0, 12, B)
-    reward = RewardConfig(effort_weight=0.3, team_weight=team_weight)
+    reward = RewardConfig(effort_weight=0.3, team_weight=team_weight, terminal_charge=terminal_charge)
     sc = make_scenario("cooperative" if N == 3 else "pursuit", reward=reward, ground_altitude=ground,
                        collision_radius=radius, max_steps=10)
     params = PursuitWorld(sc)._reward_params

@@ -120,6 +120,14 @@ class RewardConfig:
     - collision_penalty * collided_i - ground_penalty * crashed_i``, then mixed with the team mean
     ``(1 - team_weight) r_i + team_weight mean_j r_j``. ``reference`` is ``"slot"`` (target plus
     the formation offset) or ``"target"``.
+
+    ``terminal_charge``: on the step that terminates an episode (a crash or a collision), each
+    agent is also charged its distance term for every step the episode had left, ``(max_steps -
+    steps) * distance_weight * |p_i - slot_i| / distance_scale``, as if it had stayed where the
+    episode ended (before the team mixing). Ending an episode early then never costs less than
+    flying on at the same distance. ``False`` charges the one-off penalties only, which lets a
+    learner far from its slot crash on purpose: with the default penalty of 10, a crash is cheaper
+    than flying on at 20 m for 50 steps (SAC found this, README "RL baselines").
     """
 
     reference: str = "slot"
@@ -129,6 +137,7 @@ class RewardConfig:
     collision_penalty: float = 10.0
     ground_penalty: float = 10.0
     team_weight: float = 0.0
+    terminal_charge: bool = True
 
     def __post_init__(self) -> None:
         if self.reference not in ("slot", "target"):
@@ -141,6 +150,8 @@ class RewardConfig:
             raise ValueError(f"reward.distance_scale must be positive, got {self.distance_scale!r}")
         if not 0 <= _real("reward.team_weight", self.team_weight) <= 1:
             raise ValueError(f"reward.team_weight must lie in [0, 1], got {self.team_weight!r}")
+        if not isinstance(self.terminal_charge, (bool, np.bool_)):
+            raise TypeError(f"reward.terminal_charge must be a bool, got {type(self.terminal_charge).__name__}")
 
 
 @dataclass(frozen=True)

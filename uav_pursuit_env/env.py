@@ -76,7 +76,9 @@ class PursuitParallelEnv(ParallelEnv):
 
     ## Rewards
     Per agent: ``-distance_weight |p_i - slot_i| / distance_scale - effort_weight |a_i|^2
-    - collision_penalty [collided] - ground_penalty [crashed]``, optionally mixed with the team mean.
+    - collision_penalty [collided] - ground_penalty [crashed]``, optionally mixed with the team mean;
+    a terminating step also charges each agent its distance term for every step left
+    (``RewardConfig.terminal_charge``), so ending an episode early never pays.
 
     ## Starting state
     The scenario's nominal initial states plus uniform perturbations (``InitialConditions``).

@@ -435,8 +435,8 @@ def scheduled_command(schedule: np.ndarray, t: np.ndarray, segment: float, soft_
 
 #: Indices into the packed reward parameters (PursuitWorld._reward_params); NaN switches a check off.
 (R_DISTANCE_WEIGHT, R_DISTANCE_SCALE, R_EFFORT_WEIGHT, R_COLLISION_PENALTY, R_GROUND_PENALTY, R_TEAM_WEIGHT,
- R_GROUND_ALTITUDE, R_COLLISION_RADIUS, R_MAX_STEPS) = range(9)
-N_REWARD_PARAMS = 9
+ R_GROUND_ALTITUDE, R_COLLISION_RADIUS, R_MAX_STEPS, R_TERMINAL_CHARGE) = range(10)
+N_REWARD_PARAMS = 10
 
 
 @njit(**_OPTIONS)
@@ -448,9 +448,11 @@ def rewards(chasers: np.ndarray, target: np.ndarray, offsets: np.ndarray, action
 
     slot error ``p_i - (p_target + offset_i)`` and its norm, distance to the target, crash
     (``z < ground_altitude``), collision (another chaser within ``collision_radius``), effort
-    ``|a_i[:3]|^2``, reward ``-w_d d / s_d - w_e effort - p_c [collided] - p_g [crashed]`` mixed with
-    the team mean by ``team_weight`` (0 for live episodes' frozen counterparts), terminated (any crash
-    or collision) and truncated (``steps >= max_steps``) for live episodes only.
+    ``|a_i[:3]|^2``, reward ``-w_d d / s_d - w_e effort - p_c [collided] - p_g [crashed]``, on a
+    terminating step plus ``(max_steps - steps)`` times the distance term if ``terminal_charge``
+    (``RewardConfig``), mixed with the team mean by ``team_weight`` (0 for live episodes' frozen
+    counterparts), terminated (any crash or collision) and truncated (``steps >= max_steps``) for
+    live episodes only.
     """
     B, N = chasers.shape[0], chasers.shape[1]
     ground, radius = params[R_GROUND_ALTITUDE], params[R_COLLISION_RADIUS]
@@ -485,6 +487,10 @@ def rewards(chasers: np.ndarray, target: np.ndarray, offsets: np.ndarray, action
                             - params[R_COLLISION_PENALTY] * (1.0 if hit else 0.0)
                             - params[R_GROUND_PENALTY] * (1.0 if crashed[b, i] else 0.0))
             ended = ended or hit or crashed[b, i]
+        if ended and params[R_TERMINAL_CHARGE] != 0.0:
+            remaining = max(params[R_MAX_STEPS] - steps[b], 0.0)
+            for i in range(N):
+                reward[b, i] -= remaining * (params[R_DISTANCE_WEIGHT] * distance[b, i] / params[R_DISTANCE_SCALE])
         if tw != 0.0:
             mean = 0.0
             for i in range(N):

@@ -90,7 +90,8 @@ def _reward_params(scenario: Scenario) -> np.ndarray:
     ground = np.nan if scenario.ground_altitude is None else scenario.ground_altitude
     radius = np.nan if scenario.collision_radius is None else scenario.collision_radius
     params = np.array([rw.distance_weight, rw.distance_scale, rw.effort_weight, rw.collision_penalty,
-                       rw.ground_penalty, rw.team_weight, ground, radius, scenario.max_steps], dtype=float)
+                       rw.ground_penalty, rw.team_weight, ground, radius, scenario.max_steps, rw.terminal_charge],
+                      dtype=float)
     assert params.size == kernels.N_REWARD_PARAMS
     return params
 

@@ -1,8 +1,8 @@
 """Train a parameter-shared Stable-Baselines3 baseline on the pursuit env and evaluate it.
 
 ``python train.py`` trains PPO on the default ``cooperative`` scenario in ``estimate`` observation
-mode and evaluates it against the random and the scripted policy on held-out seeds (defaults sized
-to finish within 15 minutes on 2 CPU cores). Examples::
+mode and evaluates it against the random and the scripted policy on held-out seeds (about 7 minutes
+on 2 CPU cores; residual PPO about 9, SAC's default budget about 20-24). Examples::
 
     python train.py                                   # PPO
     python train.py --residual                        # PPO correcting the scripted controller
@@ -55,7 +55,8 @@ from uav_pursuit_env.config import OBS_MODES
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS, make_scenario
 
 DEFAULT_OBS_MODE = "estimate"
-#: Agent timesteps per algorithm (each chaser's step counts once); sized for <= 15 min on 2 cores.
+#: Agent timesteps per algorithm (each chaser's step counts once). Measured on 2 idle cores: PPO
+#: 6.7 min (the default job, within 15 min), SAC 19-24 min (its updates dominate; README table).
 DEFAULT_TIMESTEPS = {"ppo": 3_000_000, "sac": 400_000}
 DEFAULT_N_ENVS = {"ppo": 16, "sac": 8}
 BACKENDS = ("sb3", "rllib")

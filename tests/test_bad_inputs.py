@@ -94,6 +94,7 @@ CONSTRUCTORS = [
     (RewardConfig, {"team_weight": 2.0}, "team_weight"),
     (RewardConfig, {"distance_weight": "a"}, "distance_weight"),
     (RewardConfig, {"effort_weight": NAN}, "effort_weight"),
+    (RewardConfig, {"terminal_charge": "yes"}, "terminal_charge"),
     (ActionLimits, {"speed": (10.0, 5.0)}, "speed"),
     (ActionLimits, {"speed": "ab"}, "speed"),
     (ActionLimits, {"gamma": 2.0}, "gamma"),

@@ -40,14 +40,29 @@ def test_intersection_is_never_over_confident_under_unknown_correlation(n, k, rh
         assert np.linalg.eigvalsh(P_f - actual).min() >= -1e-9 * np.abs(actual).max()
 
 
-def test_the_weight_maximises_the_fused_information():
-    rng = np.random.default_rng(4)
-    joint = _random_joint(rng, 6, 6, 0.3)
-    Pa, Pb = joint[:6, :6], joint[6:, 6:]
-    w = fusion.intersection_weight(Pa, np.eye(6), Pb)
-    grid = np.linspace(1e-3, 1.0, 2001)
-    info = [np.linalg.slogdet(g * np.linalg.inv(Pa) + (1 - g) * np.linalg.inv(Pb))[1] for g in grid]
-    assert abs(w - grid[int(np.argmax(info))]) < 2e-3
+@pytest.mark.parametrize("n, k, rho", [(6, 6, 0.3), (9, 6, 0.0), (15, 9, -0.5), (9, 9, 0.99), (4, 2, 0.9)])
+def test_the_weight_maximises_the_fused_information(n, k, rho):
+    rng = np.random.default_rng(n * 100 + k)
+    grid = np.linspace(*fusion.WEIGHT_BOUNDS, 4001)
+    H = np.eye(k, n)
+    for _ in range(5):
+        joint = _random_joint(rng, n, k, rho)
+        Pa, Pb = joint[:n, :n], joint[n:, n:]
+        Pb = Pb * rng.choice([1e-3, 1.0, 1e3])  # neighbours far better or far worse: weights at the ends
+        info = lambda w: np.linalg.slogdet(w * np.linalg.inv(Pa) + (1 - w) * H.T @ np.linalg.inv(Pb) @ H)[1]
+        w = fusion.intersection_weight(Pa, H, Pb)
+        assert fusion.WEIGHT_BOUNDS[0] <= w <= fusion.WEIGHT_BOUNDS[1]
+        assert info(w) >= max(info(g) for g in grid) - 1e-9
+
+
+def test_the_weight_is_computed_per_batch_element():
+    rng = np.random.default_rng(7)
+    joints = np.stack([_random_joint(rng, 9, 6, 0.2) for _ in range(6)]).reshape(2, 3, 15, 15)
+    Pa, Pb = joints[..., :9, :9], joints[..., 9:, 9:]
+    w = fusion.intersection_weight(Pa, np.eye(6, 9), Pb)
+    assert w.shape == (2, 3)
+    for i in np.ndindex(2, 3):
+        assert w[i] == fusion.intersection_weight(Pa[i], np.eye(6, 9), Pb[i])
 
 
 def test_a_message_carries_an_estimate_exactly_and_drops_what_it_cannot():

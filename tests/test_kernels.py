@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from uav_pursuit_env import compiled
-from uav_pursuit_env.estimation import consistency, ekf, kinematics, linalg, models
+from uav_pursuit_env.estimation import consistency, ekf, fusion, kinematics, linalg, models
 from uav_pursuit_env.estimation.literal import ThesisTargetFilter
 from uav_pursuit_env.scenarios import ActionLimits, FaultConfig, LinkFaults, RewardConfig, SensorFaults, make_scenario
 from uav_pursuit_env.sim import actions, observations, rewards, sensors
@@ -582,6 +582,14 @@ def test_nees_quadratic_form_matches_numpy(n):
                 consistency.nees(e, singular)
 
 
+@pytest.mark.parametrize("unsent", [0, 3, 6])
+def test_intersection_weights_match_the_reference(unsent):
+    rng = np.random.default_rng(unsent)
+    eigenvalues = np.sort(np.exp(rng.normal(scale=3.0, size=(200, 6))), axis=-1)  # weights inside and at both ends
+    out = assert_same(fusion.weights, eigenvalues, unsent, np.empty(200))[2]
+    assert np.any(out == fusion.WEIGHT_BOUNDS[1]) and np.any((out > fusion.WEIGHT_BOUNDS[0]) & (out < 1.0))
+
+
 def test_update_with_a_singular_innovation_covariance_raises():
     process, model = PROCESS_MODELS["unknown_input_target"], models.SeekerMeasurementModel(site=(5.0, -3.0, 0.0))
     x, P = random_filters(np.random.default_rng(4), process, 2, 3)
@@ -631,3 +639,4 @@ def test_model_kinematics_matches_target_kinematics(known_input):
     got = f.kinematics(t)
     for g, e in zip(got, expected):
         np.testing.assert_allclose(g, np.where(f.started[..., None], e, 0.0), rtol=1e-12, atol=0)
+

@@ -12,7 +12,13 @@ cross-correlation: with ``P_a >= cov(e_a)`` and ``R >= cov(e_b)``,
 bounds the fused error's covariance for every ``w`` in [0, 1]. ``H`` selects the components the
 neighbour sent (``[p, v, u]`` inside the env, ``[p, v]`` over a policy's message channel), so the
 rest of the state follows through its correlation with them. ``w`` maximises ``det(P_f^-1)`` (the
-information's volume, a concave function of ``w``: golden-section search). It is computed in the
+information's volume, a concave function of ``w``). With ``lambda_i`` the eigenvalues of
+``R^-1 H P H^T`` (the neighbour's precision measured in the own covariance's units),
+
+    log det(P_f^-1) = log det(P^-1) + (n - k) log w + sum_i log(w + (1 - w) lambda_i),
+
+so one ``k x k`` eigendecomposition turns the search into a scalar root of the derivative
+(bisection). The fused estimate is computed in the
 equivalent update form, a Kalman update with the covariances scaled to ``P_a / w`` and ``R / (1 - w)``,
 so no covariance is inverted. Information-weighted consensus would be less conservative, but
 assumes every chaser runs the same synchronous iterations over a reliable graph; the env's links
@@ -23,35 +29,81 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..compiled import inline, kernel
 from ..scenarios.config import ESTIMATE_MESSAGE_DIM
 from ..sim.observations import ACCEL_SCALE, POSITION_SCALE, SPEED_SCALE
 
-#: Golden-section iterations of the weight (each shrinks the interval by 0.618: 1e-4 after 20).
-WEIGHT_ITERATIONS = 20
+#: Bisection steps on the weight's optimality condition (each halves the interval: 1e-12 after 40).
+WEIGHT_ITERATIONS = 40
 #: Interval the weight is searched in: a weight of exactly 0 would discard the own estimate's
 #: information about the unsent components.
 WEIGHT_BOUNDS = (1e-3, 1.0)
-_GOLDEN = 0.5 * (np.sqrt(5.0) - 1.0)
 
 
-def _logdet_information(A: np.ndarray, B: np.ndarray, w: np.ndarray) -> np.ndarray:
-    return np.linalg.slogdet(w[..., None, None] * A + (1.0 - w)[..., None, None] * B)[1]
+def _information_slope(w: np.ndarray, unsent: int, eigenvalues: np.ndarray) -> np.ndarray:
+    """``d/dw log det(w P^-1 + (1 - w) H^T R^-1 H)`` ``(M,)`` at weights ``w`` ``(M,)``, decreasing in
+    ``w``; summed over the eigenvalues in order, as the compiled body does."""
+    slope = unsent / w
+    for i in range(eigenvalues.shape[-1]):
+        slope = slope + (1.0 - eigenvalues[:, i]) / (w + (1.0 - w) * eigenvalues[:, i])
+    return slope
+
+
+def _weights_reference(eigenvalues: np.ndarray, unsent: int, out: np.ndarray) -> None:
+    lo = np.full(out.shape, WEIGHT_BOUNDS[0])
+    hi = np.full(out.shape, WEIGHT_BOUNDS[1])
+    rising_at_lo = _information_slope(lo, unsent, eigenvalues) > 0
+    rising_at_hi = _information_slope(hi, unsent, eigenvalues) > 0
+    for _ in range(WEIGHT_ITERATIONS):
+        mid = 0.5 * (lo + hi)
+        rising = _information_slope(mid, unsent, eigenvalues) > 0
+        lo = np.where(rising, mid, lo)
+        hi = np.where(rising, hi, mid)
+    out[:] = np.where(rising_at_hi, WEIGHT_BOUNDS[1], np.where(rising_at_lo, 0.5 * (lo + hi), WEIGHT_BOUNDS[0]))
+
+
+@inline
+def _slope(w: float, unsent: int, eigenvalues: np.ndarray) -> float:
+    slope = unsent / w
+    for i in range(eigenvalues.shape[0]):
+        slope += (1.0 - eigenvalues[i]) / (w + (1.0 - w) * eigenvalues[i])
+    return slope
+
+
+@kernel(_weights_reference)
+def weights(eigenvalues: np.ndarray, unsent: int, out: np.ndarray) -> None:
+    """Intersection weights ``out`` ``(M,)`` from the eigenvalues ``(M, k)`` of ``R^-1 H P H^T`` and the
+    number of components the neighbour did not send (module docs): the root of the information's
+    slope, bisected :data:`WEIGHT_ITERATIONS` times in :data:`WEIGHT_BOUNDS`, or the end of the
+    interval where the slope keeps its sign."""
+    w_lo, w_hi = WEIGHT_BOUNDS
+    for m in range(out.shape[0]):
+        lam = eigenvalues[m]
+        if _slope(w_hi, unsent, lam) > 0:
+            out[m] = w_hi
+        elif _slope(w_lo, unsent, lam) <= 0:
+            out[m] = w_lo
+        else:
+            lo, hi = w_lo, w_hi
+            for _ in range(WEIGHT_ITERATIONS):
+                mid = 0.5 * (lo + hi)
+                if _slope(mid, unsent, lam) > 0:
+                    lo = mid
+                else:
+                    hi = mid
+            out[m] = 0.5 * (lo + hi)
 
 
 def intersection_weight(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarray:
     """The weight ``w`` ``(...)`` maximising ``log det(w P^-1 + (1 - w) H^T R^-1 H)`` over
-    :data:`WEIGHT_BOUNDS` (golden section, :data:`WEIGHT_ITERATIONS` steps)."""
-    A = np.linalg.inv(P)
-    B = np.swapaxes(H, -1, -2) @ np.linalg.solve(R, np.broadcast_to(H, R.shape[:-2] + H.shape[-2:]))
-    lo = np.full(P.shape[:-2], WEIGHT_BOUNDS[0])
-    hi = np.full(P.shape[:-2], WEIGHT_BOUNDS[1])
-    for _ in range(WEIGHT_ITERATIONS):
-        a = hi - _GOLDEN * (hi - lo)
-        b = lo + _GOLDEN * (hi - lo)
-        left = _logdet_information(A, B, a) > _logdet_information(A, B, b)
-        hi = np.where(left, b, hi)
-        lo = np.where(left, lo, a)
-    return 0.5 * (lo + hi)
+    :data:`WEIGHT_BOUNDS` (:func:`weights` of the eigenvalues of ``R^-1 H P H^T``)."""
+    H = np.broadcast_to(H, P.shape[:-2] + H.shape[-2:])
+    projected = H @ P @ np.swapaxes(H, -1, -2)
+    whitening = np.linalg.inv(np.linalg.cholesky(R))
+    eigenvalues = np.linalg.eigvalsh(whitening @ projected @ np.swapaxes(whitening, -1, -2))
+    out = np.empty(P.shape[:-2])
+    weights(np.ascontiguousarray(eigenvalues.reshape(-1, H.shape[-2])), P.shape[-1] - H.shape[-2], out.reshape(-1))
+    return out
 
 
 def intersect(state: np.ndarray, covariance: np.ndarray, estimate: np.ndarray,

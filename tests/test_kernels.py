@@ -2,6 +2,9 @@
 references against the library functions and formulas they stand for."""
 
 import copy
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -640,3 +643,14 @@ def test_model_kinematics_matches_target_kinematics(known_input):
     for g, e in zip(got, expected):
         np.testing.assert_allclose(g, np.where(f.started[..., None], e, 0.0), rtol=1e-12, atol=0)
 
+
+def test_a_first_compile_says_so_once_and_a_cached_run_is_silent(tmp_path):
+    probe = ("import numpy as np\n"
+             "from uav_pursuit_env.estimation import consistency, fusion\n"
+             "fusion.weights(np.ones((2, 3)), 1, np.empty(2))\n"
+             "consistency.quadratic_form(np.ones((2, 3)), np.broadcast_to(np.eye(3), (2, 3, 3)).copy(),"
+             " np.ones(2, bool), np.empty(2))\n")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    runs = [subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True)
+            for _ in range(2)]
+    assert [r.stderr.count(compiled.COMPILE_NOTICE) for r in runs] == [1, 0]

@@ -37,12 +37,14 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import sys
 import threading
 import types
 from collections.abc import Callable, Iterator
 
 import numba
 from numba import njit
+from numba.core import event
 
 PATHS = ("compiled", "reference")
 #: Options of every compiled body: cached compilation, NumPy's floating-point error model (0/0 is
@@ -83,6 +85,30 @@ def using(path: str) -> Iterator[None]:
     finally:
         use(before)
 
+
+COMPILE_NOTICE = ("uav-pursuit-env: compiling its numba kernels (first use after an install or an upgrade, "
+                  "about 10-20 s; later runs load them from numba's on-disk cache)")
+
+
+class _CompileNotice(event.Listener):
+    """Writes :data:`COMPILE_NOTICE` to stderr once per process, when numba first compiles a body of
+    this package (a cache miss; loading a cached kernel raises no compile event), so that a first
+    run says why it waits rather than appear to hang."""
+
+    def __init__(self) -> None:
+        self.told = False
+
+    def on_start(self, e: event.Event) -> None:
+        module = getattr(getattr(e.data["dispatcher"], "py_func", None), "__module__", "") or ""
+        if not self.told and module.startswith(__package__ + "."):
+            self.told = True
+            print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+
+    def on_end(self, e: event.Event) -> None:
+        pass
+
+
+event.register("numba:compile", _CompileNotice())
 
 #: Cleared in a forked child (see the module docstring), so that it never starts threads.
 _threads_allowed = True
@@ -165,6 +191,13 @@ def kernel(reference: Callable, *, min_rows: int | None = None) -> Callable[[Cal
 def inline(function: Callable) -> Callable:
     """A scalar helper of compiled bodies, inlined into each caller (``numba.njit(inline="always")``)."""
     return njit(inline="always", **OPTIONS)(function)
+
+
+def helper(function: Callable) -> Callable:
+    """A larger helper of compiled bodies, compiled once and called rather than inlined: a body that
+    calls it in several places (e.g. every RK4 stage) compiles in a fraction of the time, for a
+    call's overhead on each use."""
+    return njit(**OPTIONS)(function)
 
 
 @inline

@@ -26,7 +26,7 @@ from typing import Callable, NamedTuple, Sequence
 import numpy as np
 from numba import prange
 
-from ..compiled import block, inline, kernel
+from ..compiled import block, helper, inline, kernel
 from ..sim.dynamics import P_ACCELERATION, P_C1, P_C2, P_C3, VehicleModel, rk4_step
 from ..sim.sensors import SEEKER_ANGLES, seeker_h, seeker_jacobian
 from ..sim.state import CHI, CONTROL_PERIOD, GAMMA, STATE_DIM, wrap, wrap_angle
@@ -409,7 +409,7 @@ def _ekf_predict_reference(state: np.ndarray, covariance: np.ndarray, command: n
         transition[active] = out[2]
 
 
-@inline
+@helper
 def _vehicle_model(x: np.ndarray, u0: float, u1: float, u2: float, p: np.ndarray, relative_course: bool,
                    unknown_input: bool, f: np.ndarray, F: np.ndarray) -> None:
     """State derivative ``f`` and its Jacobian ``F`` (zeroed by the caller) of the compiled filter
@@ -449,7 +449,7 @@ def _vehicle_model(x: np.ndarray, u0: float, u1: float, u2: float, p: np.ndarray
         F[5, 5] = 0.0 if relative_course else -p[P_C3]
 
 
-@inline
+@helper
 def _riccati_rhs(s: np.ndarray, n: int, u0: float, u1: float, u2: float, p: np.ndarray, relative_course: bool,
                  unknown_input: bool, gqg: np.ndarray, F: np.ndarray, FP: np.ndarray, out: np.ndarray) -> None:
     """The packed ODE of :func:`cd_ekf_predict`: ``[f(x), F P + (F P)^T + G Q G^T]`` and, if ``s``
@@ -606,7 +606,7 @@ def _ekf_update_reference(state: np.ndarray, covariance: np.ndarray, z: np.ndarr
     return -1
 
 
-@inline
+@helper
 def _measurement_rows(state: np.ndarray, sensor: np.ndarray, sensor_covariance: np.ndarray, R: np.ndarray, k: int,
                       seeker: bool, H: np.ndarray, R_eff: np.ndarray, Hp: np.ndarray, HpT: np.ndarray,
                       T: np.ndarray, U: np.ndarray) -> None:

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..compiled import OPTIONS, inline
+from ..compiled import OPTIONS, helper, inline
 
 
 @inline
@@ -46,7 +46,7 @@ def matmul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
                     out[i, j] += a * B[k, j]
 
 
-@inline
+@helper
 def lu_solve(S: np.ndarray, rhs: np.ndarray, LU: np.ndarray, out: np.ndarray) -> bool:
     """``out = solve(S, rhs)`` (``np.linalg.solve``, LAPACK ``gesv``): LU factorisation of the small
     ``S`` ``(m, m)`` with partial pivoting (row of the largest ``|pivot|``, as ``getrf``), then

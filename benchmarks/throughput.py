@@ -7,12 +7,16 @@ means. Sections:
 1. ``parallel`` -- the PettingZoo ParallelEnv (3 chasers) in truth / measurement / estimate modes,
    and mpe2 ``simple_tag`` (3 adversaries + 1 good agent, continuous actions, parallel API).
 2. ``batched`` -- PursuitVecEnv (SB3 VecEnv, auto-reset) and the bare PursuitWorld at
-   B = 1, 64, 1024 episodes of 3 chasers, measurement and estimate modes, and VMAS
-   ``simple_tag`` with 1024 CPU envs.
+   B = 1, 64, 1024 episodes of 3 chasers, measurement and estimate modes, the TorchRL-native
+   ``PursuitTorchRLEnv`` at B = 1024 (with the ``torchrl`` extra: ``step_and_maybe_reset`` as
+   TorchRL's collectors call it), and VMAS ``simple_tag`` with 1024 CPU envs.
 3. ``training`` -- SB3 PPO ``learn()`` with PursuitVecEnv vs the SuperSuit path
    (``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1(num_cpus=0)``), same sub-env count.
 4. ``scaling`` -- the bare world's cost per step as N grows (B fixed) and as B grows (N = 3),
    with log-log slopes.
+5. ``coldstart`` -- the README's ten-line example run as a fresh process twice with an empty
+   numba cache directory of its own: seconds until its first episode ends on a fresh install
+   (everything compiled) and once cached, and how often it said it was compiling.
 
 Method: every action is drawn before timing (a pool cycled through); the first steps after
 construction (the memory pass and a calibration run) are warm-up and not timed; each case is then
@@ -34,8 +38,11 @@ import itertools
 import json
 import os
 import platform
+import re
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 import tracemalloc
 import warnings
@@ -55,14 +62,20 @@ POOL = 16  # pre-drawn action sets cycled through
 MPE_MAX_CYCLES = 25  # mpe2's default episode length
 VMAS_MAX_STEPS = 100  # BenchMARL's episode length for VMAS simple_tag
 
-#: Target ratios against the peers; None: printed for information, no target set.
+#: Target ratios against the peers (and truth mode against measurement mode, which it should
+#: not trail: it has no sensors or filters); None: printed for information, no target set.
 TARGETS = {
-    "parallel_measurement_vs_mpe2": 5.0,
-    "parallel_estimate_vs_mpe2": None,
+    "parallel_measurement_vs_mpe2": 8.0,
+    "parallel_estimate_vs_mpe2": 4.0,
+    "parallel_truth_vs_measurement": 1.0,
     "batched1024_measurement_vs_vmas": 10.0,
     "batched1024_estimate_vs_vmas": 3.0,
+    "batched1024_torchrl_vs_pursuitvecenv": None,
     "ppo_pursuitvecenv_vs_supersuit": 2.0,
 }
+#: Seconds until the README example's first episode ends on a fresh install (empty numba cache).
+COLD_START_TARGET_S = 5.0
+README = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "README.md")
 
 
 @dataclass
@@ -284,6 +297,37 @@ def vmas_case(B: int) -> Case:
 # ------------------------------------------------------------------------------------------------
 # training throughput
 # ------------------------------------------------------------------------------------------------
+def torchrl_case(mode: str, B: int) -> Case:
+    """``PursuitTorchRLEnv`` at B episodes with the global state: one ``step_and_maybe_reset`` per
+    call, the pre-drawn action written into ``("chasers", "action")``, finished episodes reset
+    through the ``"_reset"`` masks, as TorchRL's collectors do."""
+    import torch
+
+    from uav_pursuit_env.envs.torchrl import GROUP, PursuitTorchRLEnv
+
+    def make(counter):
+        env = PursuitTorchRLEnv(SCENARIO, B, seed=0, obs_mode=mode)
+        holder = {"td": env.reset()}
+        rng = np.random.default_rng(0)
+        shape = (POOL, B, env.n_agents, env.world.action_dim)
+        pool = itertools.cycle(list(torch.as_tensor(rng.uniform(-1, 1, shape), dtype=torch.float32)))
+
+        def step():
+            td = holder["td"]
+            td.set((GROUP, "action"), next(pool))
+            out, holder["td"] = env.step_and_maybe_reset(td)
+            done = out.get(("next", "done"))
+            if done.any():
+                counter["resets"] += int(done.sum())
+
+        def reset():
+            holder["td"] = env.reset()
+
+        return step, reset
+
+    return Case("batched", "uav PursuitTorchRLEnv", mode, B, 3, make, note=f"torch threads={torch.get_num_threads()}")
+
+
 def training(B: int, n_steps: int, rollouts: int, reps: int, threads: int) -> list[Result]:
     """SB3 PPO ``learn()`` throughput with B episodes x 3 agents = 3B sub-envs on both paths.
 
@@ -335,6 +379,42 @@ def training(B: int, n_steps: int, rollouts: int, reps: int, threads: int) -> li
 # ------------------------------------------------------------------------------------------------
 # scaling
 # ------------------------------------------------------------------------------------------------
+_COLD_START_PROBE = """
+import time
+_start = time.perf_counter()
+exec(compile(open({readme!r}).read().split("```python\\n", 1)[1].split("```", 1)[0], "README.md", "exec"), {{}})
+print("first-episode-seconds", time.perf_counter() - _start)
+"""
+
+
+def cold_start() -> dict[str, Any]:
+    """The README's ten-line example in a fresh process, twice, with an empty numba cache directory
+    of its own: wall seconds from the interpreter's start to the end of the first episode (import
+    included), cold and cached, and the number of compile notices each printed."""
+    from uav_pursuit_env.compiled import COMPILE_NOTICE
+
+    out: dict[str, Any] = {"target_s": COLD_START_TARGET_S}
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache, MPLBACKEND="Agg")
+        for run in ("cold", "cached"):
+            start = time.perf_counter()
+            proc = subprocess.run([sys.executable, "-c", _COLD_START_PROBE.format(readme=README)], env=env,
+                                  capture_output=True, text=True, check=True)
+            out[f"{run}_process_s"] = time.perf_counter() - start
+            out[f"{run}_example_s"] = float(re.search(r"first-episode-seconds ([0-9.]+)", proc.stdout).group(1))
+            out[f"{run}_notices"] = proc.stderr.count(COMPILE_NOTICE)
+    out["met"] = out["cold_process_s"] < COLD_START_TARGET_S
+    return out
+
+
+def print_cold_start(cs: dict[str, Any]) -> None:
+    print("\nCold start of the README example (fresh process, own empty numba cache):")
+    for run in ("cold", "cached"):
+        print(f"  {run:6s}: first episode ends {cs[f'{run}_process_s']:.1f} s after the process starts "
+              f"({cs[f'{run}_example_s']:.1f} s in the example itself); compile notices printed: {cs[f'{run}_notices']}")
+    print(f"  target: cold < {cs['target_s']:.0f} s   {'MET' if cs['met'] else 'NOT MET'}")
+
+
 def slope(x: list[float], y: list[float]) -> float:
     """Least-squares slope of log y against log x."""
     return float(np.polyfit(np.log(x), np.log(y), 1)[0])
@@ -399,13 +479,18 @@ def ratios(results: list[Result]) -> dict[str, dict[str, Any]]:
                      "met": None if target is None else bool(value >= target), "unit": attr}
 
     mpe, vm = find(results, "mpe2 simple_tag", "-"), find(results, "VMAS simple_tag", "-", 1024)
+    pz_measurement = find(results, "uav ParallelEnv", "measurement")
     pairs = [
-        ratio("parallel_measurement_vs_mpe2", find(results, "uav ParallelEnv", "measurement"), mpe, "env_steps_per_s"),
+        ratio("parallel_measurement_vs_mpe2", pz_measurement, mpe, "env_steps_per_s"),
         ratio("parallel_estimate_vs_mpe2", find(results, "uav ParallelEnv", "estimate"), mpe, "env_steps_per_s"),
+        ratio("parallel_truth_vs_measurement", find(results, "uav ParallelEnv", "truth"), pz_measurement,
+              "env_steps_per_s"),
         ratio("batched1024_measurement_vs_vmas", find(results, "uav PursuitVecEnv", "measurement", 1024), vm,
               "agent_steps_per_s"),
         ratio("batched1024_estimate_vs_vmas", find(results, "uav PursuitVecEnv", "estimate", 1024), vm,
               "agent_steps_per_s"),
+        ratio("batched1024_torchrl_vs_pursuitvecenv", find(results, "uav PursuitTorchRLEnv", "measurement", 1024),
+              find(results, "uav PursuitVecEnv", "measurement", 1024), "agent_steps_per_s"),
         ratio("ppo_pursuitvecenv_vs_supersuit", find(results, "PPO + PursuitVecEnv", "measurement"),
               find(results, "PPO + SuperSuit", "measurement"), "env_steps_per_s"),
     ]
@@ -452,8 +537,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", metavar="PATH", help="also write all figures as JSON")
     p.add_argument("--budget", type=float, help="seconds of timed stepping per case (default 3, quick 0.5)")
     p.add_argument("--reps", type=int, help="timed repetitions per case, median reported (default 5, quick 3)")
-    p.add_argument("--sections", default="parallel,batched,training,scaling",
-                   help="comma-separated subset of parallel,batched,training,scaling")
+    p.add_argument("--sections", default="parallel,batched,training,scaling,coldstart",
+                   help="comma-separated subset of parallel,batched,training,scaling,coldstart")
     p.add_argument("--torch-threads", type=int,
                    help="torch threads for VMAS and PPO (default: torch's own for VMAS, 1 for PPO)")
     args = p.parse_args(argv)
@@ -485,6 +570,8 @@ def main(argv: list[str] | None = None) -> int:
             for B in (1, 64, 1024):
                 cases.append(vecenv_case(mode, B))
                 cases.append(world_case(mode, B))
+        if have("torchrl"):
+            cases += [torchrl_case(mode, 1024) for mode in ("measurement", "estimate")]
         if have("vmas"):
             cases.append(vmas_case(1024))
     results = []
@@ -507,12 +594,16 @@ def main(argv: list[str] | None = None) -> int:
         sc = scaling(["measurement"] if args.quick else ["measurement", "estimate"],
                      ns=[3, 10, 30, 100], bs=[1, 16, 64, 256, 1024], b_fixed=64, budget=sb, reps=3)
 
+    cs = cold_start() if "coldstart" in sections else None
+
     print()
     print_table(results)
     rat = ratios(results)
     print_ratios(rat)
     if sc is not None:
         print_scaling(sc)
+    if cs is not None:
+        print_cold_start(cs)
     elapsed = time.perf_counter() - t_start
     meta["elapsed_s"] = elapsed
     meta["loadavg_end"] = os.getloadavg()
@@ -520,7 +611,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"meta": meta, "results": [asdict(r) for r in results], "ratios": rat, "scaling": sc,
-                       "targets": TARGETS}, f, indent=2)
+                       "cold_start": cs, "targets": TARGETS}, f, indent=2)
         print(f"wrote {args.json}")
     return 0
 

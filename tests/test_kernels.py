@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from uav_pursuit_env import compiled
-from uav_pursuit_env.estimation import consistency, ekf, fusion, kinematics, linalg, models
+from uav_pursuit_env.estimation import consistency, ekf, fusion, kinematics, linalg, models, track_kernels
 from uav_pursuit_env.estimation.literal import ThesisTargetFilter
 from uav_pursuit_env.scenarios import ActionLimits, FaultConfig, LinkFaults, RewardConfig, SensorFaults, make_scenario
 from uav_pursuit_env.sim import actions, observations, rewards, sensors
@@ -585,12 +585,63 @@ def test_nees_quadratic_form_matches_numpy(n):
                 consistency.nees(e, singular)
 
 
-@pytest.mark.parametrize("unsent", [0, 3, 6])
-def test_intersection_weights_match_the_reference(unsent):
-    rng = np.random.default_rng(unsent)
-    eigenvalues = np.sort(np.exp(rng.normal(scale=3.0, size=(200, 6))), axis=-1)  # weights inside and at both ends
-    out = assert_same(fusion.weights, eigenvalues, unsent, np.empty(200))[2]
-    assert np.any(out == fusion.WEIGHT_BOUNDS[1]) and np.any((out > fusion.WEIGHT_BOUNDS[0]) & (out < 1.0))
+def _tracks(rng, M, n):
+    """Track states ``[p, v, u, shaping]`` and covariances of a target flying at about 10-30 m/s."""
+    x = np.concatenate((rng.normal(scale=200.0, size=(M, 3)), rng.normal(scale=15.0, size=(M, 3)),
+                        rng.normal(scale=[3.0, 1.0, 0.3], size=(M, 3)), rng.normal(size=(M, n - 9))), axis=-1)
+    A = rng.normal(size=(M, n, n)) * np.concatenate(([10.0] * 3, [2.0] * 3, [0.5] * 3, [1.0] * (n - 9)))[:, None]
+    return x, A @ np.swapaxes(A, -1, -2) / n + 1e-3 * np.eye(n)
+
+
+@pytest.mark.parametrize("colored, consider", [(False, False), (True, False), (False, True), (True, True)])
+def test_track_propagate_matches_the_reference(colored, consider):
+    rng = np.random.default_rng(3 + 2 * colored + consider)
+    n, M, m = 12 if colored else 9, 80, 6
+    model = models.ManeuveringTargetModel(c1=0.8, process_noise=(0.01, 1e-5, 1e-5), input_noise=(0.5, 0.5, 0.05),
+                                          input_mean=(20.0, 0.0, 0.0), input_time_constant=None if colored else 8.0)
+    x, P = _tracks(rng, M, n)
+    active, redrawn = rng.random(M) < 0.8, rng.random(M) < 0.3
+    shaping_phi, shaping_q = (np.array([0.9, 0.8, 0.95]), np.array([1e-4, 2e-4, 1e-4])) if colored else (
+        np.zeros(0), np.zeros(0))
+    cross = rng.normal(size=(M, n, m)) if consider else np.zeros((0, 0, 0))
+    own_phi = np.eye(m) + 0.01 * rng.normal(size=(M, m, m)) if consider else np.zeros((0, 0, 0))
+    prior_mean = np.array([np.nan, 0.0, 0.0])
+    args = (x, P, active, redrawn, track_kernels.model_params(model), prior_mean, np.array([4.0, 1.0, 0.1]),
+            shaping_phi, shaping_q, cross, own_phi, 0.05)
+    out = assert_same(track_kernels.track_propagate, *args, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(out[0][~active], x[~active])  # only running tracks move
+    assert np.all(np.isfinite(out[0])) and not np.allclose(out[0][active], x[active])
+    assert np.all(np.linalg.eigvalsh(out[1][active]) > 0)
+    # a covariance that rounding left semi-definite has no Cholesky factor: its own row falls back to
+    # the eigenvalue square root, the rest of the batch is propagated as before
+    w, V = np.linalg.eigh(P[5, :9, :9])
+    P[5, :9, :9] = (V * np.where(np.arange(9) == 0, -1e-12 * w[-1], w)) @ V.T
+    active[5] = True
+    for kernel in (track_kernels.track_propagate.compiled, track_kernels.track_propagate.reference):
+        a = copy.deepcopy(args)
+        kernel(*a)
+        others = np.arange(M) != 5
+        np.testing.assert_allclose(a[0][others], out[0][others], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(a[1][others], out[1][others], rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("n, k", [(9, 9), (12, 9), (9, 6)])
+def test_intersect_rows_matches_the_reference(n, k):
+    rng = np.random.default_rng(n + k)
+    M = 60
+    x, P = _tracks(rng, M, max(n, 9))
+    x, P = x[:, :n], P[:, :n, :n]
+    z, R = _tracks(rng, M, 9)
+    z, R = x[:, :k] + z[:, :k] / 10.0, R[:, :k, :k] * np.exp(rng.normal(scale=3.0, size=(M, 1, 1)))  # any weight
+    out = assert_same(fusion.intersect_rows, x, P, z, R, np.empty((M, n)), np.empty((M, n, n)), np.empty((M, n, n)),
+                      rtol=1e-9, atol=1e-9)
+    w = fusion.intersection_weight(P, np.eye(k, n), R)
+    assert np.any(w == fusion.WEIGHT_BOUNDS[1]) and np.any(w < 0.5)
+    assert np.all(np.linalg.eigvalsh(out[5]) > 0)
+    R[7, 0, 0] = -1.0
+    for path in compiled.PATHS:
+        with compiled.using(path), pytest.raises(np.linalg.LinAlgError):
+            fusion.intersect(x, P, z, R)
 
 
 def test_update_with_a_singular_innovation_covariance_raises():
@@ -646,8 +697,8 @@ def test_model_kinematics_matches_target_kinematics(known_input):
 
 def test_a_first_compile_says_so_once_and_a_cached_run_is_silent(tmp_path):
     probe = ("import numpy as np\n"
-             "from uav_pursuit_env.estimation import consistency, fusion\n"
-             "fusion.weights(np.ones((2, 3)), 1, np.empty(2))\n"
+             "from uav_pursuit_env.estimation import consistency, ekf\n"
+             "ekf.cholesky_ok(np.ones((2, 3)), np.broadcast_to(np.eye(3), (2, 3, 3)).copy(), np.ones(2, bool))\n"
              "consistency.quadratic_form(np.ones((2, 3)), np.broadcast_to(np.eye(3), (2, 3, 3)).copy(),"
              " np.ones(2, bool), np.empty(2))\n")
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))

@@ -87,13 +87,21 @@ def discrete_predict(state: np.ndarray, covariance: np.ndarray, rhs: Callable[[n
 
 
 def _square_root(P: np.ndarray) -> np.ndarray:
-    """``L`` with ``L L^T = P``: Cholesky, or for a covariance that rounding left semi-definite, the
-    symmetric square root of its eigenvalues clipped at zero."""
+    """``L`` with ``L L^T = P`` ``(..., n, n)``: Cholesky, or for a covariance that rounding left
+    semi-definite, the symmetric square root of its eigenvalues clipped at zero -- decided per
+    matrix, so that one such covariance leaves the factors of the rest of a batch as they were."""
     try:
         return np.linalg.cholesky(P)
     except np.linalg.LinAlgError:
-        w, V = np.linalg.eigh(P)
-        return V * np.sqrt(np.maximum(w, 0.0))[..., None, :]
+        flat = P.reshape((-1,) + P.shape[-2:])
+        out = np.empty(flat.shape)
+        for i, Pi in enumerate(flat):
+            try:
+                out[i] = np.linalg.cholesky(Pi)
+            except np.linalg.LinAlgError:
+                w, V = np.linalg.eigh(Pi)
+                out[i] = V * np.sqrt(np.maximum(w, 0.0))
+        return out.reshape(P.shape)
 
 
 def unscented_transition(state: np.ndarray, covariance: np.ndarray, rhs: Callable[[np.ndarray], np.ndarray],

@@ -29,9 +29,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..compiled import inline, kernel
+from numba import prange
+
+from ..compiled import block, inline, kernel
 from ..scenarios.config import ESTIMATE_MESSAGE_DIM
 from ..sim.observations import ACCEL_SCALE, POSITION_SCALE, SPEED_SCALE
+from .linalg import cholesky, lu_solve, matmul
 
 #: Bisection steps on the weight's optimality condition (each halves the interval: 1e-12 after 40).
 WEIGHT_ITERATIONS = 40
@@ -42,16 +45,25 @@ WEIGHT_BOUNDS = (1e-3, 1.0)
 
 def _information_slope(w: np.ndarray, unsent: int, eigenvalues: np.ndarray) -> np.ndarray:
     """``d/dw log det(w P^-1 + (1 - w) H^T R^-1 H)`` ``(M,)`` at weights ``w`` ``(M,)``, decreasing in
-    ``w``; summed over the eigenvalues in order, as the compiled body does."""
+    ``w``; summed over the eigenvalues in order, as the compiled :func:`_weight` does."""
     slope = unsent / w
     for i in range(eigenvalues.shape[-1]):
         slope = slope + (1.0 - eigenvalues[:, i]) / (w + (1.0 - w) * eigenvalues[:, i])
     return slope
 
 
-def _weights_reference(eigenvalues: np.ndarray, unsent: int, out: np.ndarray) -> None:
-    lo = np.full(out.shape, WEIGHT_BOUNDS[0])
-    hi = np.full(out.shape, WEIGHT_BOUNDS[1])
+def intersection_weight(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """The weight ``w`` ``(...)`` maximising ``log det(w P^-1 + (1 - w) H^T R^-1 H)`` over
+    :data:`WEIGHT_BOUNDS`: the root of its slope through the eigenvalues of ``R^-1 H P H^T``,
+    bisected :data:`WEIGHT_ITERATIONS` times, or the end of the interval where the slope keeps its sign."""
+    H = np.broadcast_to(H, P.shape[:-2] + H.shape[-2:])
+    projected = H @ P @ np.swapaxes(H, -1, -2)
+    whitening = np.linalg.inv(np.linalg.cholesky(R))
+    eigenvalues = np.linalg.eigvalsh(whitening @ projected @ np.swapaxes(whitening, -1, -2))
+    eigenvalues = eigenvalues.reshape(-1, H.shape[-2])
+    unsent = P.shape[-1] - H.shape[-2]
+    lo = np.full(eigenvalues.shape[0], WEIGHT_BOUNDS[0])
+    hi = np.full(eigenvalues.shape[0], WEIGHT_BOUNDS[1])
     rising_at_lo = _information_slope(lo, unsent, eigenvalues) > 0
     rising_at_hi = _information_slope(hi, unsent, eigenvalues) > 0
     for _ in range(WEIGHT_ITERATIONS):
@@ -59,7 +71,24 @@ def _weights_reference(eigenvalues: np.ndarray, unsent: int, out: np.ndarray) ->
         rising = _information_slope(mid, unsent, eigenvalues) > 0
         lo = np.where(rising, mid, lo)
         hi = np.where(rising, hi, mid)
-    out[:] = np.where(rising_at_hi, WEIGHT_BOUNDS[1], np.where(rising_at_lo, 0.5 * (lo + hi), WEIGHT_BOUNDS[0]))
+    w = np.where(rising_at_hi, WEIGHT_BOUNDS[1], np.where(rising_at_lo, 0.5 * (lo + hi), WEIGHT_BOUNDS[0]))
+    return w.reshape(P.shape[:-2])
+
+
+def _intersect_reference(state: np.ndarray, covariance: np.ndarray, estimate: np.ndarray,
+                         estimate_covariance: np.ndarray, x_f: np.ndarray, P_f: np.ndarray, G: np.ndarray) -> None:
+    x, P, z, R = state, covariance, estimate, estimate_covariance
+    n, k = x.shape[-1], z.shape[-1]
+    H = np.eye(k, n)
+    w = intersection_weight(P, H, R)[..., None, None]
+    Pa, Rb = P / w, R / np.maximum(1.0 - w, 1e-12)
+    S = Pa[..., :k, :k] + Rb
+    K = np.swapaxes(np.linalg.solve(S, Pa[..., :k, :]), -1, -2)  # Pa H^T S^-1
+    x_f[:] = x + np.einsum("...ij,...j->...i", K, z - x[..., :k])
+    G[:] = np.eye(n) - K @ H
+    # Joseph form: a covariance even when a weight near 0 or 1 scales one side by 1e3 or more
+    P_j = G @ Pa @ np.swapaxes(G, -1, -2) + K @ Rb @ np.swapaxes(K, -1, -2)
+    P_f[:] = 0.5 * (P_j + np.swapaxes(P_j, -1, -2))
 
 
 @inline
@@ -70,40 +99,88 @@ def _slope(w: float, unsent: int, eigenvalues: np.ndarray) -> float:
     return slope
 
 
-@kernel(_weights_reference)
-def weights(eigenvalues: np.ndarray, unsent: int, out: np.ndarray) -> None:
-    """Intersection weights ``out`` ``(M,)`` from the eigenvalues ``(M, k)`` of ``R^-1 H P H^T`` and the
-    number of components the neighbour did not send (module docs): the root of the information's
-    slope, bisected :data:`WEIGHT_ITERATIONS` times in :data:`WEIGHT_BOUNDS`, or the end of the
-    interval where the slope keeps its sign."""
+@inline
+def _weight(eigenvalues: np.ndarray, unsent: int) -> float:
+    """:func:`intersection_weight` from the eigenvalues ``(k,)`` of ``R^-1 H P H^T``."""
     w_lo, w_hi = WEIGHT_BOUNDS
-    for m in range(out.shape[0]):
-        lam = eigenvalues[m]
-        if _slope(w_hi, unsent, lam) > 0:
-            out[m] = w_hi
-        elif _slope(w_lo, unsent, lam) <= 0:
-            out[m] = w_lo
+    if _slope(w_hi, unsent, eigenvalues) > 0:
+        return w_hi
+    if _slope(w_lo, unsent, eigenvalues) <= 0:
+        return w_lo
+    lo, hi = w_lo, w_hi
+    for _ in range(WEIGHT_ITERATIONS):
+        mid = 0.5 * (lo + hi)
+        if _slope(mid, unsent, eigenvalues) > 0:
+            lo = mid
         else:
-            lo, hi = w_lo, w_hi
-            for _ in range(WEIGHT_ITERATIONS):
-                mid = 0.5 * (lo + hi)
-                if _slope(mid, unsent, lam) > 0:
-                    lo = mid
-                else:
-                    hi = mid
-            out[m] = 0.5 * (lo + hi)
+            hi = mid
+    return 0.5 * (lo + hi)
 
 
-def intersection_weight(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """The weight ``w`` ``(...)`` maximising ``log det(w P^-1 + (1 - w) H^T R^-1 H)`` over
-    :data:`WEIGHT_BOUNDS` (:func:`weights` of the eigenvalues of ``R^-1 H P H^T``)."""
-    H = np.broadcast_to(H, P.shape[:-2] + H.shape[-2:])
-    projected = H @ P @ np.swapaxes(H, -1, -2)
-    whitening = np.linalg.inv(np.linalg.cholesky(R))
-    eigenvalues = np.linalg.eigvalsh(whitening @ projected @ np.swapaxes(whitening, -1, -2))
-    out = np.empty(P.shape[:-2])
-    weights(np.ascontiguousarray(eigenvalues.reshape(-1, H.shape[-2])), P.shape[-1] - H.shape[-2], out.reshape(-1))
-    return out
+@kernel(_intersect_reference, min_rows=64)
+def intersect_rows(state: np.ndarray, covariance: np.ndarray, estimate: np.ndarray, estimate_covariance: np.ndarray,
+                   x_f: np.ndarray, P_f: np.ndarray, G: np.ndarray, chunks: int) -> None:
+    """:func:`intersect` of rows ``(M, n)``, ``(M, n, n)`` with estimates ``(M, k)``, ``(M, k, k)`` into
+    ``x_f``, ``P_f``, ``G``. Raises ``LinAlgError`` if an estimate's covariance is not positive
+    definite or an intersection's innovation covariance is singular."""
+    M, n = state.shape
+    k = estimate.shape[1]
+    failed = np.zeros(chunks, dtype=np.bool_)
+    for chunk in prange(chunks):
+        lo, hi = block(chunk, chunks, M)
+        Lr, W, T, proj = np.zeros((k, k)), np.zeros((k, k)), np.empty((k, k)), np.empty((k, k))
+        S, LU, X = np.empty((k, k)), np.empty((k, k)), np.empty((k, n))
+        Pa, Kg, GP = np.empty((n, n)), np.empty((n, k)), np.empty((n, n))
+        for m in range(lo, hi):
+            P, R = covariance[m], estimate_covariance[m]
+            if not cholesky(R, Lr):
+                failed[chunk] = True
+                continue
+            for j in range(k):  # W = Lr^-1, column by column
+                for i in range(k):
+                    a = 1.0 if i == j else 0.0
+                    for q in range(i):
+                        a -= Lr[i, q] * W[q, j]
+                    W[i, j] = a / Lr[i, i]
+            matmul(W, P[:k, :k], T)
+            for i in range(k):  # proj = W P_kk W^T
+                for j in range(k):
+                    a = 0.0
+                    for q in range(k):
+                        a += T[i, q] * W[j, q]
+                    proj[i, j] = a
+            w = _weight(np.linalg.eigvalsh(proj), n - k)
+            rb = 1.0 / max(1.0 - w, 1e-12)
+            for i in range(n):
+                for j in range(n):
+                    Pa[i, j] = P[i, j] / w
+            for i in range(k):
+                for j in range(k):
+                    S[i, j] = Pa[i, j] + R[i, j] * rb
+            if not lu_solve(S, Pa[:k, :], LU, X):  # X = S^-1 H Pa, the gain's transpose
+                failed[chunk] = True
+                continue
+            for i in range(n):
+                a = state[m, i]
+                for j in range(k):
+                    Kg[i, j] = X[j, i]
+                    a += X[j, i] * (estimate[m, j] - state[m, j])
+                x_f[m, i] = a
+                for j in range(n):
+                    G[m, i, j] = (1.0 if i == j else 0.0) - (X[j, i] if j < k else 0.0)
+            matmul(G[m], Pa, GP)
+            for i in range(n):  # Joseph form, as the reference
+                for j in range(i + 1):
+                    a = 0.0
+                    for q in range(n):
+                        a += GP[i, q] * G[m, j, q]
+                    for p in range(k):
+                        for q in range(k):
+                            a += Kg[i, p] * R[p, q] * rb * Kg[j, q]
+                    P_f[m, i, j] = P_f[m, j, i] = a  # symmetric by construction
+    if failed.any():
+        raise np.linalg.LinAlgError("intersect: an estimate covariance is not positive definite or an "
+                                    "innovation covariance is singular")
 
 
 def intersect(state: np.ndarray, covariance: np.ndarray, estimate: np.ndarray,
@@ -117,16 +194,14 @@ def intersect(state: np.ndarray, covariance: np.ndarray, estimate: np.ndarray,
     z = np.asarray(estimate, dtype=float)
     R = np.asarray(estimate_covariance, dtype=float)
     n, k = x.shape[-1], z.shape[-1]
-    H = np.eye(k, n)
-    w = intersection_weight(P, H, R)[..., None, None]
-    Pa, Rb = P / w, R / np.maximum(1.0 - w, 1e-12)
-    S = Pa[..., :k, :k] + Rb
-    K = np.swapaxes(np.linalg.solve(S, Pa[..., :k, :]), -1, -2)  # Pa H^T S^-1
-    x_f = x + np.einsum("...ij,...j->...i", K, z - x[..., :k])
-    G = np.eye(n) - K @ H
-    # Joseph form: a covariance even when a weight near 0 or 1 scales one side by 1e3 or more
-    P_f = G @ Pa @ np.swapaxes(G, -1, -2) + K @ Rb @ np.swapaxes(K, -1, -2)
-    return x_f, 0.5 * (P_f + np.swapaxes(P_f, -1, -2)), G
+    batch = x.shape[:-1]
+    rows = int(np.prod(batch))
+    x_f, P_f, G = np.empty(batch + (n,)), np.empty(batch + (n, n)), np.empty(batch + (n, n))
+    intersect_rows(np.ascontiguousarray(x).reshape(rows, n), np.ascontiguousarray(P).reshape(rows, n, n),
+                   np.ascontiguousarray(np.broadcast_to(z, batch + (k,))).reshape(rows, k),
+                   np.ascontiguousarray(np.broadcast_to(R, batch + (k, k))).reshape(rows, k, k),
+                   x_f.reshape(rows, n), P_f.reshape(rows, n, n), G.reshape(rows, n, n))
+    return x_f, P_f, G
 
 
 #: A target estimate over a policy's message channel (``measurement`` mode), ESTIMATE_MESSAGE_DIM

@@ -4,6 +4,8 @@ matrices of a few rows)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -44,6 +46,28 @@ def matmul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
             if a != 0.0:
                 for j in range(p):
                     out[i, j] += a * B[k, j]
+
+
+@inline
+def cholesky(P: np.ndarray, L: np.ndarray) -> bool:
+    """``L`` ``(n, n)`` lower triangular with ``L L^T = P`` (the lower triangle of ``P`` read), as
+    LAPACK's ``potrf``; False at the first pivot that is not positive (``P`` not positive definite)."""
+    n = P.shape[0]
+    for j in range(n):
+        d = P[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return False
+        L[j, j] = math.sqrt(d)
+        for i in range(j + 1, n):
+            a = P[i, j]
+            for k in range(j):
+                a -= L[i, k] * L[j, k]
+            L[i, j] = a / L[j, j]
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
 
 
 @helper

@@ -35,9 +35,10 @@ from ..scenarios.config import Scenario
 from ..sim.dynamics import Model
 from ..sim.sensors import RANGE, seeker_h, seeker_h_inverse
 from ..sim.state import kinematic_jacobian, velocity
-from .discrete import discrete_transition, unscented_transition
+from .discrete import discrete_transition
 from .fusion import intersect
 from .models import MT_INPUT, MT_POSITION, MT_VELOCITY, ManeuveringTargetModel
+from .track_kernels import model_params, track_propagate
 
 #: Floors of the target model's process-noise densities on ``(v, gamma, chi)`` where the truth has
 #: none (integration differences, the programs' soft flight-path reversals).
@@ -49,6 +50,8 @@ VELOCITY_PRIOR_STD = 8.0
 COLORED_WHITE_FLOOR = 1e-4
 #: Dimension of a track's kinematic state ``[p, v, u]``.
 KINEMATIC_DIM = 9
+#: An empty ``(0, 0, 0)`` array: no consider states for :func:`~.track_kernels.track_propagate`.
+_NONE3 = np.zeros((0, 0, 0))
 
 
 def converted_measurement(seeker: np.ndarray, angle_range: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -132,6 +135,7 @@ class TargetTracker:
             self._shaping_var = var
             self._R = np.diag(COLORED_WHITE_FLOOR * var)
         else:
+            self._shaping_phi = self._shaping_q = np.zeros(0)
             self._R = np.diag(noise.seeker_variance)
         self.dim = n = KINEMATIC_DIM + (3 if self.colored else 0)
         self.own_dim = own_dim
@@ -141,6 +145,9 @@ class TargetTracker:
         self.started = np.zeros((B, N), dtype=bool)
         self._site = np.asarray(sc.seeker_site, dtype=float)
         self._input_var = np.diag(stats.variance)
+        self._model_params = model_params(self.model)
+        self._prior_mean = np.asarray(stats.mean, dtype=float)
+        self._prior_var = np.asarray(stats.variance, dtype=float)
 
     def _motion_model(self) -> ManeuveringTargetModel:
         sc, stats = self.scenario, self.statistics
@@ -268,35 +275,14 @@ class TargetTracker:
             return
         dt = self.scenario.dt
         redrawn = active & self.statistics.redrawn(t, dt)[:, None]
-        if redrawn.any():
-            self._restart_input(redrawn)
-        x, P = self.state[active], self.covariance[active]
-        model, k = self.model, KINEMATIC_DIM
-        x_k, P_k, phi_k = unscented_transition(x[..., :k], P[..., :k, :k], model.rhs, model.jacobian, model.noise, dt)
-        phi = np.zeros(P.shape)
-        phi[..., :k, :k] = phi_k
-        x_new = x.copy()
-        x_new[..., :k] = x_k
-        P_new = np.empty(P.shape)
-        P_new[..., :k, :k] = P_k
-        if self.colored:  # exact: first-order shaping filters (Section 3.3, docs/dissertation.md#colored-noise)
-            phi[..., k:, k:] = np.diag(self._shaping_phi)
-            x_new[..., k:] = x[..., k:] * self._shaping_phi
-            P_new[..., k:, :] = (phi[..., k:, :] @ P) @ np.swapaxes(phi, -1, -2)
-            P_new[..., :k, k:] = np.swapaxes(P_new[..., k:, :k], -1, -2)
-            P_new[..., k:, k:] += np.diag(self._shaping_q)
-        self.state[active] = x_new
-        self.covariance[active] = _sym(P_new)
-        if self.cross is not None and own_transition is not None:
-            self.cross[active] = phi @ self.cross[active] @ np.swapaxes(own_transition[active], -1, -2)
-
-    def _restart_input(self, mask: np.ndarray) -> None:
-        """The program redrew its input: forget the input estimate (back to its prior)."""
-        self.state[mask], self.covariance[mask] = self.with_input_prior(self.state[mask], self.covariance[mask])
-        if self.cross is not None:
-            C = self.cross[mask]
-            C[..., MT_INPUT, :] = 0.0
-            self.cross[mask] = C
+        n, rows = self.dim, active.size
+        consider = self.cross is not None
+        track_propagate(self.state.reshape(rows, n), self.covariance.reshape(rows, n, n), active.reshape(rows),
+                        redrawn.reshape(rows), self._model_params, self._prior_mean, self._prior_var,
+                        self._shaping_phi, self._shaping_q,
+                        self.cross.reshape(rows, n, self.own_dim) if consider else _NONE3,
+                        np.ascontiguousarray(own_transition).reshape(rows, self.own_dim, self.own_dim)
+                        if consider and own_transition is not None else _NONE3, dt)
 
     def own_updated(self, gain_transition: np.ndarray, mask: np.ndarray) -> None:
         """The own filters took a measurement with error transition ``A = I - K H`` ``(B, N, n_own,

@@ -39,7 +39,8 @@ import numpy as np
 from numba import prange
 
 from ..compiled import block, kernel
-from .state import CHI, GAMMA, V, velocity
+from .dynamics import VehicleModel, vehicle_rhs
+from .state import CHI, GAMMA, V, acceleration, velocity
 
 POSITION_SCALE = 100.0
 SPEED_SCALE = 20.0
@@ -151,6 +152,9 @@ _MEASURED_TARGET = Block(TARGET_FIELDS["measurement"])
 TARGET_MASK = _MEASURED_TARGET.start("mask")
 TARGET_RANGE, TARGET_AZIMUTH = _MEASURED_TARGET.start("range"), _MEASURED_TARGET.start("azimuth")
 TARGET_ELEVATION = _MEASURED_TARGET.start("elevation")
+_TRUTH_TARGET = Block(TARGET_FIELDS["truth"])
+TRUTH_MASK, TRUTH_REL_POSITION = _TRUTH_TARGET.start("mask"), _TRUTH_TARGET.start("rel_position")
+TRUTH_REL_VELOCITY, TRUTH_ACCELERATION = _TRUTH_TARGET.start("rel_velocity"), _TRUTH_TARGET.start("acceleration")
 _NEIGHBOR = Block(NEIGHBOR_FIELDS)
 NEIGHBOR_MASK, NEIGHBOR_REL_POSITION = _NEIGHBOR.start("mask"), _NEIGHBOR.start("rel_position")
 NEIGHBOR_REL_VELOCITY, NEIGHBOR_REL_OFFSET = _NEIGHBOR.start("rel_velocity"), _NEIGHBOR.start("rel_offset")
@@ -266,7 +270,8 @@ def others_index(n: int) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 def _observe_reference(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, others: np.ndarray,
                        frac: np.ndarray, topology: np.ndarray, adjacency: np.ndarray, pinning: np.ndarray,
-                       messages: np.ndarray, neighbours: bool, seeker: np.ndarray, target_start: int,
+                       messages: np.ndarray, neighbours: bool, seeker: np.ndarray, target: np.ndarray,
+                       target_command: np.ndarray, target_params: np.ndarray, target_start: int,
                        neighbor_start: int, neighbor_dim: int, out: np.ndarray) -> None:
     B, N = nav.shape[:2]
     vel = velocity(nav)
@@ -284,6 +289,17 @@ def _observe_reference(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.nda
         out[..., t0 + TARGET_RANGE] = seeker[..., 0] / POSITION_SCALE * m
         out[..., t0 + TARGET_AZIMUTH] = seeker[..., 1] / np.pi * m
         out[..., t0 + TARGET_ELEVATION] = seeker[..., 2] / (np.pi / 2) * m
+    if target.shape[0] > 0:
+        m = (pinning[topology] > 0).astype(float)[..., None]
+        t0 = target_start
+        rates = VehicleModel.from_kernel_params(target_params).rhs(target, target_command)
+        out[..., t0 + TRUTH_MASK] = m[..., 0]
+        out[..., t0 + TRUTH_REL_POSITION : t0 + TRUTH_REL_POSITION + 3] = (
+            (target[:, None, :3] - nav[..., :3]) / POSITION_SCALE * m)
+        out[..., t0 + TRUTH_REL_VELOCITY : t0 + TRUTH_REL_VELOCITY + 3] = (
+            (velocity(target)[:, None, :] - vel) / SPEED_SCALE * m)
+        out[..., t0 + TRUTH_ACCELERATION : t0 + TRUTH_ACCELERATION + 3] = (
+            acceleration(target, rates)[:, None, :] / ACCEL_SCALE * m)
     if not neighbours or N < 2:
         return
     A = adjacency[topology]  # (B, N, N)
@@ -300,7 +316,8 @@ def _observe_reference(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.nda
 @kernel(_observe_reference, min_rows=256)
 def observe(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, others: np.ndarray, frac: np.ndarray,
             topology: np.ndarray, adjacency: np.ndarray, pinning: np.ndarray, messages: np.ndarray,
-            neighbours: bool, seeker: np.ndarray, target_start: int, neighbor_start: int, neighbor_dim: int,
+            neighbours: bool, seeker: np.ndarray, target: np.ndarray, target_command: np.ndarray,
+            target_params: np.ndarray, target_start: int, neighbor_start: int, neighbor_dim: int,
             out: np.ndarray, chunks: int) -> None:
     """The blocks of the observation that need no NumPy glue, written into ``out`` ``(B, N, D)``
     (zeros elsewhere), unclipped:
@@ -312,15 +329,29 @@ def observe(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, other
       ``adjacency[topology[b], i, j] > 0``, relative position / L and velocity / V, ``rel_offsets``
       ``(N, N-1, 3)`` and ``messages`` ``(B, N, M)``, all times the link bit;
     * if ``seeker`` ``(B, N, 3)`` is non-empty (measurement mode): the target block -- the pinning
-      bit ``pinning[topology[b], i] > 0``, range / L, azimuth / pi, elevation / (pi/2), times the bit.
+      bit ``pinning[topology[b], i] > 0``, range / L, azimuth / pi, elevation / (pi/2), times the bit;
+    * if ``target`` ``(B, 6)`` is non-empty (truth mode): the target block -- the pinning bit, the
+      target's position and velocity relative to the agent's / L, / V and its acceleration (Eq. 2.1
+      or 2.6 of ``target_params`` under ``target_command`` ``(B, 3)``, :func:`.state.acceleration`) / A,
+      times the bit.
     """
     B, N = nav.shape[0], nav.shape[1]
     M = messages.shape[2]
     measured = seeker.shape[0] > 0
+    truth = target.shape[0] > 0
     for chunk in prange(chunks):
         lo, hi = block(chunk, chunks, B)
-        vel = np.empty((N, 3))
+        vel, t_vel, t_acc = np.empty((N, 3)), np.zeros(3), np.zeros(3)
         for b in range(lo, hi):
+            if truth:
+                tv, tg, tc = target[b, 3], target[b, 4], target[b, 5]
+                _, _, _, vd, gd, cd = vehicle_rhs(tv, tg, tc, target_command[b, 0], target_command[b, 1],
+                                                  target_command[b, 2], target_params)
+                cg, sg, cc, sc = math.cos(tg), math.sin(tg), math.cos(tc), math.sin(tc)
+                t_vel[0], t_vel[1], t_vel[2] = tv * cg * cc, tv * cg * sc, tv * sg
+                t_acc[0] = vd * cg * cc - tv * gd * sg * cc - tv * cd * cg * sc
+                t_acc[1] = vd * cg * sc - tv * gd * sg * sc + tv * cd * cg * cc
+                t_acc[2] = vd * sg + tv * gd * cg
             for i in range(N):
                 v, g, c = nav[b, i, 3], nav[b, i, 4], nav[b, i, 5]
                 cg, sg, cc, sc = math.cos(g), math.sin(g), math.cos(c), math.sin(c)
@@ -340,6 +371,13 @@ def observe(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, other
                     o[target_start + TARGET_RANGE] = seeker[b, i, 0] / POSITION_SCALE * m
                     o[target_start + TARGET_AZIMUTH] = seeker[b, i, 1] / np.pi * m
                     o[target_start + TARGET_ELEVATION] = seeker[b, i, 2] / (np.pi / 2) * m
+                if truth:
+                    m = 1.0 if pinning[topology[b], i] > 0 else 0.0
+                    o[target_start + TRUTH_MASK] = m
+                    for j in range(3):
+                        o[target_start + TRUTH_REL_POSITION + j] = (target[b, j] - nav[b, i, j]) / POSITION_SCALE * m
+                        o[target_start + TRUTH_REL_VELOCITY + j] = (t_vel[j] - vel[i, j]) / SPEED_SCALE * m
+                        o[target_start + TRUTH_ACCELERATION + j] = t_acc[j] / ACCEL_SCALE * m
             if not neighbours:
                 continue
             A = adjacency[topology[b]]

@@ -55,6 +55,7 @@ from .topology import TopologySchedule
 AGENT_PREFIX = "chaser_"
 #: Stand-in for the seeker readings passed to :data:`.observations.observe` outside measurement mode.
 _NO_READINGS = np.zeros((0, 0, 3))
+_NO_TARGET, _NO_COMMAND = np.zeros((0, STATE_DIM)), np.zeros((0, 3))
 
 
 def agent_names(n: int) -> list[str]:
@@ -472,16 +473,17 @@ class PursuitWorld:
         sc, lay = self.scenario, self.layout
         out = np.zeros((self.batch_size, self.n, lay.size))
         nav = np.ascontiguousarray(self.navigation())
-        measurement = sc.obs_mode == "measurement"
-        # own block, fault-free neighbour slots and the measurement-mode target block
+        measurement, truth = sc.obs_mode == "measurement", sc.obs_mode == "truth"
+        # own block, fault-free neighbour slots and the measurement- and truth-mode target blocks
         observe(nav, self._scaled_offsets, self._rel_offsets, self._others, self.steps / sc.max_steps,
                 self.topology.index(self.time), self.topology.adjacency, self.topology.pinning, self.messages,
-                self.links is None, self.sensors.seeker if measurement else _NO_READINGS, lay.target_start,
-                lay.neighbor_start(0), lay.neighbor_dim, out)
+                self.links is None, self.sensors.seeker if measurement else _NO_READINGS,
+                self.target if truth else _NO_TARGET, self._target_command() if truth else _NO_COMMAND,
+                sc.target.kernel_params, lay.target_start, lay.neighbor_start(0), lay.neighbor_dim, out)
         faults = self.sensor_faults
         if faults is not None:
             out[..., lay.gps_valid_index] = faults.gps_valid
-        if not measurement or faults is not None:
+        if sc.obs_mode == "estimate" or faults is not None:
             self._observe_target(nav, out)
         if self.n > 1 and self.links is not None:
             self._observe_links(nav, out)
@@ -490,23 +492,18 @@ class PursuitWorld:
         return out
 
     def _observe_target(self, nav: np.ndarray, out: np.ndarray) -> None:
-        """The target block of the truth and estimate modes (and its ``measured`` flag under sensor
-        faults), and the estimate-mode own 1-sigma: what the kernel leaves to NumPy."""
+        """The target block of the estimate mode (and its ``measured`` flag under sensor faults), and
+        the estimate-mode own 1-sigma: what the kernel leaves to NumPy."""
         sc, lay = self.scenario, self.layout
         T = lay.target
-        pos, vel = nav[..., :3], velocity(nav)
         _, b = self.topology_at(self.time)
         pinned = b > 0  # (B, N)
         tgt = out[..., lay.target_start : lay.target_start + lay.target_dim]
-        if sc.obs_mode == "truth":
-            tgt[..., T["mask"]] = pinned[..., None]
-            tgt[..., T["rel_position"]] = (self.target[:, None, :3] - pos) / POSITION_SCALE
-            tgt[..., T["rel_velocity"]] = (velocity(self.target)[:, None, :] - vel) / SPEED_SCALE
-            tgt[..., T["acceleration"]] = self.target_acceleration()[:, None, :] / ACCEL_SCALE
-        elif sc.obs_mode == "estimate":
+        if sc.obs_mode == "estimate":
             f = self.filters
             pinned = f.target_started  # every chaser that holds a target estimate (measured or fused)
             t_pos, t_vel, t_acc = f.target_kinematics(self.time)
+            pos, vel = nav[..., :3], velocity(nav)
             tgt[..., T["mask"]] = pinned[..., None]
             tgt[..., T["rel_position"]] = (t_pos - pos) / POSITION_SCALE
             tgt[..., T["rel_velocity"]] = (t_vel - vel) / SPEED_SCALE

@@ -84,6 +84,31 @@ def test_rk4_fourth_order_on_coordinated_turn():
     assert errors[-1] < 1e-5
 
 
+@pytest.mark.parametrize("gains, substeps", [((10.0, 10.0, 10.0), 4), ((2.0, 5.0, 1.0), 4), ((100.0, 100.0, 100.0), 10)])
+def test_exact_lag_integration_beats_rk4_over_a_maneuvering_episode(gains, substeps):
+    """Eq. 2.1 integrated exactly (the kernel) against RK4 at dt / 64 over 30 s of commands that
+    change every period (speed, climb and a course that keeps turning through +-pi): its position
+    error is no worse than RK4 in the model's substeps, the integrator it replaces."""
+    vehicle = dyn.VehicleModel(gains=gains, substeps=substeps, speed_limits=(5.0, 40.0))
+    dt, periods = st.CONTROL_PERIOD, 600
+    t = np.arange(periods) * dt
+    commands = np.stack((20.0 + 8.0 * np.sin(0.7 * t), 0.3 * np.sin(0.45 * t + 0.3),
+                         st.wrap_angle(0.6 * t + 1.5 * np.sin(1.3 * t))), axis=-1)
+    exact = fine = rk4 = np.array([0.0, 0.0, 100.0, 18.0, 0.0, 0.5])
+    worst, flown = {"exact": 0.0, "rk4": 0.0}, 0.0
+    for u in commands:
+        exact, before = vehicle.step(exact, u, dt), fine
+        for _ in range(64):
+            fine = vehicle.project(dyn.rk4_step(lambda s: vehicle.rhs(s, u), fine, dt / 64))
+        for _ in range(substeps):
+            rk4 = vehicle.project(dyn.rk4_step(lambda s: vehicle.rhs(s, u), rk4, dt / substeps))
+        worst["exact"] = max(worst["exact"], np.linalg.norm(exact[:3] - fine[:3]))
+        worst["rk4"] = max(worst["rk4"], np.linalg.norm(rk4[:3] - fine[:3]))
+        flown += np.linalg.norm(fine[:3] - before[:3])
+    assert flown > 500.0
+    assert worst["exact"] <= worst["rk4"], worst
+
+
 def test_thesis_target_is_smooth_and_climbing():
     target = dyn.target_model()
     state = np.array([100.0, 100.0, 100.0, 10.0, np.deg2rad(12), np.deg2rad(12)])

@@ -116,8 +116,8 @@ def test_vehicle_step_compiled_matches_reference(name, B, K):
     np.testing.assert_array_equal(vehicle.step(x, u, 0.05), got)  # VehicleModel.step is this kernel
 
 
-def test_vehicle_step_reference_is_rk4_with_projection():
-    vehicle = VEHICLES["autopilot"]
+def test_vehicle_step_reference_is_rk4_with_projection_for_the_acceleration_model():
+    vehicle = VEHICLES["acceleration_chaser"]
     rng = np.random.default_rng(0)
     x = random_vehicles(rng, 3, 2)
     u = random_commands(rng, vehicle, 3, 2)
@@ -128,6 +128,31 @@ def test_vehicle_step_reference_is_rk4_with_projection():
     got = x.copy()
     dyn.vehicle_step.reference(got, u, vehicle.kernel_params, 0.05, np.ones(3, dtype=bool), NO_NOISE, NO_NORMALS)
     np.testing.assert_array_equal(got, expected)
+
+
+@pytest.mark.parametrize("name", ["autopilot", "fast_autopilot"])
+def test_vehicle_step_reference_is_the_exact_lag_and_the_flown_path(name):
+    vehicle = VEHICLES[name]
+    rng = np.random.default_rng(1)
+    x = random_vehicles(rng, 3, 2)
+    u = random_commands(rng, vehicle, 3, 2)
+    x[..., st.V] = np.clip(x[..., st.V], *vehicle.speed_limits)
+    x[..., st.GAMMA] = np.clip(x[..., st.GAMMA], -vehicle.gamma_limit, vehicle.gamma_limit)
+    got = x.copy()
+    dyn.vehicle_step.reference(got, u, vehicle.kernel_params, 0.05, np.ones(3, dtype=bool), NO_NOISE, NO_NORMALS)
+    c1, c2, c3 = vehicle.gains
+    np.testing.assert_allclose(got[..., st.V], u[..., 0] + (x[..., st.V] - u[..., 0]) * np.exp(-c1 * 0.05), rtol=1e-14)
+    np.testing.assert_allclose(got[..., st.GAMMA], u[..., 1] + (x[..., st.GAMMA] - u[..., 1]) * np.exp(-c2 * 0.05),
+                               rtol=1e-14, atol=1e-15)
+    course = x[..., st.CHI] + st.wrap_angle(u[..., 2] - x[..., st.CHI]) * -np.expm1(-c3 * 0.05)
+    np.testing.assert_allclose(np.cos(got[..., st.CHI] - course), 1.0, atol=1e-14)
+    fine, rk4 = x.copy(), x.copy()  # the flown path: RK4 at dt / 640; and RK4 in the model's substeps
+    for _ in range(640):
+        fine = vehicle.project(dyn.rk4_step(lambda s: vehicle.rhs(s, u), fine, 0.05 / 640))
+    for _ in range(vehicle.substeps):
+        rk4 = vehicle.project(dyn.rk4_step(lambda s: vehicle.rhs(s, u), rk4, 0.05 / vehicle.substeps))
+    error = np.abs(got[..., :3] - fine[..., :3]).max()
+    assert error < 1e-8 and error < 1e-3 * np.abs(rk4[..., :3] - fine[..., :3]).max()
 
 
 def test_vehicle_step_freezes_done_episodes_and_adds_projected_process_noise():

@@ -106,15 +106,20 @@ def test_nees_statistics_cover_a_consistent_filter():
 def test_onboard_reading_breaks_the_literal_filter_and_the_cartesian_one_stays_nearer_consistent():
     """The dissertation's filter with an onboard seeker (R inflated by the chaser's covariance, Eq. 2.9's
     Jacobian near the chaser) is far over-confident; the package's filter much less so (it still
-    falls short below a metre, docs/dissertation.md#converted-measurement)."""
-    steady = {}
+    falls short below a metre, docs/dissertation.md#converted-measurement). Compared by the median
+    NEES: the literal filter's covariance can turn indefinite, and one negative quadratic form of
+    -1e4 would swamp a mean."""
+    median = {}
     for name in ("thesis_3_2_white", "thesis_3_2_white_onboard"):
         for filt in ("literal", "cartesian"):
             trace = rp.simulate(make_scenario(name), 7, 5, THESIS_PRIORS[name], steps=200, target_filter=filt)
-            steady[name, filt] = rp.case_metrics(trace, mc=True)["nees_target"]["mean_nees_steady"]
-    assert steady["thesis_3_2_white", "cartesian"] < 12.0
-    assert steady["thesis_3_2_white_onboard", "literal"] > 3 * steady["thesis_3_2_white", "cartesian"]
-    assert steady["thesis_3_2_white_onboard", "cartesian"] < 0.6 * steady["thesis_3_2_white_onboard", "literal"]
+            nees = rp.case_metrics(trace, mc=True)["nees_target"]
+            median[name, filt] = nees["median_nees"]
+            if filt == "cartesian":
+                assert nees["negative_fraction"] == 0.0
+    assert median["thesis_3_2_white", "cartesian"] < 12.0
+    assert median["thesis_3_2_white_onboard", "literal"] > 3 * median["thesis_3_2_white", "cartesian"]
+    assert median["thesis_3_2_white_onboard", "cartesian"] < 0.6 * median["thesis_3_2_white_onboard", "literal"]
 
 
 def test_dirty_derivative_is_not_a_differentiator_and_the_model_is_best():

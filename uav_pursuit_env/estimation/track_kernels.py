@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numba import prange
 
-from ..compiled import block, inline, kernel
+from ..compiled import block, helper, inline, kernel
 from .linalg import cholesky, lu_solve
 from .discrete import SERIES_ORDER, series_discretisation, unscented_transition
 from .models import FRAME_HORIZONTAL_FLOOR, FRAME_SPEED_FLOOR, ManeuveringTargetModel
@@ -56,7 +56,7 @@ def _frame(vx: float, vy: float, vz: float):
     return V, rho, tx, ty, tz, nx, ny, ex, ey, ez
 
 
-@inline
+@helper
 def _rhs(x: np.ndarray, p: np.ndarray, out: np.ndarray) -> None:
     """:meth:`~.models.ManeuveringTargetModel.rhs` of one state ``(9,)``."""
     V, rho, tx, ty, tz, nx, ny, ex, ey, ez = _frame(x[3], x[4], x[5])
@@ -70,7 +70,7 @@ def _rhs(x: np.ndarray, p: np.ndarray, out: np.ndarray) -> None:
         out[6 + j] = -(x[6 + j] - p[P_MEAN + j]) / tau if tau > 0.0 else 0.0
 
 
-@inline
+@helper
 def _jacobian_noise(x: np.ndarray, p: np.ndarray, F: np.ndarray, Q: np.ndarray, A: np.ndarray) -> None:
     """:meth:`~.models.ManeuveringTargetModel.jacobian` and ``noise`` of one state into ``F``, ``Q``
     ``(9, 9)`` (``A`` ``(4, 3, 3)`` scratch: dt/dv, dn/dv, de/dv, skew products)."""
@@ -110,7 +110,7 @@ def _jacobian_noise(x: np.ndarray, p: np.ndarray, F: np.ndarray, Q: np.ndarray, 
             Q[3 + i, 3 + j] = q_v * t[i] * t[j] + q_g * e[i] * e[j] + q_c * n[i] * n[j]
 
 
-@inline
+@helper
 def _rk4(x: np.ndarray, p: np.ndarray, dt: float, k1: np.ndarray, k2: np.ndarray, k3: np.ndarray,
          k4: np.ndarray, tmp: np.ndarray, out: np.ndarray) -> None:
     """One RK4 step of :func:`_rhs` from ``x`` into ``out`` (``dynamics.rk4_step``'s stages)."""
@@ -128,7 +128,7 @@ def _rk4(x: np.ndarray, p: np.ndarray, dt: float, k1: np.ndarray, k2: np.ndarray
         out[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@inline
+@helper
 def _series(F: np.ndarray, dt: float, out: np.ndarray, term: np.ndarray, tmp: np.ndarray) -> None:
     """``sum_{k <= SERIES_ORDER} (F dt)^k / k!`` of a ``(K, K)`` ``F`` into ``out``."""
     for i in range(K):
@@ -208,7 +208,7 @@ def _track_propagate_reference(state: np.ndarray, covariance: np.ndarray, active
         cross[rows] = phi @ cross[rows] @ np.swapaxes(own_phi[rows], -1, -2)
 
 
-@inline
+@helper
 def _restart_input(x: np.ndarray, P: np.ndarray, n: int, prior_mean: np.ndarray, prior_var: np.ndarray,
                    C: np.ndarray, m_own: int) -> None:
     speed = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])
@@ -223,7 +223,7 @@ def _restart_input(x: np.ndarray, P: np.ndarray, n: int, prior_mean: np.ndarray,
         P[6 + j, 6 + j] = prior_var[j]
 
 
-@inline
+@helper
 def _square_root(P: np.ndarray, L: np.ndarray, scratch: np.ndarray) -> None:
     """``L`` with ``L L^T`` the kinematic block of ``P`` (``discrete._square_root``): Cholesky, or
     the symmetric square root of its eigenvalues clipped at zero where rounding left it semi-definite."""
@@ -238,7 +238,7 @@ def _square_root(P: np.ndarray, L: np.ndarray, scratch: np.ndarray) -> None:
             L[i, j] = V[i, j] * math.sqrt(max(w[j], 0.0))
 
 
-@inline
+@helper
 def _unscented(x: np.ndarray, P: np.ndarray, p: np.ndarray, dt: float, L: np.ndarray, sig: np.ndarray,
                moved: np.ndarray, k1: np.ndarray, k2: np.ndarray, k3: np.ndarray, k4: np.ndarray,
                tmp: np.ndarray, mean: np.ndarray, Pyy: np.ndarray, Pxy: np.ndarray, phi: np.ndarray,
@@ -281,7 +281,7 @@ def _unscented(x: np.ndarray, P: np.ndarray, p: np.ndarray, dt: float, L: np.nda
     return True
 
 
-@inline
+@helper
 def _simpson_noise(x: np.ndarray, p: np.ndarray, dt: float, F: np.ndarray, Qc: np.ndarray, A: np.ndarray,
                    half: np.ndarray, full: np.ndarray, term: np.ndarray, tmp: np.ndarray, Qd: np.ndarray) -> None:
     """:func:`~.discrete.series_discretisation`'s ``Q_d`` (Simpson on Van Loan's integral) at ``x``."""
@@ -308,6 +308,24 @@ def _simpson_noise(x: np.ndarray, p: np.ndarray, dt: float, F: np.ndarray, Qc: n
         for j in range(i, K):
             a = 0.5 * dt / 6.0 * (Qd[i, j] + Qd[j, i])
             Qd[i, j] = Qd[j, i] = a
+
+
+@inline
+def _move_cross(phi: np.ndarray, own_phi: np.ndarray, C: np.ndarray, scratch: np.ndarray) -> None:
+    """The cross-covariance with the own filter over the period: ``C <- phi C own_phi^T``."""
+    n, m = C.shape
+    for i in range(n):
+        for j in range(m):
+            a = 0.0
+            for q in range(n):
+                a += phi[i, q] * C[q, j]
+            scratch[i, j] = a
+    for i in range(n):
+        for j in range(m):
+            a = 0.0
+            for q in range(m):
+                a += scratch[i, q] * own_phi[j, q]
+            C[i, j] = a
 
 
 @kernel(_track_propagate_reference, min_rows=32)
@@ -380,15 +398,4 @@ def track_propagate(state: np.ndarray, covariance: np.ndarray, active: np.ndarra
             for i in range(s_dim):
                 x[K + i] *= shaping_phi[i]
             if m_own and with_phi:
-                for i in range(n):  # C <- full_phi C own_phi^T
-                    for j in range(m_own):
-                        a = 0.0
-                        for q in range(n):
-                            a += full_phi[i, q] * C[q, j]
-                        CW[i, j] = a
-                for i in range(n):
-                    for j in range(m_own):
-                        a = 0.0
-                        for q in range(m_own):
-                            a += CW[i, q] * own_phi[r, j, q]
-                        C[i, j] = a
+                _move_cross(full_phi, own_phi[r], C, CW)

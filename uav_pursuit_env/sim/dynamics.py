@@ -20,9 +20,17 @@ Two models (both used for chasers and for the target):
   The target of Eq. 2.7 is this model driven by a known input program (:mod:`.targets`);
   ``c1 = 1`` for the target (docs/dissertation.md#eq-3-16).
 
-Integration (:data:`vehicle_step`, the kernel the world runs) is classical RK4 (Section 2.7)
-with the command held constant over the control period T (zero-order hold) and ``substeps`` RK4
-steps per period, each followed by the projection onto the physical set.
+Integration (:data:`vehicle_step`, the kernel the world runs), with the command held constant over
+the control period T (zero-order hold; docs/dissertation.md#exact-lag):
+
+* Eq. 2.1 exactly: under a held command each autopilot channel is a first-order lag,
+  ``v(t) = v_c + (v_0 - v_c) e^{-c1 t}``, ``gamma(t) = gamma_c + (gamma_0 - gamma_c) e^{-c2 t}``,
+  ``chi(t) = chi_0 + wrap(chi_c - chi_0) (1 - e^{-c3 t})`` (the wrapped error only shrinks, so it
+  never crosses +-pi), and the position is the integral of the velocity along that path, by
+  Gauss-Legendre quadrature (:data:`LAG_NODES` nodes on each of ``ceil(c_max T / LAG_SPAN)``
+  intervals). The model's ``substeps`` do not apply.
+* Eq. 2.6 by classical RK4 (Section 2.7) in ``substeps`` steps per period, each followed by the
+  projection onto the physical set.
 """
 
 from __future__ import annotations
@@ -150,7 +158,8 @@ class VehicleModel:
         Optional saturation of the whole command vector (length-3 sequences, ``None`` = no limit).
         For the autopilot model the course command is an angle and is never saturated.
     substeps:
-        RK4 steps per control period (:meth:`step`).
+        RK4 steps per control period of the acceleration model (Eq. 2.6); the autopilot model
+        (Eq. 2.1) is integrated exactly (module docs).
     """
 
     model: Model = Model.AUTOPILOT
@@ -268,16 +277,81 @@ def _project_states(state: np.ndarray, params: np.ndarray) -> np.ndarray:
     return state
 
 
+#: Gauss-Legendre nodes per quadrature interval of the exact autopilot step (exact for polynomials
+#: of degree 2 * LAG_NODES - 1).
+LAG_NODES = 5
+#: Largest ``c_max h`` of one quadrature interval: at 0.5 the position's error over a period is
+#: below 1e-8 m at tens of m/s even as the course swings by a radian, a thousandth of RK4's in 4
+#: substeps (tests/test_kernels.py and tests/test_dynamics.py hold it to RK4 at dt / 640).
+LAG_SPAN = 0.5
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(LAG_NODES)
+
+
+@inline
+def lag_intervals(params: np.ndarray, dt: float) -> int:
+    """Quadrature intervals of the exact autopilot step: ``c_max dt / LAG_SPAN`` rounded up."""
+    return max(1, int(math.ceil(max(params[P_C1], params[P_C2], params[P_C3]) * dt / LAG_SPAN)))
+
+
+@inline
+def lag_table(params: np.ndarray, dt: float, decay: np.ndarray, weights: np.ndarray) -> int:
+    """The exact autopilot step's shared factors (:func:`lag_intervals` intervals of
+    :data:`LAG_NODES` Gauss-Legendre nodes): ``decay[j] = e^{-c_i t_j}`` ``(nodes + 1, 3)`` at every
+    node time ``t_j`` and, last, at ``dt``; ``weights[j]`` the node's weight times half its
+    interval. Returns the number of nodes."""
+    intervals = lag_intervals(params, dt)
+    half = 0.5 * dt / intervals
+    j = 0
+    for interval in range(intervals):
+        mid = (2 * interval + 1) * half
+        for q in range(LAG_NODES):
+            t = mid + half * _GL_NODES[q]
+            for i in range(3):
+                decay[j, i] = math.exp(-params[P_C1 + i] * t)
+            weights[j] = half * _GL_WEIGHTS[q]
+            j += 1
+    for i in range(3):
+        decay[j, i] = math.exp(-params[P_C1 + i] * dt)
+    return j
+
+
+def _lag_step_reference(x: np.ndarray, command: np.ndarray, params: np.ndarray, dt: float) -> np.ndarray:
+    """Eq. 2.1's exact step of states ``(..., 6)`` under held ``command`` (module docs)."""
+    nodes = lag_intervals.py_func(params, dt) * LAG_NODES
+    decay, weights = np.empty((nodes + 1, 3)), np.empty(nodes)
+    lag_table.py_func(params, dt, decay, weights)
+    v0, g0, c0 = x[..., V], x[..., GAMMA], x[..., CHI]
+    dv, dg = v0 - command[..., 0], g0 - command[..., 1]
+    dc = wrap_angle(command[..., 2] - c0)
+    out = x.copy()
+    acc = np.zeros(x.shape[:-1] + (3,))
+    for j in range(nodes):
+        v = command[..., 0] + dv * decay[j, 0]
+        g = command[..., 1] + dg * decay[j, 1]
+        c = c0 + dc * (1.0 - decay[j, 2])
+        vcg = v * np.cos(g)
+        acc[..., 0] += weights[j] * (vcg * np.cos(c))
+        acc[..., 1] += weights[j] * (vcg * np.sin(c))
+        acc[..., 2] += weights[j] * (v * np.sin(g))
+    out[..., :3] = x[..., :3] + acc
+    out[..., V] = command[..., 0] + dv * decay[nodes, 0]
+    out[..., GAMMA] = command[..., 1] + dg * decay[nodes, 1]
+    out[..., CHI] = c0 + dc * (1.0 - decay[nodes, 2])
+    return _project_states(out, params)
+
+
 def _vehicle_step_reference(state: np.ndarray, command: np.ndarray, params: np.ndarray, dt: float,
                             live: np.ndarray, std: np.ndarray, normals: np.ndarray) -> None:
     """NumPy reference of :data:`vehicle_step` (same arguments)."""
-    rhs = acceleration_rhs if params[P_ACCELERATION] != 0.0 else autopilot_rhs
-    gains = params[P_C1 : P_C3 + 1]
-    substeps = int(params[P_SUBSTEPS])
-    h = dt / substeps
-    x = state.copy()
-    for _ in range(substeps):
-        x = _project_states(rk4_step(lambda s: rhs(s, command, gains), x, h), params)
+    if params[P_ACCELERATION] != 0.0:
+        gains = params[P_C1 : P_C3 + 1]
+        substeps = int(params[P_SUBSTEPS])
+        h = dt / substeps
+        x = state.copy()
+        for _ in range(substeps):
+            x = _project_states(rk4_step(lambda s: acceleration_rhs(s, command, gains), x, h), params)
+    else:
+        x = _lag_step_reference(state, command, params, dt)
     if std.shape[0] > 0:
         x[..., V:] = x[..., V:] + normals * std
         _project_states(x, params)
@@ -334,6 +408,23 @@ def _rk4(x0, x1, x2, x3, x4, x5, u0, u1, u2, p, h):
     return x0, x1, x2, x3, x4, x5
 
 
+@inline
+def _lag_step(x0, x1, x2, x3, x4, x5, u0, u1, u2, p, decay, weights, nodes):
+    """Eq. 2.1's exact step of one state (:func:`_lag_step_reference`), then :func:`_project`."""
+    dv, dg, dc = x3 - u0, x4 - u1, wrap(u2 - x5)
+    a0 = a1 = a2 = 0.0
+    for j in range(nodes):
+        v = u0 + dv * decay[j, 0]
+        g = u1 + dg * decay[j, 1]
+        c = x5 + dc * (1.0 - decay[j, 2])
+        vcg = v * math.cos(g)
+        a0 += weights[j] * (vcg * math.cos(c))
+        a1 += weights[j] * (vcg * math.sin(c))
+        a2 += weights[j] * (v * math.sin(g))
+    v, g, c = _project(u0 + dv * decay[nodes, 0], u1 + dg * decay[nodes, 1], x5 + dc * (1.0 - decay[nodes, 2]), p)
+    return x0 + a0, x1 + a1, x2 + a2, v, g, c
+
+
 @kernel(_vehicle_step_reference, min_rows=128)
 def vehicle_step(state: np.ndarray, command: np.ndarray, params: np.ndarray, dt: float,
                  live: np.ndarray, std: np.ndarray, normals: np.ndarray, chunks: int) -> None:
@@ -347,9 +438,13 @@ def vehicle_step(state: np.ndarray, command: np.ndarray, params: np.ndarray, dt:
     Only episodes with ``live[b]`` are advanced; the others stay frozen.
     """
     B, K = state.shape[0], state.shape[1]
+    exact = params[P_ACCELERATION] == 0.0
     n_sub = int(params[P_SUBSTEPS])
     h = dt / n_sub
     noisy = std.shape[0] > 0
+    decay = np.empty((lag_intervals(params, dt) * LAG_NODES + 1, 3))
+    weights = np.empty(decay.shape[0] - 1)
+    nodes = lag_table(params, dt, decay, weights) if exact else 0
     for chunk in prange(chunks):
         lo, hi = block(chunk, chunks, B)
         for b in range(lo, hi):
@@ -359,8 +454,12 @@ def vehicle_step(state: np.ndarray, command: np.ndarray, params: np.ndarray, dt:
                 u0, u1, u2 = command[b, k, 0], command[b, k, 1], command[b, k, 2]
                 x0, x1, x2, x3, x4, x5 = (state[b, k, 0], state[b, k, 1], state[b, k, 2],
                                           state[b, k, 3], state[b, k, 4], state[b, k, 5])
-                for _ in range(n_sub):
-                    x0, x1, x2, x3, x4, x5 = _rk4(x0, x1, x2, x3, x4, x5, u0, u1, u2, params, h)
+                if exact:
+                    x0, x1, x2, x3, x4, x5 = _lag_step(x0, x1, x2, x3, x4, x5, u0, u1, u2, params, decay,
+                                                       weights, nodes)
+                else:
+                    for _ in range(n_sub):
+                        x0, x1, x2, x3, x4, x5 = _rk4(x0, x1, x2, x3, x4, x5, u0, u1, u2, params, h)
                 if noisy:
                     x3, x4, x5 = _project(x3 + normals[b, k, 0] * std[0], x4 + normals[b, k, 1] * std[1],
                                           x5 + normals[b, k, 2] * std[2], params)

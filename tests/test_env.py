@@ -190,7 +190,7 @@ def test_bad_inputs_raise_clear_errors():
         uav_pursuit_env.parallel_env(obs_mode="psychic")
     with pytest.raises(ValueError, match="agent 2 is not reachable"):
         uav_pursuit_env.parallel_env(topology=topo.Topology(np.array([[0, 0, 0], [1, 0, 0], [0, 0, 0]]), np.array([1, 0, 0])))
-    with pytest.raises(TypeError, match="unknown scenario field"):
+    with pytest.raises(TypeError, match="got an unexpected keyword argument .not_a_field."):
         uav_pursuit_env.parallel_env(not_a_field=1)
 
 

@@ -7,8 +7,11 @@ checked as the choices the preset docstrings state.
 
 import dataclasses
 
+import gymnasium
 import numpy as np
 import pytest
+
+import uav_pursuit_env
 
 from uav_pursuit_env.control.config import controller_for
 from uav_pursuit_env.control import config as control_config
@@ -45,6 +48,19 @@ def test_existing_presets_unchanged_and_thesis_presets_registered():
 def test_unknown_preset_names_the_choices():
     with pytest.raises(ValueError, match="thesis_3_1_case1"):
         scenarios.make_scenario("thesis_9_9")
+
+
+@pytest.mark.parametrize("make, where", [
+    (lambda **kw: scenarios.make_scenario("cooperative", **kw), "make_scenario"),
+    (lambda **kw: scenarios.make_scenario("cooperative").replace(**kw), "Scenario.replace"),
+    (lambda **kw: uav_pursuit_env.parallel_env("cooperative", **kw), "make_scenario"),
+    (lambda **kw: gymnasium.make(uav_pursuit_env.GYM_ID, **kw), "make_scenario"),
+])
+def test_unknown_keywords_are_refused_in_pythons_own_words(make, where):
+    """TorchRL's GymEnv passes ``frameskip`` and retries without it only on Python's wording."""
+    with pytest.raises(TypeError, match=rf"^{where}\(\) got an unexpected keyword argument 'frameskip' "
+                                        r"\(and 'bogus'\); accepted: .*'max_steps'"):
+        make(frameskip=4, bogus=1)
 
 
 def test_section_3_1_table_3_1_and_initial_states():

@@ -199,9 +199,6 @@ def test_the_pettingzoo_wrapper_carries_the_step_diagnostics():
     assert (GROUP, "info", "distance_to_slot") in env.rollout(2).keys(True, True)
 
 
-@pytest.mark.xfail(strict=True, reason="the frameskip keyword: GymEnv passes frameskip and retries only on "
-                                       "Python's 'unexpected keyword argument' wording, the package raises "
-                                       "'unknown scenario field(s)'")
 def test_check_env_specs_on_gymenv():
     env = GymEnv(uav_pursuit_env.GYM_ID)
     check_env_specs(env, seed=0)

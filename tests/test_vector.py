@@ -231,7 +231,7 @@ def test_bad_num_episodes_raise(cls, num_episodes):
 def test_bad_constructor_arguments_raise():
     with pytest.raises(ValueError, match="autoreset_mode"):
         PursuitGymVectorEnv(autoreset_mode=AutoresetMode.DISABLED)
-    with pytest.raises(TypeError, match="unknown scenario field"):
+    with pytest.raises(TypeError, match="got an unexpected keyword argument 'max_stpes'"):
         PursuitVecEnv(num_episodes=2, max_stpes=3)
     env = PursuitGymVectorEnv()
     with pytest.raises(RuntimeError, match="reset"):

@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -29,6 +30,20 @@ def real(name: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, _REAL):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
     return float(value)
+
+
+def check_keywords(function: str, given: Iterable[str], accepted: Iterable[str]) -> None:
+    """Refuse keyword names ``given`` outside ``accepted`` in Python's own wording, ``"<function>() got
+    an unexpected keyword argument 'x'"`` (which callers such as TorchRL's ``GymEnv`` recognise and
+    retry without the keyword), followed by the accepted names."""
+    accepted = set(accepted)
+    unknown = [name for name in given if name not in accepted]
+    if not unknown:
+        return
+    first, rest = unknown[0], unknown[1:]
+    also = f" (and {', '.join(map(repr, rest))})" if rest else ""
+    raise TypeError(f"{function}() got an unexpected keyword argument {first!r}{also}; "
+                    f"accepted: {sorted(accepted)}")
 
 
 def finite_positive(name: str, value: Any) -> float:

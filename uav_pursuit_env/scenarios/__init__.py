@@ -12,6 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..checks import check_keywords
 from ..sim import topology as topo
 from ..sim.actions import ActionLimits
 from ..sim.links import LinkFaults
@@ -19,7 +20,7 @@ from ..sim.rewards import RewardConfig
 from ..sim.sensor_faults import SensorFaults
 from ..sim.sensors import NoiseConfig
 from ..sim.targets import RandomTarget
-from .config import OBS_MODES, EstimationConfig, FaultConfig, InitialConditions, Scenario
+from .config import OBS_MODES, EstimationConfig, FaultConfig, InitialConditions, Scenario, scenario_fields
 from .tasks import cooperative, pursuit, ring_offsets
 from .thesis import THESIS_CASES, THESIS_PRIORS, EstimatorPrior
 
@@ -41,8 +42,11 @@ def make_scenario(scenario: str | Scenario = DEFAULT_SCENARIO, **overrides) -> S
 
     Besides the :class:`Scenario` fields, ``n_chasers=N`` rebuilds the team for N chasers
     (chain topology pinned at agent 0, nominal initial states repeated with 20 m spacing,
-    ring offsets) unless ``topology``/``initial`` are overridden too.
+    ring offsets) unless ``topology``/``initial`` are overridden too. Any other name raises
+    Python's ``TypeError`` (``make_scenario() got an unexpected keyword argument 'x'``), so the env
+    constructors, which pass their keyword overrides here, refuse them in the same words.
     """
+    check_keywords("make_scenario", overrides, scenario_fields() | {"n_chasers"})
     if isinstance(scenario, str):
         try:
             base = PRESETS[scenario]()

@@ -19,7 +19,7 @@ from typing import Union
 
 import numpy as np
 
-from ..checks import finite_array, finite_tuple, real, shown
+from ..checks import check_keywords, finite_array, finite_tuple, real, shown
 from ..sim import topology as topo
 from ..sim.actions import ActionLimits
 from ..sim.dynamics import Model, VehicleModel, target_model
@@ -303,9 +303,13 @@ class Scenario:
         return GpsImu(self.noise.gps_noise(self.dt))
 
     def replace(self, **overrides) -> Scenario:
-        """A copy with fields replaced; unknown field names raise ``TypeError`` naming them."""
-        names = {f.name for f in dataclasses.fields(self)}
-        unknown = sorted(set(overrides) - names)
-        if unknown:
-            raise TypeError(f"unknown scenario field(s) {unknown}; valid fields: {sorted(names)}")
+        """A copy with fields replaced; an unknown field name raises Python's ``TypeError`` ("got an
+        unexpected keyword argument"), naming it."""
+        check_keywords("Scenario.replace", overrides, scenario_fields())
         return dataclasses.replace(self, **overrides)
+
+
+def scenario_fields() -> frozenset[str]:
+    """The names of the :class:`Scenario` fields."""
+    return frozenset(f.name for f in dataclasses.fields(Scenario))
+

@@ -406,11 +406,13 @@ def plot_learning_curves(runs: Sequence[str | Path], path: str | Path,
 
 def record_video(policy: Any, path: str | Path, scenario: str | Scenario = DEFAULT_SCENARIO, seed: int = TEST_SEED,
                  **overrides: Any) -> Path:
-    """One episode (ParallelEnv seeded with ``seed``) of ``policy`` as a GIF/MP4 (see ``render.record_episode``)."""
+    """One episode (ParallelEnv seeded with ``seed``) of ``policy`` as a GIF/MP4 (see ``render.record_episode``).
+
+    The policy sees the world's float64 observations, as in :func:`evaluate`."""
     import uav_pursuit_env
     from uav_pursuit_env.envs.render import record_episode
 
-    env = uav_pursuit_env.parallel_env(scenario, render_mode="rgb_array", **overrides)
+    env = uav_pursuit_env.parallel_env(scenario, render_mode="rgb_array", obs_dtype="float64", **overrides)
     try:
         if callable(getattr(policy, "reset", None)):
             policy.reset()

@@ -49,7 +49,7 @@ def test_truth_mode_matches_core_controller_trajectory():
                                     speed_spread=0.0, gamma_spread=0.0, chi_spread=0.0),
         max_steps=400,
     )
-    env = uav_pursuit_env.parallel_env(scenario)
+    env = uav_pursuit_env.parallel_env(scenario, obs_dtype="float64")  # to 1e-6 m: the world's precision
     policy = ScriptedPolicy(env)
     obs, _ = env.reset(seed=0)
 

@@ -182,8 +182,6 @@ def test_check_env_specs_on_the_pettingzoo_wrapper():
     check_env_specs(pettingzoo_wrapper(), seed=0)
 
 
-@pytest.mark.xfail(strict=True, reason="float64 observations: the ParallelEnv's observation space is "
-                                       "Box(float64), so float32 torch networks need a DoubleToFloat transform")
 def test_the_pettingzoo_wrapper_hands_out_float32_observations():
     env = pettingzoo_wrapper()
     assert env.observation_spec[GROUP, "observation"].dtype == torch.float32

@@ -46,6 +46,22 @@ def check_keywords(function: str, given: Iterable[str], accepted: Iterable[str])
                     f"accepted: {sorted(accepted)}")
 
 
+
+#: The observation dtypes an env can hand out (``obs_dtype``); the world computes in float64.
+OBS_DTYPES = ("float32", "float64")
+
+
+def observation_dtype(value: Any, name: str = "obs_dtype") -> np.dtype:
+    """``"float32"`` or ``"float64"`` (or the NumPy type or dtype) as a NumPy dtype, else a
+    ``ValueError`` naming ``name``."""
+    try:
+        dtype = np.dtype(value) if not isinstance(value, bool) and value is not None else None
+    except TypeError:
+        dtype = None
+    if dtype is None or dtype.name not in OBS_DTYPES:
+        raise ValueError(f"{name} must be one of {OBS_DTYPES}, got {value!r}")
+    return dtype
+
 def finite_positive(name: str, value: Any) -> float:
     """A finite number > 0 (``TypeError`` for a non-number, ``ValueError`` otherwise)."""
     if isinstance(value, bool) or not isinstance(value, _REAL):

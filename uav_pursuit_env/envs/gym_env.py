@@ -21,14 +21,15 @@ class PursuitEnv(gymnasium.Env):
     complete information (``obs_mode="truth"``), 20 s episodes.
 
     ## Arguments
-    ``scenario`` (preset name or ``Scenario`` with one chaser), ``render_mode``, and any
-    ``Scenario`` field as a keyword override (e.g. ``obs_mode="measurement"``, ``max_steps=800``).
+    ``scenario`` (preset name or ``Scenario`` with one chaser), ``render_mode``, ``obs_dtype``
+    (``"float32"``, default, or ``"float64"``), and any ``Scenario`` field as a keyword override (e.g. ``obs_mode="measurement"``, ``max_steps=800``).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
 
-    def __init__(self, scenario: str | Scenario = "pursuit", render_mode: str | None = None, **overrides: Any) -> None:
-        self._env = PursuitParallelEnv(scenario, render_mode=render_mode, **overrides)
+    def __init__(self, scenario: str | Scenario = "pursuit", render_mode: str | None = None,
+                 obs_dtype: str = "float32", **overrides: Any) -> None:
+        self._env = PursuitParallelEnv(scenario, render_mode=render_mode, obs_dtype=obs_dtype, **overrides)
         if self._env.scenario.n_chasers != 1:
             raise ValueError(f"the Gymnasium env needs a one-chaser scenario, got {self._env.scenario.n_chasers} chasers")
         self._agent = self._env.possible_agents[0]

@@ -9,6 +9,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
+from ..checks import observation_dtype
 from ..scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
 from ..sim.actions import check_actions
 from ..sim.observations import OBS_BOUND
@@ -54,7 +55,7 @@ class PursuitParallelEnv(ParallelEnv):
     ``tensor.detach()``). ``action_from_command(agent, command)`` converts physical commands.
 
     ## Observation space
-    ``Box(-1000, 1000, (D,), float64)``, laid out by the schema of :mod:`uav_pursuit_env.sim.observations`
+    ``Box(-1000, 1000, (D,), float32)`` (``obs_dtype="float64"``: float64), laid out by the schema of :mod:`uav_pursuit_env.sim.observations`
     (``env.layout.describe()`` lists every slice): own navigation state, the target block (masked
     unless pinned), and one slot per other chaser (masked unless linked). Modes: ``truth``
     (complete information), ``measurement`` (GPS+IMU and seeker readings), ``estimate`` (env-run EKFs).
@@ -83,8 +84,10 @@ class PursuitParallelEnv(ParallelEnv):
     ## Arguments
     ``scenario`` (preset name or ``Scenario``), ``render_mode`` (``"human"``, ``"rgb_array"``;
     ``render()`` before the first ``reset()`` or after ``close()`` raises a ``RuntimeError``),
-    ``max_cycles`` (alias of ``max_steps``), and any ``Scenario`` field as a keyword override,
-    plus ``n_chasers``.
+    ``max_cycles`` (alias of ``max_steps``), ``obs_dtype`` (``"float32"``, default, or ``"float64"``:
+    the dtype of observations, ``state()`` and their spaces; the world computes in float64 either
+    way, so the episodes are the same), and any ``Scenario`` field as a keyword override, plus
+    ``n_chasers``.
     """
 
     metadata = {
@@ -100,8 +103,10 @@ class PursuitParallelEnv(ParallelEnv):
         *,
         render_mode: str | None = None,
         max_cycles: int | None = None,
+        obs_dtype: str = "float32",
         **overrides: Any,
     ) -> None:
+        self.obs_dtype = observation_dtype(obs_dtype)
         if max_cycles is not None:
             if "max_steps" in overrides and overrides["max_steps"] != max_cycles:
                 raise ValueError("give max_steps or its alias max_cycles, not both")
@@ -116,12 +121,12 @@ class PursuitParallelEnv(ParallelEnv):
         self.possible_agents = agent_names(n)
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
-        obs_space = gymnasium.spaces.Box(-OBS_BOUND, OBS_BOUND, (self.layout.size,), np.float64)
+        obs_space = gymnasium.spaces.Box(-OBS_BOUND, OBS_BOUND, (self.layout.size,), self.obs_dtype)
         act_space = gymnasium.spaces.Box(-1.0, 1.0, (self.world.action_dim,), np.float32)
         # one object per agent, returned by identity (PettingZoo's API test checks this)
         self.observation_spaces = {a: obs_space for a in self.possible_agents}
         self.action_spaces = {a: act_space for a in self.possible_agents}
-        self.state_space = gymnasium.spaces.Box(-OBS_BOUND, OBS_BOUND, (self.world.state_dim,), np.float64)
+        self.state_space = gymnasium.spaces.Box(-OBS_BOUND, OBS_BOUND, (self.world.state_dim,), self.obs_dtype)
         self._seeded = False
         self._renderer = None
         self._closed = False
@@ -137,7 +142,7 @@ class PursuitParallelEnv(ParallelEnv):
         if seed is not None or not self._seeded:
             self.world.seed(seed)
             self._seeded = True
-        obs = self.world.reset()[0]
+        obs = self.world.reset()[0].astype(self.obs_dtype)
         self.agents = self.possible_agents[:]
         self._closed = False
         if self._renderer is not None:
@@ -159,7 +164,7 @@ class PursuitParallelEnv(ParallelEnv):
         batch = stack_actions(actions, self.possible_agents, self.world.action_dim)
         obs, rewards, terminated, truncated, info = self.world.step(batch[None], validated=True)
         agents = self.agents
-        observations = dict(zip(agents, obs[0]))
+        observations = dict(zip(agents, obs[0].astype(self.obs_dtype)))
         reward = dict(zip(agents, rewards[0].tolist()))
         terminations = dict.fromkeys(agents, bool(terminated[0]))
         truncations = dict.fromkeys(agents, bool(truncated[0]))
@@ -207,7 +212,7 @@ class PursuitParallelEnv(ParallelEnv):
         return out
 
     def state(self) -> np.ndarray:
-        return self.world.state()[0]
+        return self.world.state()[0].astype(self.obs_dtype)
 
     # -- helpers -------------------------------------------------------------------------------
     def action_from_command(self, agent: str, command: np.ndarray, course: float | None = None) -> np.ndarray:

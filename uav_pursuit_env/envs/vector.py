@@ -2,8 +2,9 @@
 with every chaser flattened into its own sub-env so that one policy is shared by all agents.
 
 Sub-env ``k = b * N + i`` is chaser ``i`` of episode ``b``, so ``num_envs = B * N``; observations are
-``(B * N, D)`` float32 and actions ``(B * N, A)``. An episode ends for all its N agents together,
-and finished episodes are reset automatically (:meth:`_FlatWorld.step`, shared by both views):
+``(B * N, D)`` float32 (``obs_dtype="float64"``: float64) and actions ``(B * N, A)``. An episode
+ends for all its N agents together, and finished episodes are reset automatically
+(:meth:`_FlatWorld.step`, shared by both views):
 
 * :class:`PursuitVecEnv` -- a Stable-Baselines3 ``VecEnv`` (SB3's same-step autoreset: the returned
   observation is the new episode's first one, the last one is in ``infos[k]["terminal_observation"]``).
@@ -25,6 +26,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
+from ..checks import observation_dtype
 from ..scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
 from ..sim.actions import check_actions
 from ..sim.observations import OBS_BOUND, ObservationLayout
@@ -54,10 +56,10 @@ VEC_AXES = "(num_envs, action_dim)"
 class Transition:
     """One step of all ``B * N`` sub-envs, after any auto-reset.
 
-    ``obs`` (B*N, D) float32; ``rewards`` (B*N,) float64; ``terminated`` / ``truncated`` (B*N,) bool;
+    ``obs`` (B*N, D) in the view's ``obs_dtype``; ``rewards`` (B*N,) float64; ``terminated`` / ``truncated`` (B*N,) bool;
     ``finished`` (B,) episodes that ended at this step. When any did, ``episode_return`` (B*N,) and
     ``episode_length`` (B,) hold the returns and lengths so far (those of the finished episodes are
-    their final statistics) and, in same-step mode, ``final_obs`` (M*N, D) float32 the last
+    their final statistics) and, in same-step mode, ``final_obs`` (M*N, D) the last
     observations of the M finished episodes' agents, in sub-env order; otherwise these are None.
     ``info`` is the world's :class:`StepInfo` of this step.
     """
@@ -82,9 +84,11 @@ class _FlatWorld:
     not done), and returns their first observation then (Gymnasium NEXT_STEP).
     """
 
-    def __init__(self, scenario: str | Scenario, num_episodes: int, same_step: bool, overrides: dict) -> None:
+    def __init__(self, scenario: str | Scenario, num_episodes: int, same_step: bool, obs_dtype: str,
+                 overrides: dict) -> None:
         if isinstance(num_episodes, bool) or not isinstance(num_episodes, (int, np.integer)) or num_episodes < 1:
             raise ValueError(f"num_episodes (episodes stepped together) must be a positive integer, got {num_episodes!r}")
+        self.obs_dtype = observation_dtype(obs_dtype)
         self.scenario = make_scenario(scenario, **overrides)
         self.world = PursuitWorld(self.scenario, batch_size=int(num_episodes))
         self.num_episodes = B = self.world.batch_size
@@ -93,17 +97,17 @@ class _FlatWorld:
         self.same_step = same_step
         self.obs_dim = self.world.layout.size
         self.action_shape = (self.num_envs, self.world.action_dim)
-        self.observation_space = gymnasium.spaces.Box(-OBS_BOUND, OBS_BOUND, (self.obs_dim,), np.float32)
+        self.observation_space = gymnasium.spaces.Box(-OBS_BOUND, OBS_BOUND, (self.obs_dim,), self.obs_dtype)
         self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (self.world.action_dim,), np.float32)
         self.returns = np.zeros((B, N))
         self.pending = np.zeros(B, dtype=bool)  # next-step mode: episodes to reset at the next step
         self.last_info: StepInfo | None = None
 
     def _flat(self, obs: np.ndarray) -> np.ndarray:
-        return obs.reshape(-1, self.obs_dim).astype(np.float32)
+        return obs.reshape(-1, self.obs_dim).astype(self.obs_dtype)
 
     def reset(self) -> np.ndarray:
-        """Start all B episodes; observations ``(B*N, D)`` float32."""
+        """Start all B episodes; observations ``(B*N, D)`` in ``obs_dtype``."""
         self.returns[:] = 0.0
         self.pending[:] = False
         self.last_info = None
@@ -174,11 +178,11 @@ _NO_SEED = object()
 class PursuitVecEnv(_Views, _SB3VecEnv):
     """Stable-Baselines3 ``VecEnv`` over B episodes with agents flattened into sub-envs (parameter sharing).
 
-    ``PursuitVecEnv(scenario, num_episodes=B, seed=None, **overrides)``: ``scenario`` is a preset name
-    or a :class:`Scenario`, ``overrides`` any ``Scenario`` field (plus ``n_chasers``), as for the
-    ParallelEnv. **``num_episodes`` is the number of episodes B; the VecEnv's ``num_envs`` is
+    ``PursuitVecEnv(scenario, num_episodes=B, seed=None, obs_dtype="float32", **overrides)``: ``scenario``
+    is a preset name or a :class:`Scenario`, ``obs_dtype`` ``"float32"`` or ``"float64"``, ``overrides``
+    any ``Scenario`` field (plus ``n_chasers``), as for the ParallelEnv. **``num_episodes`` is the number of episodes B; the VecEnv's ``num_envs`` is
     ``B * N``** (one sub-env per chaser, sub-env ``k = b * N + i``). Observations ``(B*N, D)``
-    float32, actions ``(B*N, A)`` in ``Box(-1, 1)``, rewards float32, dones bool.
+    (``obs_dtype``), actions ``(B*N, A)`` in ``Box(-1, 1)``, rewards float32, dones bool.
 
     Finished episodes are reset in the same step (SB3 semantics): all N agents of an episode are
     done together, ``infos[k]["terminal_observation"]`` is the agent's last observation,
@@ -195,8 +199,8 @@ class PursuitVecEnv(_Views, _SB3VecEnv):
     """
 
     def __init__(self, scenario: str | Scenario = DEFAULT_SCENARIO, num_episodes: int = 1, seed: int | None = None,
-                 **overrides: Any) -> None:
-        self._core = _FlatWorld(scenario, num_episodes, same_step=True, overrides=overrides)
+                 obs_dtype: str = "float32", **overrides: Any) -> None:
+        self._core = _FlatWorld(scenario, num_episodes, same_step=True, obs_dtype=obs_dtype, overrides=overrides)
         self.render_mode = None  # read by VecEnv.__init__ through get_attr
         self._next_seed: Any = _NO_SEED if seed is None else seed
         self._actions: np.ndarray | None = None
@@ -263,10 +267,11 @@ class PursuitVecEnv(_Views, _SB3VecEnv):
 class PursuitGymVectorEnv(_Views, gymnasium.vector.VectorEnv):
     """Gymnasium 1.x ``VectorEnv`` over B episodes with agents flattened into sub-envs.
 
-    ``PursuitGymVectorEnv(scenario, num_episodes=B, autoreset_mode=AutoresetMode.NEXT_STEP, **overrides)``:
+    ``PursuitGymVectorEnv(scenario, num_episodes=B, autoreset_mode=AutoresetMode.NEXT_STEP, obs_dtype="float32",
+    **overrides)``:
     as for :class:`PursuitVecEnv`, ``num_episodes`` is the number of episodes B and the attribute
     ``num_envs`` is ``B * N`` (sub-env ``k = b * N + i``); ``single_observation_space`` is
-    ``Box(-1000, 1000, (D,), float32)``, ``single_action_space`` ``Box(-1, 1, (A,), float32)``.
+    ``Box(-1000, 1000, (D,), float32)`` (``obs_dtype="float64"``: float64), ``single_action_space`` ``Box(-1, 1, (A,), float32)``.
     ``step`` returns ``(obs (B*N, D), rewards (B*N,) float64, terminations, truncations, infos)``.
 
     Autoreset (``metadata["autoreset_mode"]``): ``NEXT_STEP`` (default; Gymnasium's observation
@@ -279,12 +284,14 @@ class PursuitGymVectorEnv(_Views, gymnasium.vector.VectorEnv):
     """
 
     def __init__(self, scenario: str | Scenario = DEFAULT_SCENARIO, num_episodes: int = 1,
-                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, **overrides: Any) -> None:
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, obs_dtype: str = "float32",
+                 **overrides: Any) -> None:
         modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
         mode = next((m for m in modes if autoreset_mode in (m, m.value)), None)
         if mode is None:
             raise ValueError(f"autoreset_mode must be one of {modes} (or their values), got {autoreset_mode!r}")
-        self._core = _FlatWorld(scenario, num_episodes, same_step=mode is AutoresetMode.SAME_STEP, overrides=overrides)
+        self._core = _FlatWorld(scenario, num_episodes, same_step=mode is AutoresetMode.SAME_STEP, obs_dtype=obs_dtype,
+                                overrides=overrides)
         self.metadata = {"autoreset_mode": mode, "render_modes": []}
         self.num_envs = self._core.num_envs
         self.single_observation_space = self._core.observation_space

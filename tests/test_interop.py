@@ -1,0 +1,85 @@
+"""Interoperability with the libraries around the envs: observation dtypes, info dictionaries,
+rendering convention and registration, as Gymnasium, PettingZoo and their users expect them."""
+
+import gymnasium
+import numpy as np
+import pytest
+
+import uav_pursuit_env
+from uav_pursuit_env import PursuitGymVectorEnv, PursuitVecEnv
+from uav_pursuit_env.envs.gym_env import PursuitEnv
+
+pytest.importorskip("stable_baselines3")
+
+VECTOR_ENVS = [PursuitVecEnv, PursuitGymVectorEnv]
+
+
+def vector_reset(env):
+    """A vector env's first observations, whichever API it has."""
+    out = env.reset()
+    return out[0] if isinstance(out, tuple) else out
+
+
+def parallel_episode(obs_dtype: str, mode: str, steps: int = 30) -> tuple[list, list, list]:
+    """Observations, states and rewards of a seeded episode under seeded random actions."""
+    env = uav_pursuit_env.parallel_env("cooperative", obs_mode=mode, obs_dtype=obs_dtype, max_steps=steps)
+    rng = np.random.default_rng(3)
+    obs, _ = env.reset(seed=11)
+    observations, states, rewards = [obs], [env.state()], []
+    while env.agents:
+        actions = {a: rng.uniform(-1.1, 1.1, env.action_space(a).shape).astype(np.float32) for a in env.agents}
+        obs, reward, *_ = env.step(actions)
+        observations.append(obs)
+        states.append(env.state())
+        rewards.append(reward)
+    return observations, states, rewards
+
+
+# ---------------------------------------------------------------------------------------------
+# observation dtype
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("obs_dtype", ["float32", "float64"])
+def test_every_env_hands_out_observations_of_its_spaces_dtype(obs_dtype):
+    """float32 by default (as Gymnasium, MPE and VMAS), float64 on request, spaces to match."""
+    dtype = np.dtype(obs_dtype)
+    kwargs = {} if obs_dtype == "float32" else {"obs_dtype": obs_dtype}
+    par = uav_pursuit_env.parallel_env("cooperative", **kwargs)
+    obs, _ = par.reset(seed=0)
+    step_obs = par.step({a: par.action_space(a).sample() for a in par.agents})[0]
+    assert par.observation_space("chaser_0").dtype == dtype and par.state_space.dtype == dtype
+    assert all(o.dtype == dtype for o in (*obs.values(), *step_obs.values(), par.state()))
+    assert all(par.observation_space(a).contains(o) for a, o in step_obs.items())
+    aec = uav_pursuit_env.env("cooperative", **kwargs)
+    aec.reset(seed=0)
+    assert aec.observe("chaser_0").dtype == dtype and aec.observation_space("chaser_0").dtype == dtype
+    gym = gymnasium.make(uav_pursuit_env.GYM_ID, **kwargs)
+    first, _ = gym.reset(seed=0)
+    assert gym.observation_space.dtype == dtype and first.dtype == dtype
+    assert gym.step(gym.action_space.sample())[0].dtype == dtype
+    for cls in VECTOR_ENVS:
+        venv = cls("cooperative", num_episodes=2, **kwargs)
+        space = getattr(venv, "single_observation_space", venv.observation_space)
+        assert space.dtype == dtype and vector_reset(venv).dtype == dtype
+
+
+@pytest.mark.parametrize("mode", ["truth", "measurement", "estimate"])
+def test_the_dtype_changes_only_the_observations_not_the_episode(mode):
+    """The world computes in float64 either way: float32 observations are the float64 ones, rounded."""
+    obs32, states32, rewards32 = parallel_episode("float32", mode)
+    obs64, states64, rewards64 = parallel_episode("float64", mode)
+    assert rewards32 == rewards64 and len(obs32) == len(obs64) == 31
+    for o32, o64 in zip(obs32, obs64):
+        assert all(np.array_equal(o32[a], o64[a].astype(np.float32)) for a in o64)
+    assert all(np.array_equal(s32, s64.astype(np.float32)) for s32, s64 in zip(states32, states64))
+
+
+@pytest.mark.parametrize("make", [
+    lambda dtype: uav_pursuit_env.parallel_env(obs_dtype=dtype),
+    lambda dtype: PursuitEnv(obs_dtype=dtype),
+    lambda dtype: PursuitVecEnv(obs_dtype=dtype),
+    lambda dtype: PursuitGymVectorEnv(obs_dtype=dtype),
+])
+@pytest.mark.parametrize("dtype", ["float16", "int32", None, "double precision"])
+def test_a_bad_obs_dtype_is_refused_by_name(make, dtype):
+    with pytest.raises(ValueError, match=r"obs_dtype must be one of \('float32', 'float64'\)"):
+        make(dtype)

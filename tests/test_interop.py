@@ -8,6 +8,7 @@ import pytest
 import uav_pursuit_env
 from uav_pursuit_env import PursuitGymVectorEnv, PursuitVecEnv
 from uav_pursuit_env.envs.gym_env import PursuitEnv
+from uav_pursuit_env.scenarios import FaultConfig, LinkFaults, SensorFaults
 
 pytest.importorskip("stable_baselines3")
 
@@ -83,3 +84,46 @@ def test_the_dtype_changes_only_the_observations_not_the_episode(mode):
 def test_a_bad_obs_dtype_is_refused_by_name(make, dtype):
     with pytest.raises(ValueError, match=r"obs_dtype must be one of \('float32', 'float64'\)"):
         make(dtype)
+
+
+# ---------------------------------------------------------------------------------------------
+# infos
+# ---------------------------------------------------------------------------------------------
+FAULTY = {"faults": FaultConfig(links=LinkFaults(loss=0.2), sensors=SensorFaults(dropout=0.1))}
+
+
+@pytest.mark.parametrize("overrides", [{"obs_mode": "truth"}, {"obs_mode": "measurement", **FAULTY},
+                                       {"obs_mode": "estimate", **FAULTY}], ids=["truth", "faults", "estimate"])
+def test_reset_infos_have_the_step_infos_keys_with_the_initial_states_values(overrides):
+    env = uav_pursuit_env.parallel_env("cooperative", **overrides)
+    _, reset_infos = env.reset(seed=5)
+    world = env.world
+    slots = world.slots()[0]
+    zero = {a: np.zeros(env.action_space(a).shape, np.float32) for a in env.agents}
+    for i, (agent, info) in enumerate(reset_infos.items()):
+        assert info["distance_to_slot"] == pytest.approx(np.linalg.norm(world.chasers[0, i, :3] - slots[i]), rel=1e-12)
+        assert info["distance_to_target"] == pytest.approx(
+            np.linalg.norm(world.chasers[0, i, :3] - world.target[0, :3]), rel=1e-12)
+        assert info["pinned"] == bool(world.topology_at(world.time)[1][0, i] > 0)
+        assert info["effort"] == 0.0 and not info["action_clipped"] and not info["command_saturated"]
+    _, _, _, _, step_infos = env.step(zero)
+    for agent in env.possible_agents:
+        assert set(reset_infos[agent]) == set(step_infos[agent]), agent
+        assert {k: type(v) for k, v in reset_infos[agent].items()} == {k: type(v) for k, v in step_infos[agent].items()}
+    gym = gymnasium.make(uav_pursuit_env.GYM_ID)
+    _, info = gym.reset(seed=0)
+    assert set(info) == set(gym.step(gym.action_space.sample())[4])
+
+
+def test_every_agent_gets_its_own_copy_of_every_array_in_its_infos():
+    env = uav_pursuit_env.parallel_env("cooperative", obs_mode="estimate", **FAULTY)
+    for infos in (env.reset(seed=0)[1], env.step({a: env.action_space(a).sample() for a in env.agents})[4]):
+        arrays = [(agent, key, value) for agent, info in infos.items() for key, value in info.items()
+                  if isinstance(value, np.ndarray)]
+        assert {key for _, key, _ in arrays} >= {"adjacency", "delivered_adjacency", "slot_error"}
+        for n, (agent, key, value) in enumerate(arrays):
+            assert value.base is None or not any(np.shares_memory(value, other) for *_, other in arrays[n + 1:]), \
+                (agent, key)
+            assert not any(np.shares_memory(value, w) for w in vars(env.world).values() if isinstance(w, np.ndarray))
+        infos["chaser_0"]["adjacency"][:] = -1.0  # a consumer that edits its copy touches nobody else's
+        assert (infos["chaser_1"]["adjacency"] >= 0).all()

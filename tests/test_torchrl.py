@@ -188,8 +188,6 @@ def test_the_pettingzoo_wrapper_hands_out_float32_observations():
     assert env.rollout(2)["next", GROUP, "observation"].dtype == torch.float32
 
 
-@pytest.mark.xfail(strict=True, reason="empty reset infos: PettingZooWrapper builds its info spec from reset(), "
-                                       "whose infos are empty, so distance_to_slot and the rest vanish")
 def test_the_pettingzoo_wrapper_carries_the_step_diagnostics():
     env = pettingzoo_wrapper()
     assert (GROUP, "info", "distance_to_slot") in env.observation_spec.keys(True, True)
@@ -206,9 +204,8 @@ def test_check_env_specs_on_the_gym_wrapper():
     check_env_specs(GymWrapper(gymnasium.make(uav_pursuit_env.GYM_ID)), seed=0)
 
 
-@pytest.mark.xfail(strict=True, reason="empty reset infos (auto_register_info_dict then needs a TensorDictPrimer "
-                                       "transform) and Python-scalar info values (TorchRL's default info reader "
-                                       "reads value.dtype, which a Python float lacks)")
+@pytest.mark.xfail(strict=True, reason="Python-scalar info values: TorchRL's default info reader reads "
+                                       "value.dtype, which a Python float or bool lacks")
 def test_the_gym_wrapper_reads_the_infos_without_a_transform():
     env = GymWrapper(gymnasium.make(uav_pursuit_env.GYM_ID))
     registered = env.auto_register_info_dict()

@@ -147,7 +147,7 @@ class PursuitParallelEnv(ParallelEnv):
         self._closed = False
         if self._renderer is not None:
             self._renderer.reset()
-        infos = {a: {} for a in self.agents}
+        infos = self._infos(self.world.info())
         self._record_frame()
         return {a: obs[i] for i, a in enumerate(self.agents)}, infos
 
@@ -175,8 +175,9 @@ class PursuitParallelEnv(ParallelEnv):
         return observations, reward, terminations, truncations, infos
 
     def _infos(self, info: StepInfo) -> dict[str, dict[str, Any]]:
-        adjacency = info.adjacency[0].copy()
-        delivered = None if info.delivered is None else info.delivered[0].copy()
+        """Per-agent infos of episode 0's diagnostics; every array is the agent's own copy."""
+        adjacency = info.adjacency[0]
+        delivered = None if info.delivered is None else info.delivered[0]
         out = {}
         # one conversion per field (Python floats and bools), not one per agent and field
         rows = zip(info.distance_to_slot[0].tolist(), info.distance_to_target[0].tolist(),
@@ -193,7 +194,7 @@ class PursuitParallelEnv(ParallelEnv):
                 "collided": collided,
                 "crashed": crashed,
                 "pinned": pinned,
-                "adjacency": adjacency,
+                "adjacency": adjacency.copy(),
                 "effort": effort,
             }
             if info.own_nees is not None:
@@ -203,7 +204,7 @@ class PursuitParallelEnv(ParallelEnv):
                     out[a]["target_estimation_error"] = info.target_error[0, i].copy()
                     out[a]["target_nees"] = float(info.target_nees[0, i])
             if delivered is not None:  # link faults: the links that delivered this period
-                out[a]["delivered_adjacency"] = delivered
+                out[a]["delivered_adjacency"] = delivered.copy()
             if info.seeker_measured is not None:  # sensor faults
                 out[a]["seeker_measured"] = bool(info.seeker_measured[0, i])
                 out[a]["gps_valid"] = bool(info.gps_valid[0, i])

@@ -209,14 +209,7 @@ class PursuitTorchRLEnv(EnvBase):
         started = slice(None) if mask is None else mask
         self._terminated[started] = False
         self._truncated[started] = False
-        w = self.world
-        _, pinning = w.topology_at(w.time)
-        info = {
-            "distance_to_slot": np.linalg.norm(w.chasers[..., :3] - w.slots(), axis=-1),
-            "distance_to_target": np.linalg.norm(w.chasers[..., :3] - w.target[:, None, :3], axis=-1),
-            "pinned": pinning > 0,
-        }
-        return self._output(obs, None, info)
+        return self._output(obs, None, self._step_info(self.world.info()))
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get((GROUP, "action"))
@@ -244,8 +237,7 @@ class PursuitTorchRLEnv(EnvBase):
         group: dict[str, Any] = {k: v[:, None, :].expand(B, N, 1).clone() for k, v in env_flags.items()}
         group["observation"] = self._tensor(obs)
         group["info"] = TensorDict({
-            name: (self._tensor(info[name][..., None], torch.bool if kind == "bool" else None) if name in info
-                   else torch.zeros((B, N, 1), dtype=torch.bool if kind == "bool" else self._dtype, device=self.device))
+            name: self._tensor(info[name][..., None], torch.bool if kind == "bool" else None)
             for name, kind in INFO_FIELDS.items()}, batch_size=(B, N), device=self.device)
         if rewards is not None:
             group["reward"] = self._tensor(rewards[..., None])

@@ -416,16 +416,32 @@ class PursuitWorld:
     def _score(self, applied: np.ndarray, live: np.ndarray, action_clipped: np.ndarray,
                command_saturated: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, StepInfo]:
         """Rewards, episode ends and the step's diagnostics (:data:`.rewards.rewards`)."""
+        reward, terminated, truncated, info = self._diagnose(applied, live, action_clipped, command_saturated)
+        self.done |= terminated | truncated
+        return reward, terminated, truncated, info
+
+    def info(self) -> StepInfo:
+        """The diagnostics of the current state (the envs' reset infos): what a step ending here
+        reports, for an action of zero effort that was neither clipped nor saturated. Draws
+        nothing and changes nothing."""
+        B, N = self.batch_size, self.n
+        unflagged = np.zeros((B, N), dtype=bool)
+        *_, info = self._diagnose(np.zeros((B, N, self.action_dim)), ~self.done, unflagged, unflagged.copy())
+        return info
+
+    def _diagnose(self, applied: np.ndarray, live: np.ndarray, action_clipped: np.ndarray,
+                  command_saturated: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, StepInfo]:
+        """Rewards, episode ends and diagnostics of the current state after ``applied`` actions."""
         B, N = self.batch_size, self.n
         slot_error, distance_to_target = np.empty((B, N, 3)), np.empty((B, N))
         distance, effort, reward = np.empty((B, N)), np.empty((B, N)), np.empty((B, N))
         crashed, collided = np.empty((B, N), dtype=bool), np.empty((B, N), dtype=bool)
         terminated, truncated = np.empty(B, dtype=bool), np.empty(B, dtype=bool)
+        offsets = self._slot_offsets
         if self.scenario.formation_frame == "heading":
-            self._slot_offsets = np.ascontiguousarray(heading_offsets(self._formation, self.target[:, None, CHI]))
-        rewards(self.chasers, self.target, self._slot_offsets, applied, live, self.steps, self._reward_params,
+            offsets = np.ascontiguousarray(heading_offsets(self._formation, self.target[:, None, CHI]))
+        rewards(self.chasers, self.target, offsets, applied, live, self.steps, self._reward_params,
                 slot_error, distance, distance_to_target, crashed, collided, effort, reward, terminated, truncated)
-        self.done |= terminated | truncated
         A, b = self.topology_at(self.time)
         info = StepInfo(distance_to_slot=distance, distance_to_target=distance_to_target, slot_error=slot_error,
                         action_clipped=action_clipped, command_saturated=command_saturated, collided=collided,

@@ -127,3 +127,29 @@ def test_every_agent_gets_its_own_copy_of_every_array_in_its_infos():
             assert not any(np.shares_memory(value, w) for w in vars(env.world).values() if isinstance(w, np.ndarray))
         infos["chaser_0"]["adjacency"][:] = -1.0  # a consumer that edits its copy touches nobody else's
         assert (infos["chaser_1"]["adjacency"] >= 0).all()
+
+
+# ---------------------------------------------------------------------------------------------
+# rendering
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("make", [lambda: uav_pursuit_env.parallel_env(render_mode="human", max_steps=3),
+                                  lambda: gymnasium.make(uav_pursuit_env.GYM_ID, render_mode="human", max_steps=3)],
+                         ids=["parallel", "gymnasium"])
+def test_human_mode_renders_in_reset_and_step(monkeypatch, make):
+    """Gymnasium's convention: a human-mode env draws itself; the window is fed the scene of every state."""
+    matplotlib = pytest.importorskip("matplotlib")
+    matplotlib.use("Agg")
+    from uav_pursuit_env.envs.render import SceneRenderer
+
+    shown = []
+    monkeypatch.setattr(SceneRenderer, "show", lambda self, frame: shown.append(frame))
+    env = make()
+    env.reset(seed=0)
+    assert len(shown) == 1 and shown[0].ndim == 3
+    space = env.action_space("chaser_0") if hasattr(env, "possible_agents") else env.action_space
+    for k in range(3):
+        action = space.sample()
+        env.step({a: action for a in env.agents} if hasattr(env, "possible_agents") else action)
+        assert len(shown) == k + 2
+    assert not np.array_equal(shown[0], shown[-1])  # the scene moved on
+    env.close()

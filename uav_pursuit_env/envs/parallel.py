@@ -82,8 +82,9 @@ class PursuitParallelEnv(ParallelEnv):
     ``infos["gps_valid"]`` (estimate mode: ``infos["seeker_rejected"]``, the env's outlier gate).
 
     ## Arguments
-    ``scenario`` (preset name or ``Scenario``), ``render_mode`` (``"human"``, ``"rgb_array"``;
-    ``render()`` before the first ``reset()`` or after ``close()`` raises a ``RuntimeError``),
+    ``scenario`` (preset name or ``Scenario``), ``render_mode`` (``"human"``: ``reset()`` and ``step()``
+    update a window; ``"rgb_array"``: ``render()`` returns the frame; ``render()`` before the first
+    ``reset()`` or after ``close()`` raises a ``RuntimeError``),
     ``max_cycles`` (alias of ``max_steps``), ``obs_dtype`` (``"float32"``, default, or ``"float64"``:
     the dtype of observations, ``state()`` and their spaces; the world computes in float64 either
     way, so the episodes are the same), and any ``Scenario`` field as a keyword override, plus
@@ -228,6 +229,8 @@ class PursuitParallelEnv(ParallelEnv):
 
     # -- rendering -----------------------------------------------------------------------------
     def _record_frame(self) -> None:
+        """Record the scene for rendering; in ``human`` mode also draw it into the window (Gymnasium's
+        convention: ``reset()`` and ``step()`` render, no ``render()`` call needed)."""
         if self.render_mode is None:
             return
         if self._renderer is None:
@@ -235,10 +238,12 @@ class PursuitParallelEnv(ParallelEnv):
 
             self._renderer = SceneRenderer(self.scenario)
         self._renderer.record(self.world)
+        if self.render_mode == "human":
+            self._renderer.show(self._renderer.draw())
 
     def render(self):
-        """The current frame (``rgb_array``) or a window update (``human``); ``None`` without a
-        render mode. Before the first ``reset()``, or after ``close()`` until the next ``reset()``,
+        """The current frame (``rgb_array``) or a window update (``human``, which ``reset()`` and
+        ``step()`` already do); ``None`` without a render mode. Before the first ``reset()``, or after ``close()`` until the next ``reset()``,
         there is no scene to draw: a ``RuntimeError`` says so."""
         if self.render_mode is None:
             gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")

@@ -153,3 +153,44 @@ def test_human_mode_renders_in_reset_and_step(monkeypatch, make):
         assert len(shown) == k + 2
     assert not np.array_equal(shown[0], shown[-1])  # the scene moved on
     env.close()
+
+
+# ---------------------------------------------------------------------------------------------
+# registration
+# ---------------------------------------------------------------------------------------------
+def test_the_registered_time_limit_is_the_envs_own_episode_length():
+    spec = gymnasium.spec(uav_pursuit_env.GYM_ID)
+    assert spec.max_episode_steps == PursuitEnv().scenario.max_steps == 400
+    wrapped = gymnasium.make(uav_pursuit_env.GYM_ID)
+    raw = PursuitEnv()
+    wrapped.reset(seed=2)
+    raw.reset(seed=2)
+    rng = np.random.default_rng(0)
+    for step in range(1, 401):
+        action = rng.uniform(-1, 1, raw.action_space.shape).astype(np.float32)
+        *_, term, trunc, _ = wrapped.step(action)
+        *_, raw_term, raw_trunc, _ = raw.step(action)
+        assert (term, trunc) == (raw_term, raw_trunc) == (False, step == 400), step  # one limit, not two
+
+
+def test_make_vec_builds_the_packages_vector_env():
+    venv = gymnasium.make_vec(uav_pursuit_env.GYM_ID, num_envs=4, vectorization_mode="vector_entry_point")
+    assert isinstance(venv, PursuitGymVectorEnv)
+    assert venv.num_envs == venv.num_episodes == 4 and venv.scenario == uav_pursuit_env.make_scenario("pursuit")
+    assert venv.single_observation_space == gymnasium.make(uav_pursuit_env.GYM_ID).observation_space
+    short = gymnasium.make_vec(uav_pursuit_env.GYM_ID, num_envs=2, max_episode_steps=5, obs_mode="measurement")
+    assert isinstance(short, PursuitGymVectorEnv) and short.scenario.max_steps == 5
+    short.reset(seed=0)
+    truncated = [short.step(short.action_space.sample())[3].all() for _ in range(5)]
+    assert truncated == [False] * 4 + [True]
+    team = gymnasium.make_vec(uav_pursuit_env.GYM_ID, num_envs=6, scenario="cooperative")
+    assert team.num_episodes == 2 and team.n_agents == 3
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"num_envs": 4, "scenario": "cooperative"}, "num_envs must be a positive multiple of the scenario's 3 chaser"),
+    ({"num_envs": 2, "max_episode_steps": 5, "max_steps": 6}, "name the same episode length"),
+])
+def test_make_vec_refuses_inconsistent_sizes(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        gymnasium.make_vec(uav_pursuit_env.GYM_ID, vectorization_mode="vector_entry_point", **kwargs)

@@ -35,7 +35,9 @@ def __getattr__(name: str):
 
 GYM_ID = "uav_pursuit_env/Pursuit-v0"
 if GYM_ID not in _gymnasium.registry:
-    _gymnasium.register(id=GYM_ID, entry_point="uav_pursuit_env.envs.gym_env:PursuitEnv")
+    _gymnasium.register(id=GYM_ID, entry_point="uav_pursuit_env.envs.gym_env:PursuitEnv",
+                        vector_entry_point="uav_pursuit_env.envs.vector:make_gym_vector_env",
+                        max_episode_steps=PRESETS["pursuit"]().max_steps)
 
 
 def _register_pettingzoo() -> None:

@@ -22,7 +22,14 @@ class PursuitEnv(gymnasium.Env):
 
     ## Arguments
     ``scenario`` (preset name or ``Scenario`` with one chaser), ``render_mode``, ``obs_dtype``
-    (``"float32"``, default, or ``"float64"``), and any ``Scenario`` field as a keyword override (e.g. ``obs_mode="measurement"``, ``max_steps=800``).
+    (``"float32"``, default, or ``"float64"``), and any ``Scenario`` field as a keyword override
+    (e.g. ``obs_mode="measurement"``, ``max_steps=800``).
+
+    ## Registration
+    ``gymnasium.make`` adds a ``TimeLimit`` of the registered ``max_episode_steps``, the default
+    ``max_steps`` (400), so the two truncate on the same step; with ``max_steps=K`` pass
+    ``max_episode_steps=K`` too. ``gymnasium.make_vec`` builds
+    :class:`~uav_pursuit_env.envs.vector.PursuitGymVectorEnv` (:func:`~uav_pursuit_env.envs.vector.make_gym_vector_env`).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}

@@ -321,3 +321,26 @@ class PursuitGymVectorEnv(_Views, gymnasium.vector.VectorEnv):
                 final[k] = row
             infos["final_obs"], infos["_final_obs"] = final, mask
         return tr.obs, tr.rewards, tr.terminated, tr.truncated, infos
+
+
+def make_gym_vector_env(num_envs: int = 1, scenario: str | Scenario = "pursuit", max_episode_steps: int | None = None,
+                        **kwargs: Any) -> PursuitGymVectorEnv:
+    """The ``vector_entry_point`` of ``"uav_pursuit_env/Pursuit-v0"``:
+    ``gymnasium.make_vec(GYM_ID, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)``.
+
+    ``num_envs`` counts sub-envs as Gymnasium does, one per chaser: ``num_envs / n_chasers`` episodes
+    (``num_envs`` must be a multiple of the team size; the registered scenario, ``"pursuit"``, has
+    one chaser). ``max_episode_steps`` (Gymnasium's name, which ``make_vec`` passes from the spec)
+    is the scenario's ``max_steps``: the vector env truncates its episodes itself. ``kwargs`` are
+    :class:`PursuitGymVectorEnv`'s (``autoreset_mode``, ``obs_dtype``, ``Scenario`` fields).
+    """
+    if max_episode_steps is not None:
+        if kwargs.get("max_steps", max_episode_steps) != max_episode_steps:
+            raise ValueError(f"max_episode_steps ({max_episode_steps!r}) and max_steps ({kwargs['max_steps']!r}) "
+                             "name the same episode length: give one")
+        kwargs["max_steps"] = max_episode_steps
+    n = make_scenario(scenario, **{k: v for k, v in kwargs.items() if k == "n_chasers"}).n_chasers
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1 or num_envs % n:
+        raise ValueError(f"num_envs must be a positive multiple of the scenario's {n} chaser(s) (one sub-env per "
+                         f"chaser), got {num_envs!r}")
+    return PursuitGymVectorEnv(scenario, num_episodes=int(num_envs) // n, **kwargs)

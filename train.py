@@ -470,12 +470,6 @@ def _callbacks(config: Any, run: rundir.RunDirectory, label: str, t0: float, sto
                 self.history[key]["mean"].append(mean)
                 self.history[key]["std"].append(std)
                 self.logger.record(f"eval/{key}", mean)
-            finite = self.training_env
-            while finite is not None and not isinstance(finite, sb3.FiniteObservations):
-                finite = getattr(finite, "venv", None)
-            if finite is not None:
-                self.logger.record("env/nonfinite_observation_steps", finite.nonfinite_steps)
-                self.history["nonfinite_observation_steps"] = finite.nonfinite_steps
             self.logger.dump(self.boundary)
             rundir.write_json(curve, self.history)
             if summary["return"][0] > self.best:

@@ -11,10 +11,9 @@ pinned bit, formation offset, neighbour slots). Two vector envs give that view:
   MDP, several times slower; SuperSuit does not mark time-limit truncations, so SB3 treats them as
   terminations there).
 
-The training stack, inside out: the vector env, :class:`FiniteObservations` (a guard, see there),
-:class:`FeatureObservations` (the network input, :func:`egocentric_features`), optionally
-:class:`PotentialShaping` (training-only reward shaping; native vector env only) and SB3's
-``VecNormalize`` (running observation and reward normalisation).
+The training stack, inside out: the vector env, :class:`FeatureObservations` (the network input,
+:func:`egocentric_features`), optionally :class:`PotentialShaping` (training-only reward shaping;
+native vector env only) and SB3's ``VecNormalize`` (running observation and reward normalisation).
 
 A saved model is an SB3 ``.zip`` with one extra entry, ``uav_pursuit_config.json``: the
 :class:`PolicyConfig` that made it -- algorithm, scenario and overrides, observation layout,
@@ -154,7 +153,7 @@ class PolicyConfig:
 
     def network_input(self, obs: np.ndarray) -> np.ndarray:
         """The env's observations ``(..., D)`` as the network sees them before normalisation."""
-        obs = np.nan_to_num(np.asarray(obs, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)  # see FiniteObservations
+        obs = np.asarray(obs, dtype=np.float64)
         if self.features == "egocentric":
             return egocentric_features(obs, self.observation_layout)
         return obs.astype(np.float32)
@@ -228,38 +227,6 @@ def read_config(path: str | Path) -> PolicyConfig:
 # ---------------------------------------------------------------------------------------------
 # vector envs and models
 # ---------------------------------------------------------------------------------------------
-class FiniteObservations(VecEnvWrapper):
-    """Replace non-finite observation entries by 0 and count the steps that had any.
-
-    A workaround, not a feature: in ``estimate`` mode the env-run target EKF's covariance can lose
-    positive semi-definiteness when its estimate diverges under erratic (exploring) chaser motion,
-    and the observation's 1-sigma entries (``sqrt`` of the diagonal) become NaN; one NaN would
-    poison ``VecNormalize``'s running statistics and the networks for good. ``nonfinite_steps``
-    counts the affected sub-env steps (train.py logs it); the env itself should be fixed.
-    """
-
-    def __init__(self, venv: VecEnv) -> None:
-        super().__init__(venv)
-        self.nonfinite_steps = 0
-
-    def _clean(self, obs: np.ndarray) -> np.ndarray:
-        bad = ~np.isfinite(obs)
-        if bad.any():
-            self.nonfinite_steps += int(bad.any(axis=1).sum())
-            obs = np.where(bad, 0.0, obs).astype(obs.dtype)
-        return obs
-
-    def reset(self) -> np.ndarray:
-        return self._clean(self.venv.reset())
-
-    def step_wait(self):
-        obs, rewards, dones, infos = self.venv.step_wait()
-        for info in infos:
-            if "terminal_observation" in info:
-                info["terminal_observation"] = self._clean(np.asarray(info["terminal_observation"])[None])[0]
-        return self._clean(obs), rewards, dones, infos
-
-
 FEATURES = ("egocentric", "raw")
 
 
@@ -427,8 +394,8 @@ def make_vec_env(scenario: str = DEFAULT_SCENARIO, n_envs: int = 8, seed: int | 
     ``vec`` is ``"native"`` (:class:`~uav_pursuit_env.envs.vector.PursuitVecEnv`) or ``"supersuit"``
     (ParallelEnv -> ``pettingzoo_env_to_vec_env_v1`` -> ``concat_vec_envs_v1``, with ``VecMonitor``
     for episode statistics); with ``residual_scale`` the actions are residuals of the scripted
-    controller's (:mod:`uav_pursuit_env.envs.wrappers`). Wrapped in :class:`FiniteObservations` and,
-    for ``features="egocentric"``, :class:`FeatureObservations`.
+    controller's (:mod:`uav_pursuit_env.envs.wrappers`). Wrapped, for ``features="egocentric"``, in
+    :class:`FeatureObservations`.
     """
     check_choice(vec, VEC_BACKENDS, "vec")
     check_choice(features, FEATURES, "features")
@@ -451,7 +418,6 @@ def make_vec_env(scenario: str = DEFAULT_SCENARIO, n_envs: int = 8, seed: int | 
                                                                   base_class="stable_baselines3")))
         if seed is not None:
             venv.seed(seed)
-    venv = FiniteObservations(venv)
     if features == "egocentric":
         venv = FeatureObservations(venv, observation_layout(make_scenario(scenario, **overrides)))
     return venv

@@ -8,7 +8,7 @@ import pytest
 import uav_pursuit_env
 from uav_pursuit_env import PursuitGymVectorEnv, PursuitVecEnv
 from uav_pursuit_env.envs.gym_env import PursuitEnv
-from uav_pursuit_env.scenarios import FaultConfig, LinkFaults, SensorFaults
+from uav_pursuit_env.scenarios import EstimationConfig, FaultConfig, LinkFaults, SensorFaults
 
 pytest.importorskip("stable_baselines3")
 
@@ -194,3 +194,32 @@ def test_make_vec_builds_the_packages_vector_env():
 def test_make_vec_refuses_inconsistent_sizes(kwargs, message):
     with pytest.raises(ValueError, match=message):
         gymnasium.make_vec(uav_pursuit_env.GYM_ID, vectorization_mode="vector_entry_point", **kwargs)
+
+
+# ---------------------------------------------------------------------------------------------
+# finite observations
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("overrides", [
+    {}, {"seeker": "ground"},
+    {"faults": FaultConfig(sensors=SensorFaults(outlier=0.2, dropout=0.3))},
+    {"seeker": "ground", "estimation": EstimationConfig(target_filter="literal", fusion="none")},
+], ids=["default", "ground-seeker", "glint-dropout", "ground-literal"])
+def test_estimate_mode_observations_stay_finite_under_adversarial_actions(overrides):
+    """Bang-bang actions flipping every few steps, out-of-range ones, and a filter broken on purpose:
+    the 1-sigma entries (square roots of covariance diagonals) never turn NaN, because a filter whose
+    covariance is no longer positive definite restarts before it is observed."""
+    venv = PursuitVecEnv("cooperative", num_episodes=4, seed=0, obs_mode="estimate", max_steps=150, **overrides)
+    rng = np.random.default_rng(0)
+    obs = venv.reset()
+    filters = venv.world.filters
+    assert np.isfinite(obs).all()
+    for k in range(320):
+        if k == 100:  # a diverged own filter: negative variances
+            filters.own.covariance[0, 0] = -np.eye(filters.own.covariance.shape[-1])
+        flip = 1.0 if (k // 3) % 2 else -1.0
+        actions = {0: rng.choice([-1.0, 1.0], venv.action_space.shape), 1: np.full(venv.action_space.shape, flip),
+                   2: rng.uniform(-5.0, 5.0, venv.action_space.shape)}[k % 3]
+        obs, _, _, infos = venv.step(np.tile(actions, (venv.num_envs, 1)))
+        assert np.isfinite(obs).all(), k
+        assert all(np.isfinite(info["terminal_observation"]).all() for info in infos if "terminal_observation" in info)
+    assert filters.repairs >= 1

@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -30,6 +31,36 @@ def real(name: str, value: Any) -> float:
         raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
     return float(value)
 
+
+def check_keywords(function: str, given: Iterable[str], accepted: Iterable[str]) -> None:
+    """Refuse keyword names ``given`` outside ``accepted`` in Python's own wording, ``"<function>() got
+    an unexpected keyword argument 'x'"`` (which callers such as TorchRL's ``GymEnv`` recognise and
+    retry without the keyword), followed by the accepted names."""
+    accepted = set(accepted)
+    unknown = [name for name in given if name not in accepted]
+    if not unknown:
+        return
+    first, rest = unknown[0], unknown[1:]
+    also = f" (and {', '.join(map(repr, rest))})" if rest else ""
+    raise TypeError(f"{function}() got an unexpected keyword argument {first!r}{also}; "
+                    f"accepted: {sorted(accepted)}")
+
+
+
+#: The observation dtypes an env can hand out (``obs_dtype``); the world computes in float64.
+OBS_DTYPES = ("float32", "float64")
+
+
+def observation_dtype(value: Any, name: str = "obs_dtype") -> np.dtype:
+    """``"float32"`` or ``"float64"`` (or the NumPy type or dtype) as a NumPy dtype, else a
+    ``ValueError`` naming ``name``."""
+    try:
+        dtype = np.dtype(value) if not isinstance(value, bool) and value is not None else None
+    except TypeError:
+        dtype = None
+    if dtype is None or dtype.name not in OBS_DTYPES:
+        raise ValueError(f"{name} must be one of {OBS_DTYPES}, got {value!r}")
+    return dtype
 
 def finite_positive(name: str, value: Any) -> float:
     """A finite number > 0 (``TypeError`` for a non-number, ``ValueError`` otherwise)."""

@@ -21,11 +21,14 @@ twice, serially and with numba's ``parallel=True`` over contiguous blocks of row
 argument ``chunks``, see :func:`block`), used from ``min_rows`` rows per thread on. Rows are
 independent and each is computed by the same instructions in either build, so results are
 bit-identical whatever the thread count. ``numba.set_num_threads(1)`` (or ``NUMBA_NUM_THREADS=1``)
-turns threading off; ``NUMBA_THREADING_LAYER`` is respected. A forked child process (process
-pools, ``AsyncVectorEnv``) runs every kernel serially: GNU OpenMP, numba's usual layer on Linux,
-does not survive a fork, and the parent's threads would oversubscribe the cores anyway. A call
-made while another thread is inside a threaded kernel runs serially (numba's ``workqueue`` layer
-does not allow concurrent launches).
+turns threading off. The threading layer is numba's ``workqueue`` unless ``NUMBA_THREADING_LAYER``
+names another: GNU OpenMP, numba's first choice on Linux, spins its idle threads, and on a machine
+where another process holds a core (a training run beside the env, a second env process) its
+threaded step took 4-8x the serial one here, where ``workqueue`` only loses the parallel gain. A
+forked child process (process pools, ``AsyncVectorEnv``) runs every kernel serially: the parent's
+threads would oversubscribe the cores, and GNU OpenMP does not survive a fork. A call made while
+another thread is inside a threaded kernel runs serially (``workqueue`` does not allow concurrent
+launches).
 
 numba's disk cache keys a kernel on its own source file only: after editing an inline helper
 that a kernel of *another* module calls (e.g. :func:`.sim.state.wrap`), delete the
@@ -47,6 +50,8 @@ from numba import njit
 from numba.core import event
 
 PATHS = ("compiled", "reference")
+if "NUMBA_THREADING_LAYER" not in os.environ:  # see the module docstring
+    numba.config.THREADING_LAYER = "workqueue"
 #: Options of every compiled body: cached compilation, NumPy's floating-point error model (0/0 is
 #: NaN, as in the NumPy references, instead of Python's ZeroDivisionError).
 OPTIONS = {"cache": True, "error_model": "numpy"}

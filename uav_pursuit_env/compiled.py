@@ -21,11 +21,14 @@ twice, serially and with numba's ``parallel=True`` over contiguous blocks of row
 argument ``chunks``, see :func:`block`), used from ``min_rows`` rows per thread on. Rows are
 independent and each is computed by the same instructions in either build, so results are
 bit-identical whatever the thread count. ``numba.set_num_threads(1)`` (or ``NUMBA_NUM_THREADS=1``)
-turns threading off; ``NUMBA_THREADING_LAYER`` is respected. A forked child process (process
-pools, ``AsyncVectorEnv``) runs every kernel serially: GNU OpenMP, numba's usual layer on Linux,
-does not survive a fork, and the parent's threads would oversubscribe the cores anyway. A call
-made while another thread is inside a threaded kernel runs serially (numba's ``workqueue`` layer
-does not allow concurrent launches).
+turns threading off. The threading layer is numba's ``workqueue`` unless ``NUMBA_THREADING_LAYER``
+names another: GNU OpenMP, numba's first choice on Linux, spins its idle threads, and on a machine
+where another process holds a core (a training run beside the env, a second env process) its
+threaded step took 4-8x the serial one here, where ``workqueue`` only loses the parallel gain. A
+forked child process (process pools, ``AsyncVectorEnv``) runs every kernel serially: the parent's
+threads would oversubscribe the cores, and GNU OpenMP does not survive a fork. A call made while
+another thread is inside a threaded kernel runs serially (``workqueue`` does not allow concurrent
+launches).
 
 numba's disk cache keys a kernel on its own source file only: after editing an inline helper
 that a kernel of *another* module calls (e.g. :func:`.sim.state.wrap`), delete the
@@ -37,14 +40,18 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import sys
 import threading
 import types
 from collections.abc import Callable, Iterator
 
 import numba
 from numba import njit
+from numba.core import event
 
 PATHS = ("compiled", "reference")
+if "NUMBA_THREADING_LAYER" not in os.environ:  # see the module docstring
+    numba.config.THREADING_LAYER = "workqueue"
 #: Options of every compiled body: cached compilation, NumPy's floating-point error model (0/0 is
 #: NaN, as in the NumPy references, instead of Python's ZeroDivisionError).
 OPTIONS = {"cache": True, "error_model": "numpy"}
@@ -83,6 +90,30 @@ def using(path: str) -> Iterator[None]:
     finally:
         use(before)
 
+
+COMPILE_NOTICE = ("uav-pursuit-env: compiling its numba kernels (first use after an install or an upgrade, "
+                  "about 10-20 s; later runs load them from numba's on-disk cache)")
+
+
+class _CompileNotice(event.Listener):
+    """Writes :data:`COMPILE_NOTICE` to stderr once per process, when numba first compiles a body of
+    this package (a cache miss; loading a cached kernel raises no compile event), so that a first
+    run says why it waits rather than appear to hang."""
+
+    def __init__(self) -> None:
+        self.told = False
+
+    def on_start(self, e: event.Event) -> None:
+        module = getattr(getattr(e.data["dispatcher"], "py_func", None), "__module__", "") or ""
+        if not self.told and module.startswith(__package__ + "."):
+            self.told = True
+            print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+
+    def on_end(self, e: event.Event) -> None:
+        pass
+
+
+event.register("numba:compile", _CompileNotice())
 
 #: Cleared in a forked child (see the module docstring), so that it never starts threads.
 _threads_allowed = True
@@ -165,6 +196,13 @@ def kernel(reference: Callable, *, min_rows: int | None = None) -> Callable[[Cal
 def inline(function: Callable) -> Callable:
     """A scalar helper of compiled bodies, inlined into each caller (``numba.njit(inline="always")``)."""
     return njit(inline="always", **OPTIONS)(function)
+
+
+def helper(function: Callable) -> Callable:
+    """A larger helper of compiled bodies, compiled once and called rather than inlined: a body that
+    calls it in several places (e.g. every RK4 stage) compiles in a fraction of the time, for a
+    call's overhead on each use."""
+    return njit(**OPTIONS)(function)
 
 
 @inline

@@ -4,10 +4,12 @@ matrices of a few rows)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
-from ..compiled import OPTIONS, inline
+from ..compiled import OPTIONS, helper, inline
 
 
 @inline
@@ -47,6 +49,28 @@ def matmul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
 
 
 @inline
+def cholesky(P: np.ndarray, L: np.ndarray) -> bool:
+    """``L`` ``(n, n)`` lower triangular with ``L L^T = P`` (the lower triangle of ``P`` read), as
+    LAPACK's ``potrf``; False at the first pivot that is not positive (``P`` not positive definite)."""
+    n = P.shape[0]
+    for j in range(n):
+        d = P[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return False
+        L[j, j] = math.sqrt(d)
+        for i in range(j + 1, n):
+            a = P[i, j]
+            for k in range(j):
+                a -= L[i, k] * L[j, k]
+            L[i, j] = a / L[j, j]
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
+
+
+@helper
 def lu_solve(S: np.ndarray, rhs: np.ndarray, LU: np.ndarray, out: np.ndarray) -> bool:
     """``out = solve(S, rhs)`` (``np.linalg.solve``, LAPACK ``gesv``): LU factorisation of the small
     ``S`` ``(m, m)`` with partial pivoting (row of the largest ``|pivot|``, as ``getrf``), then

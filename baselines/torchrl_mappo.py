@@ -25,7 +25,8 @@ A checkpoint (``.pt``) holds the networks and a :class:`baselines.sb3.PolicyConf
 scenario and overrides, hyperparameters, observation layout, the normalisation statistics, training
 settings): :func:`load_policy` rebuilds the deterministic policy (:class:`TorchRLPolicy`, with
 ``act_batch`` and ``reset`` for :mod:`baselines.evaluate`) and refuses a checkpoint of another
-algorithm or observation layout. :func:`train` checks every argument before anything runs.
+algorithm or observation layout. :func:`train` checks every argument before anything runs
+(:func:`resolve` creates nothing; :func:`train_run` creates the logdir and trains).
 """
 
 from __future__ import annotations
@@ -34,9 +35,8 @@ import dataclasses
 import json
 import math
 import platform
-import tempfile
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -64,7 +64,8 @@ except ImportError as _error:  # the optional "torchrl" extra
 import uav_pursuit_env
 from baselines import sb3
 from baselines.evaluate import VALIDATION_SEED, evaluate
-from uav_pursuit_env.checks import positive_int
+from baselines.rundir import atomic_path, write_json
+from uav_pursuit_env.checks import output_dir, positive_int
 from uav_pursuit_env.envs.torchrl import GROUP, PursuitTorchRLEnv, check_device
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS
 from uav_pursuit_env.sim.world import agent_names
@@ -419,13 +420,8 @@ def save_checkpoint(path: str | Path, modules: Modules, config: sb3.PolicyConfig
                "timesteps": int(timesteps), "actor": modules.actor_net.state_dict(),
                "critic": modules.critic_net.state_dict(),
                "optimizer": optimizer.state_dict() if optimizer is not None else None}
-    with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp", delete=False) as tmp:
-        try:
-            torch.save(payload, tmp)
-        except BaseException:
-            Path(tmp.name).unlink(missing_ok=True)
-            raise
-    Path(tmp.name).replace(path)  # atomic: a reader never sees half a checkpoint
+    with atomic_path(path) as temp:  # a reader never sees half a checkpoint
+        torch.save(payload, temp)
     return path
 
 
@@ -552,22 +548,15 @@ class TrainingRun:
     val_episodes: int
     threads: int
     resume: Path | None
-
-
-def _check_writable(logdir: Path) -> None:
-    try:
-        logdir.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=logdir, prefix=".write-test-"):
-            pass
-    except OSError as exc:
-        raise ValueError(f"logdir {str(logdir)!r} is not writable: {exc.strerror or exc}") from None
+    start: int = 0  # agent timesteps the resume checkpoint was trained for
 
 
 def resolve(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides: Mapping[str, Any] | None = None,
             timesteps: int | None = None, n_envs: int | None = None, seed: int = 0, device: Any = "cpu",
             logdir: str | Path | None = None, hyperparameters: Mapping[str, Any] | None = None,
             val_episodes: int = 8, resume: str | Path | None = None, threads: int = 1) -> TrainingRun:
-    """Check every argument of :func:`train` (nothing is trained, only ``logdir`` is created)."""
+    """Check every argument of :func:`train`: nothing is created, written or trained (``logdir``
+    must exist and take new files, or be creatable)."""
     config = make_config(algo, scenario, overrides, hyperparameters)
     timesteps = positive_int("timesteps", DEFAULT_TIMESTEPS if timesteps is None else timesteps)
     n_envs = positive_int("n_envs", DEFAULT_N_ENVS if n_envs is None else n_envs)
@@ -581,18 +570,28 @@ def resolve(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides: Ma
     if hp["minibatch_frames"] > frames:
         raise ValueError(f"hyperparameter minibatch_frames ({hp['minibatch_frames']}) exceeds the frames of one "
                          f"iteration (n_envs x rollout_steps = {frames})")
+    start = 0
     if resume is not None:
         resume = Path(resume)
-        _, saved = read_checkpoint(resume, algo)
-        sb3.check_layout(saved, config.make_scenario(), f"resume checkpoint {str(resume)!r}")
+        source = f"resume checkpoint {str(resume)!r}"
+        payload, saved = read_checkpoint(resume, algo)
+        sb3.check_layout(saved, config.make_scenario(), source)
+        try:
+            restore_modules(payload, config)
+        except (RuntimeError, KeyError) as exc:  # load_state_dict on networks of another shape
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise ValueError(f"{source} does not fit the networks of these hyperparameters (net_arch "
+                             f"{hp['net_arch']}; it was trained with {saved.hyperparameters.get('net_arch')}): "
+                             f"{first}") from None
+        start = int(payload.get("timesteps", 0))
     name = f"{algo}-{scenario}-{config.make_scenario().obs_mode}-s{seed}"
     logdir = Path(logdir) if logdir is not None else Path("runs") / name
-    _check_writable(logdir)
+    output_dir("logdir", logdir)
     train_settings = {"timesteps": timesteps, "n_envs": n_envs, "seed": int(seed), "device": str(device),
                       "threads": threads, "val_episodes": val_episodes,
                       "resume": None if resume is None else str(resume)}
     config = dataclasses.replace(config, train=train_settings)
-    return TrainingRun(config, logdir, device, timesteps, n_envs, int(seed), val_episodes, threads, resume)
+    return TrainingRun(config, logdir, device, timesteps, n_envs, int(seed), val_episodes, threads, resume, start)
 
 
 def _ppo_loss(modules: Modules, hp: Mapping[str, Any]) -> ClipPPOLoss:
@@ -637,8 +636,10 @@ def _update(loss: ClipPPOLoss, optimizer: torch.optim.Optimizer, buffer: ReplayB
 class _Monitor:
     """Validation on fixed seeds (TensorBoard, ``evaluations.json``, the best model) and checkpoints."""
 
-    def __init__(self, run: TrainingRun, modules: Modules, writer: Any, label: str, t0: float) -> None:
+    def __init__(self, run: TrainingRun, modules: Modules, writer: Any, label: str, t0: float,
+                 on_checkpoint: Callable[[int], None] | None = None) -> None:
         self.run, self.modules, self.writer, self.t0 = run, modules, writer, t0
+        self.on_checkpoint = on_checkpoint
         self.history: dict[str, Any] = {"label": label, "timesteps": [], "wall_clock": []}
         self.best = -math.inf
         self.eval_freq = max(1, run.timesteps // EVALUATIONS)
@@ -659,7 +660,7 @@ class _Monitor:
             self.history[key]["mean"].append(mean)
             self.history[key]["std"].append(std)
             self.writer.add_scalar(f"eval/{key}", mean, timesteps)
-        (run.logdir / "evaluations.json").write_text(json.dumps(self.history, indent=1))
+        write_json(run.logdir / "evaluations.json", self.history)
         if summary["return"][0] > self.best:
             self.best = summary["return"][0]
             save_checkpoint(run.logdir / "best_model.pt", self.modules, run.config, optimizer, timesteps)
@@ -671,6 +672,8 @@ class _Monitor:
         if self.due(before, now, self.checkpoint_freq):
             save_checkpoint(self.run.logdir / "checkpoints" / f"model_{now}_steps.pt", self.modules, self.run.config,
                             optimizer, now)
+            if self.on_checkpoint is not None:
+                self.on_checkpoint(now)
 
 
 def _start(run: TrainingRun) -> tuple[TransformedEnv, Modules, torch.optim.Optimizer, int]:
@@ -723,14 +726,26 @@ def train(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides: Mapp
     and layout. Writes to ``logdir`` (default ``runs/<algo>-<scenario>-<obs_mode>-s<seed>``):
     TensorBoard logs (``tb/``), ``checkpoints/``, ``evaluations.json`` (validation on held-out
     seeds), ``best_model.pt`` and ``final_model.pt``. Every argument is checked first
-    (:func:`resolve`).
+    (:func:`resolve`), before ``logdir`` is created.
     """
     run = resolve(algo, scenario, overrides, timesteps, n_envs, seed, device, logdir, hyperparameters, val_episodes,
                   resume, threads)
-    return _train(run, progress)
+    return train_run(run, progress)
 
 
-def _train(run: TrainingRun, progress: bool) -> dict[str, Any]:
+def iteration_timesteps(config: sb3.PolicyConfig, n_envs: int) -> int:
+    """Agent timesteps of one training iteration: ``n_envs x rollout_steps`` env frames of N agents."""
+    return int(n_envs) * int(config.hyperparameters["rollout_steps"]) * int(config.layout["n_chasers"])
+
+
+def train_run(run: TrainingRun, progress: bool = True, *, stop: Callable[[], bool] | None = None,
+              on_checkpoint: Callable[[int], None] | None = None) -> dict[str, Any]:
+    """Train a resolved ``run`` (:func:`resolve`), creating its logdir; returns what :func:`train` does.
+
+    ``stop`` is asked after every iteration: when it says True, training ends there (the networks
+    have trained on every timestep counted), ``final_model.pt`` is saved without a last validation
+    and the summary says ``interrupted``. ``on_checkpoint(timesteps)`` runs after each checkpoint.
+    """
     from torch.utils.tensorboard import SummaryWriter
     from tqdm.auto import tqdm
 
@@ -738,9 +753,10 @@ def _train(run: TrainingRun, progress: bool) -> dict[str, Any]:
     torch.set_num_threads(run.threads)
     hp, n = run.config.hyperparameters, int(run.config.layout["n_chasers"])
     t0 = time.time()
+    run.logdir.mkdir(parents=True, exist_ok=True)
     env, modules, optimizer, done = _start(run)
     frames_per_batch = run.n_envs * hp["rollout_steps"]
-    iterations = math.ceil(run.timesteps / (frames_per_batch * n))
+    iterations = math.ceil(run.timesteps / iteration_timesteps(run.config, run.n_envs))
     loss = _ppo_loss(modules, hp)
     collector = Collector(env, modules.actor, frames_per_batch=frames_per_batch,
                           total_frames=iterations * frames_per_batch, device=run.device, storing_device=run.device,
@@ -749,10 +765,10 @@ def _train(run: TrainingRun, progress: bool) -> dict[str, Any]:
                           sampler=SamplerWithoutReplacement(), batch_size=hp["minibatch_frames"])
     rewards, returns = TrainingReward(hp, run.n_envs, n), EpisodeReturns(run.n_envs, n)
     writer = SummaryWriter(str(run.logdir / "tb"))
-    monitor = _Monitor(run, modules, writer, run.config.algo.upper(), t0)
+    monitor = _Monitor(run, modules, writer, run.config.algo.upper(), t0, on_checkpoint)
     bar = tqdm(total=iterations * frames_per_batch * n, disable=not progress, unit="agent steps",
                desc=f"{run.config.algo} {run.config.scenario}")
-    steps = done
+    steps, interrupted = done, False
     try:
         monitor.validate(steps, optimizer)
         for k, data in enumerate(collector):
@@ -771,7 +787,10 @@ def _train(run: TrainingRun, progress: bool) -> dict[str, Any]:
             if finished:
                 bar.set_postfix(episode_return=f"{np.mean(finished):.1f}", refresh=False)
             monitor.after(before, steps, optimizer)
-        if not monitor.history["timesteps"] or monitor.history["timesteps"][-1] != steps:
+            if stop is not None and stop():
+                interrupted = True
+                break
+        if not interrupted and monitor.history["timesteps"][-1] != steps:
             monitor.validate(steps, optimizer)
         final = save_checkpoint(run.logdir / "final_model.pt", modules, run.config, optimizer, steps)
     finally:
@@ -781,5 +800,6 @@ def _train(run: TrainingRun, progress: bool) -> dict[str, Any]:
         torch.set_num_threads(threads)
     config = dataclasses.replace(run.config, obs_norm=modules.obs_norm())
     return {"checkpoint": str(final), "best": str(run.logdir / "best_model.pt"), "timesteps": steps,
+            "interrupted": interrupted,
             "train_seconds": round(time.time() - t0, 1), "history": monitor.history,
             "config": json.loads(config.to_json()), "policy": TorchRLPolicy(modules.actor, config)}

@@ -284,7 +284,7 @@ def test_bad_arguments_fail_before_training(tmp_path, kwargs, error, message):
     args = {"algo": "mappo", "scenario": "cooperative", "logdir": tmp_path / "run", "progress": False, **kwargs}
     with pytest.raises(error, match=message):
         torchrl_mappo.train(**args)
-    assert not (tmp_path / "run" / "tb").exists()
+    assert not (tmp_path / "run").exists()
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="needs a machine without CUDA")
@@ -293,6 +293,7 @@ def test_an_unavailable_device_fails_before_training(tmp_path):
 
     with pytest.raises(ValueError, match="device 'cuda' is not available"):
         torchrl_mappo.train("ippo", device="cuda", logdir=tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
 
 
 def test_a_checkpoint_of_another_algorithm_or_kind_is_refused_before_training(tiny_runs, tmp_path):
@@ -301,7 +302,10 @@ def test_a_checkpoint_of_another_algorithm_or_kind_is_refused_before_training(ti
     mappo = tiny_runs["mappo"]["checkpoint"]
     with pytest.raises(ValueError, match="is a mappo checkpoint, not ippo"):
         torchrl_mappo.train("ippo", overrides=TINY, resume=mappo, logdir=tmp_path / "run", progress=False)
-    assert not (tmp_path / "run" / "tb").exists()
+    with pytest.raises(ValueError, match=r"does not fit the networks of these hyperparameters \(net_arch \[32\]"):
+        torchrl_mappo.train("mappo", overrides=TINY, resume=mappo, logdir=tmp_path / "run", progress=False,
+                            hyperparameters={"net_arch": [32]})
+    assert not (tmp_path / "run").exists()
     sb3_like = tmp_path / "model.zip"
     sb3_like.write_bytes(b"PK\x05\x06" + bytes(18))  # an empty zip archive
     with pytest.raises(ValueError, match="not a TorchRL MAPPO/IPPO checkpoint"):
@@ -326,3 +330,4 @@ def test_running_norm_merges_batches_into_the_overall_statistics():
         norm.update(chunk)
     assert torch.allclose(norm.mean, x.mean(0), atol=1e-6)
     assert torch.allclose(norm.var, x.var(0, unbiased=False), rtol=1e-4)
+

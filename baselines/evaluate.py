@@ -2,7 +2,7 @@
 
 ::
 
-    python -m baselines.evaluate --policy scripted random runs/ppo/final_model.zip \\
+    python -m baselines.evaluate --policy scripted random runs/ppo/final_model.zip runs/mappo/final_model.pt \\
         --scenario cooperative --obs-mode estimate --episodes 20 [--plot d.png] [--video out.gif]
 
 Every policy flies the same batch of episodes: one :class:`~uav_pursuit_env.sim.world.PursuitWorld`
@@ -27,8 +27,9 @@ over the chasers):
 
 The table gives mean +- std over the episodes. Policies are anything with ``act_batch(obs (B, N,
 D)) -> actions (B, N, A)`` and ``reset()``: :class:`~uav_pursuit_env.control.scripted.ScriptedPolicy`,
-:class:`RandomPolicy`, :class:`baselines.sb3.SB3Policy`, :class:`baselines.rllib.RLlibPolicy`. A
-saved model (an SB3 ``.zip`` or an RLlib checkpoint directory of ``train.py --backend rllib``)
+:class:`RandomPolicy`, :class:`baselines.sb3.SB3Policy`, :class:`baselines.torchrl_mappo.TorchRLPolicy`,
+:class:`baselines.rllib.RLlibPolicy`. A saved model (an SB3 ``.zip``, a MAPPO/IPPO ``.pt`` of
+``train.py --algo mappo``/``ippo``, or an RLlib checkpoint directory of ``train.py --backend rllib``)
 brings its own env settings (its episode length); its observation layout must match the evaluated
 scenario.
 
@@ -254,14 +255,32 @@ def load(spec: str, scenario: str = DEFAULT_SCENARIO, seed: int = 0, device: str
                              f"{ObservationLayout.for_scenario(trained)}, which differs from the evaluated "
                              f"scenario's {ObservationLayout.for_scenario(sc)}")
         return "RLlib PPO", policy, {**overrides, **policy.overrides}
-    if not spec.endswith(".zip"):
-        raise ValueError(f"policy must be 'scripted', 'random', the path of a saved SB3 model (.zip) or of an "
-                         f"RLlib checkpoint directory, got {spec!r}")
-    from .sb3 import load_policy
-
+    if spec.endswith(".pt"):
+        from .torchrl_mappo import load_policy
+    elif spec.endswith(".zip"):
+        from .sb3 import load_policy
+    else:
+        raise ValueError(f"policy must be 'scripted', 'random', the path of a saved SB3 model (.zip), of a TorchRL "
+                         f"MAPPO/IPPO checkpoint (.pt) or of an RLlib checkpoint directory, got {spec!r}")
     policy = load_policy(spec, scenario=sc, device=device)
     env_overrides = {**overrides, **policy.config.overrides}
     return policy.name, policy, env_overrides
+
+
+def saved_config(path: str | Path) -> Any:
+    """The :class:`baselines.sb3.PolicyConfig` a saved model carries: an SB3 ``.zip``
+    (:func:`baselines.sb3.read_config`) or a TorchRL ``.pt`` (:func:`baselines.torchrl_mappo.read_checkpoint`)."""
+    suffix = Path(path).suffix
+    if suffix == ".pt":
+        from .torchrl_mappo import read_checkpoint
+
+        return read_checkpoint(path)[1]
+    if suffix == ".zip":
+        from .sb3 import read_config
+
+        return read_config(path)
+    raise ValueError(f"{str(path)!r} is not a saved model: an SB3 model ends with .zip, a TorchRL MAPPO/IPPO "
+                     f"checkpoint with .pt")
 
 
 def is_rllib_checkpoint(spec: str | Path) -> bool:
@@ -427,7 +446,7 @@ def record_video(policy: Any, path: str | Path, scenario: str | Scenario = DEFAU
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m baselines.evaluate", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policy", nargs="+", action="extend", metavar="{scripted,random,PATH.zip,RLLIB_CHECKPOINT_DIR}",
+    p.add_argument("--policy", nargs="+", action="extend", metavar="{scripted,random,PATH.zip,PATH.pt,RLLIB_CHECKPOINT_DIR}",
                    help="policies to compare, in table order; repeatable (default: scripted random)")
     p.add_argument("--scenario", default=DEFAULT_SCENARIO, choices=sorted(PRESETS))
     p.add_argument("--obs-mode", choices=OBS_MODES, default=None,
@@ -455,11 +474,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _default_obs_mode(policies: Sequence[str]) -> str | None:
-    from .sb3 import read_config
-
     for spec in policies:
-        if spec.endswith(".zip"):
-            return read_config(spec).layout["obs_mode"]
+        if spec.endswith((".zip", ".pt")):
+            return saved_config(spec).layout["obs_mode"]
         if is_rllib_checkpoint(spec):
             from .rllib import read_env_config
 
@@ -498,7 +515,7 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
         obs_mode = args.obs_mode or _default_obs_mode(args.policy)
         overrides = {} if obs_mode is None else {"obs_mode": obs_mode}
         loaded = [load(spec, args.scenario, device=args.device, **overrides) for spec in args.policy]
-    except (ValueError, OSError, TypeError, RuntimeError) as exc:
+    except (ValueError, OSError, TypeError, RuntimeError, ImportError) as exc:
         parser.error(str(exc))
     evaluations = evaluate_many(args.policy, args.scenario, args.episodes, args.seed, args.capture_radius,
                                 args.chunk_size, args.backend, jobs, args.address, args.device, **overrides)

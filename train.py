@@ -1,4 +1,4 @@
-"""Train a parameter-shared Stable-Baselines3 baseline on the pursuit env and evaluate it.
+"""Train a parameter-shared baseline (Stable-Baselines3, TorchRL or RLlib) on the pursuit env and evaluate it.
 
 ``python train.py`` trains PPO on the default ``cooperative`` scenario in ``estimate`` observation
 mode and evaluates it against the random and the scripted policy on held-out seeds (about 7 minutes
@@ -7,6 +7,8 @@ on 2 CPU cores; residual PPO about 9, SAC's default budget about 20-24). Example
     python train.py                                   # PPO
     python train.py --residual                        # PPO correcting the scripted controller
     python train.py --algo sac --timesteps 400000     # SAC
+    python train.py --algo mappo                      # MAPPO on TorchRL: centralised critic on env.state()
+    python train.py --algo ippo                       # IPPO on TorchRL: per-agent critics
     python train.py --vec supersuit --timesteps 20000 # the SuperSuit parameter-sharing path
     python train.py --backend rllib                   # RLlib PPO, env runners on a local Ray instance
     python train.py --backend rllib --address auto    # ... on the cluster of `ray start --head`
@@ -52,6 +54,25 @@ rollouts and the header says so; checkpoint and validation frequencies are whole
 most one each per rollout), and more than ``MAX_TIMESTEPS`` are refused. A number of timesteps may
 be written ``3e6``.
 
+``--algo mappo`` and ``--algo ippo`` (the ``torchrl`` extra; ``--backend torchrl``, implied) train
+:mod:`baselines.torchrl_mappo` on the batched TorchRL env: one actor shared by the chasers on the
+same egocentric features and log shaping (TorchRL's ``--hp``: :func:`baselines.torchrl_mappo.default_hyperparameters`,
+e.g. ``--hp shaping=none``), with a centralised critic on the env's global state (MAPPO) or
+per-agent critics (IPPO); 2.5M agent timesteps by default (11 minutes on 2 cores). The run
+directory is the same -- ``run.json``, ``tb/``, ``checkpoints/``, ``evaluations.json``,
+``learning_curve.png``, ``best_model.pt``, ``final_model.pt`` (networks, normalisation statistics,
+optimiser state and config; ``python -m baselines.evaluate --policy RUN/final_model.pt`` tables it),
+``results.json`` / ``results.md`` -- and so are the checks before any work (hyperparameters through
+:func:`baselines.torchrl_mappo.check_hyperparameters`, a ``--resume`` checkpoint of another
+algorithm or kind refused naming both) and Ctrl-C, which stops after the current iteration (a few
+seconds), saves ``final_model.pt`` and prints the command that trains on from it. Two differences:
+such a run does not continue in place (a bare ``--resume`` is refused); ``--resume MODEL.pt``
+starts a new run from the model's networks, normalisers and optimiser (the learning-rate schedule
+and the reward scale start afresh). ``--timesteps`` is rounded up to whole iterations (``n_envs x
+rollout_steps x chasers`` agent timesteps); validations and checkpoints fall at 1/10 and 1/4 of the
+run (``--eval-freq``/``--checkpoint-freq`` are refused), and the SB3-only options (``--vec``,
+``--features``, ``--shaping``, ``--residual``) are refused.
+
 ``--backend rllib`` (the ``ray`` extra) trains one PPO module shared by all chasers with RLlib on
 the PettingZoo env (:mod:`baselines.rllib`), with ``--num-env-runners`` sampling actors spread
 over the Ray cluster (``--address``; a local instance otherwise); it checkpoints into
@@ -85,11 +106,16 @@ DEFAULT_N_ENVS = {"ppo": 16, "sac": 8}
 #: The most agent timesteps a run may ask for: about two weeks at the ~10k agent timesteps/s of
 #: PPO on two cores; more cannot finish, and its validations and checkpoints would never come.
 MAX_TIMESTEPS = 10**10
-BACKENDS = ("sb3", "rllib")
+BACKENDS = ("sb3", "rllib", "torchrl")
+#: The algorithms of ``--backend torchrl`` (:mod:`baselines.torchrl_mappo`), its default for them.
+TORCHRL_ALGOS = ("mappo", "ippo")
 #: Agent timesteps of ``--backend rllib`` (PPO sampling the ParallelEnv, one episode per env runner).
 RLLIB_DEFAULT_TIMESTEPS = 150_000
 #: Options that only the SB3 backend has (argparse dest names; their parser default is None).
 SB3_ONLY = ("vec", "features", "shaping", "shaping_scale", "resume", "eval_freq", "n_envs")
+#: Of those, what ``--backend torchrl`` has not: its shaping is a hyperparameter (``--hp shaping=none``),
+#: its validations and checkpoints fall at 1/10 and 1/4 of the run.
+NOT_TORCHRL = ("vec", "features", "shaping", "shaping_scale", "eval_freq", "checkpoint_freq")
 #: Options a bare ``--resume`` takes (the run's own arguments come from its manifest).
 RESUME_OPTIONS = ("logdir", "resume", "no_progress_bar")
 EVALUATIONS = 10  # validation points on the learning curve
@@ -115,14 +141,20 @@ def count(text: str) -> int:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python train.py", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--backend", default="sb3", help=f"one of {list(BACKENDS)}: Stable-Baselines3 here, or RLlib on Ray")
-    p.add_argument("--algo", default="ppo", help="ppo or sac (rllib: ppo)")
+    p.add_argument("--backend", default=None,
+                   help=f"one of {list(BACKENDS)}: Stable-Baselines3 here, RLlib on Ray, or TorchRL "
+                        f"(default: torchrl for {' and '.join(TORCHRL_ALGOS)}, else sb3)")
+    p.add_argument("--algo", default="ppo",
+                   help="ppo or sac (SB3), mappo (centralised critic on the global state) or ippo (TorchRL); "
+                        "rllib: ppo")
     p.add_argument("--scenario", default=DEFAULT_SCENARIO, help=f"scenario preset, one of {sorted(PRESETS)}")
     p.add_argument("--timesteps", type=count, default=None,
                    help=f"agent timesteps to train, rounded up to whole rollouts (default per algo: {DEFAULT_TIMESTEPS}; "
-                        f"rllib: {RLLIB_DEFAULT_TIMESTEPS}; at most {MAX_TIMESTEPS:.0e})")
+                        f"mappo, ippo: baselines.torchrl_mappo.DEFAULT_TIMESTEPS; rllib: {RLLIB_DEFAULT_TIMESTEPS}; "
+                        f"at most {MAX_TIMESTEPS:.0e})")
     p.add_argument("--n-envs", type=int, default=None,
-                   help=f"episodes stepped together; sub-envs = n_envs x chasers (default {DEFAULT_N_ENVS})")
+                   help=f"episodes stepped together; sub-envs = n_envs x chasers (default {DEFAULT_N_ENVS}; "
+                        f"mappo, ippo: baselines.torchrl_mappo.DEFAULT_N_ENVS)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--obs-mode", default=DEFAULT_OBS_MODE, help=f"one of {list(OBS_MODES)}")
     p.add_argument("--residual", action="store_true",
@@ -249,8 +281,9 @@ def resolve(args: argparse.Namespace, continuing: rundir.Plan | None = None) -> 
     created, written or trained. ``continuing`` is the plan of a run being resumed (:func:`resume_args`)."""
     from baselines import sb3
 
+    sb3.check_choice(args.algo, [*sb3.ALGORITHMS, *TORCHRL_ALGOS], "--algo")
+    args.backend = args.backend or ("torchrl" if args.algo in TORCHRL_ALGOS else "sb3")
     sb3.check_choice(args.backend, BACKENDS, "--backend")
-    sb3.check_choice(args.algo, sb3.ALGORITHMS, "--algo")
     sb3.check_choice(args.scenario, PRESETS, "--scenario")
     sb3.check_choice(args.obs_mode, OBS_MODES, "--obs-mode")
     _positive(args.eval_episodes, "--eval-episodes")
@@ -260,6 +293,11 @@ def resolve(args: argparse.Namespace, continuing: rundir.Plan | None = None) -> 
         return _resolve_rllib(args, overrides, residual_scale)
     if args.address is not None:
         raise ValueError("--address needs --backend rllib")
+    if (args.backend == "torchrl") != (args.algo in TORCHRL_ALGOS):
+        raise ValueError(f"--backend {args.backend} does not train --algo {args.algo}: mappo and ippo train on "
+                         f"TorchRL (--backend torchrl), ppo and sac on Stable-Baselines3 (--backend sb3)")
+    if args.backend == "torchrl":
+        return _resolve_torchrl(args, overrides, residual_scale, continuing)
     args.vec = args.vec or "native"
     args.features = args.features or "egocentric"
     args.shaping_scale = 1.0 if args.shaping_scale is None else args.shaping_scale
@@ -306,12 +344,10 @@ def _check_resume_model(args: argparse.Namespace, scenario: Any, residual_scale:
     from baselines import sb3
 
     source = f"--resume {str(args.resume)!r}"
-    saved = sb3.read_config(args.resume)
+    saved = _resume_config(args)
     sb3.check_layout(saved, scenario, source)
     if saved.features != args.features:
         raise ValueError(f"{source} takes {saved.features!r} features, but --features is {args.features!r}")
-    if saved.algo != args.algo:
-        raise ValueError(f"{source} is a {saved.algo} model, but --algo is {args.algo!r}")
     if saved.residual_scale != residual_scale:
         trained = "no residual" if saved.residual_scale is None else f"residual scale {saved.residual_scale}"
         raise ValueError(f"{source} was trained with {trained}; pass the same --residual/--residual-scale")
@@ -374,9 +410,7 @@ def _resolve_rllib(args: argparse.Namespace, overrides: dict[str, Any], residual
 
     if args.algo != "ppo":
         raise ValueError(f"--backend rllib trains PPO only, got --algo {args.algo!r}")
-    given = [f"--{k.replace('_', '-')}" for k in SB3_ONLY if getattr(args, k) is not None]
-    if given:
-        raise ValueError(f"{', '.join(given)} only apply to --backend sb3")
+    _refuse_options(args, SB3_ONLY, "only apply to --backend sb3")
     if args.device != "cpu":
         raise ValueError(f"--backend rllib trains on the CPU here, got --device {args.device!r}")
     ppo = _parse_hp(args.hp)
@@ -407,6 +441,67 @@ def _resolve_rllib(args: argparse.Namespace, overrides: dict[str, Any], residual
     return {"backend": "rllib", "rllib": train, "logdir": logdir, "label": label, "name": name,
             "scenario": args.scenario, "overrides": overrides, "threads": args.threads, "plan": plan,
             "notes": [], "start": 0, "target": env_steps * n_chasers}
+
+
+def _resume_config(args: argparse.Namespace) -> Any:
+    """The config of the ``--resume`` model (an SB3 ``.zip`` or a TorchRL ``.pt``); a model of
+    another algorithm than ``--algo`` is refused, naming both."""
+    from baselines.evaluate import saved_config
+
+    saved = saved_config(args.resume)
+    if saved.algo != args.algo:
+        kind = "TorchRL checkpoint (.pt)" if saved.algo in TORCHRL_ALGOS else "Stable-Baselines3 model (.zip)"
+        raise ValueError(f"--resume {str(args.resume)!r} is a {kind} of {saved.algo}, but --algo is {args.algo!r}: "
+                         f"a run resumes from a model of its own algorithm")
+    return saved
+
+
+def _refuse_options(args: argparse.Namespace, names: Sequence[str], why: str) -> None:
+    """A ``ValueError`` naming the options of ``names`` (argparse dest names) that were given."""
+    given = [f"--{k.replace('_', '-')}" for k in names if getattr(args, k) is not None]
+    if given:
+        raise ValueError(f"{', '.join(given)} {why}")
+
+
+def _resolve_torchrl(args: argparse.Namespace, overrides: dict[str, Any], residual_scale: float | None,
+                     continuing: rundir.Plan | None) -> dict[str, Any]:
+    """Settings of ``--backend torchrl`` (MAPPO / IPPO, :mod:`baselines.torchrl_mappo`; see :func:`resolve`)."""
+    from baselines import torchrl_mappo
+
+    if continuing is not None:  # rundir refuses a bare --resume of a TorchRL run; this is the backstop
+        raise ValueError("--resume: MAPPO/IPPO runs do not continue in place")
+    if residual_scale is not None:
+        raise ValueError(f"--residual is an SB3 option; --algo {args.algo} learns the command itself")
+    _refuse_options(args, NOT_TORCHRL, f"do not apply to --algo {args.algo} (TorchRL: its reward shaping is "
+                                       f"--hp shaping=..., its validations and checkpoints fall at 1/"
+                                       f"{torchrl_mappo.EVALUATIONS} and 1/{torchrl_mappo.CHECKPOINTS} of the run)")
+    requested = _timesteps(torchrl_mappo.DEFAULT_TIMESTEPS if args.timesteps is None else args.timesteps,
+                           "--timesteps")
+    n_envs = _positive(torchrl_mappo.DEFAULT_N_ENVS if args.n_envs is None else args.n_envs, "--n-envs")
+    _positive(args.threads, "--threads")
+    _positive(args.val_episodes, "--val-episodes")
+    device = _device(args.device)
+    try:
+        hyper = torchrl_mappo.check_hyperparameters(args.algo, _parse_hp(args.hp))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"--hp: {exc}") from None
+    if args.resume is not None:
+        _resume_config(args)
+    config = torchrl_mappo.make_config(args.algo, args.scenario, overrides, hyper)
+    rollout = torchrl_mappo.iteration_timesteps(config, n_envs)
+    timesteps = _whole_rollouts(requested, rollout)
+    notes = [] if timesteps == requested else \
+        [f"--timesteps {requested:,} -> {timesteps:,}: {args.algo.upper()} trains in whole iterations of "
+         f"{rollout:,} agent timesteps ({n_envs} episodes x {hyper['rollout_steps']} steps x "
+         f"{config.layout['n_chasers']} chasers)"]
+    name = f"{args.algo}-{args.scenario}-{args.obs_mode}-s{args.seed}"
+    logdir = _logdir(args, name)
+    plan = rundir.plan(logdir, overwrite=args.overwrite)
+    run = torchrl_mappo.resolve(args.algo, args.scenario, overrides, timesteps, n_envs, args.seed, device, logdir,
+                                hyper, args.val_episodes, args.resume, args.threads)
+    return {"backend": "torchrl", "config": run.config, "run": run, "logdir": logdir, "label": args.algo.upper(),
+            "name": name, "plan": plan, "notes": notes, "start": run.start, "target": run.start + timesteps,
+            "requested": requested}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -533,6 +628,8 @@ def train(settings: dict[str, Any], argv: Sequence[str] = (), progress_bar: bool
     the results dict. Ctrl-C ends it as the module docstring says."""
     if settings["backend"] == "rllib":
         return _train_rllib(settings, argv, progress_bar)
+    if settings["backend"] == "torchrl":
+        return _train_torchrl(settings, argv, progress_bar)
     run = _open(settings, argv)
     with _finishing(run):
         return _learn(settings, run, progress_bar)
@@ -555,20 +652,35 @@ def _finishing(run: rundir.RunDirectory) -> Iterator[None]:
 
 def _interrupted(run: rundir.RunDirectory) -> None:
     """Say what an interrupted run kept and how to resume it, and exit with status 130."""
-    t = run.manifest["timesteps"]
-    if run.manifest["backend"] != "sb3":
+    t, backend = run.manifest["timesteps"], run.manifest["backend"]
+    if backend == "rllib":
         print(f"[train] interrupted; RLlib runs do not resume (checkpoints: {run.path / 'checkpoints'})", flush=True)
     else:
-        kept = [str(run.path / name) for name in ("final_model.zip", "evaluations.json") if (run.path / name).is_file()]
+        final = run.path / ("final_model.pt" if backend == "torchrl" else "final_model.zip")
+        kept = [str(path) for path in (final, run.path / "evaluations.json") if path.is_file()]
         print(f"[train] interrupted at {t['done']:,} of {t['target']:,} agent timesteps; kept "
-              f"{', '.join(kept) or 'no model yet'}. Resume with:\n    python train.py --logdir {run.path} --resume",
-              flush=True)
+              f"{', '.join(kept) or 'no model yet'}. ", end="", flush=True)
+        if backend == "torchrl":  # no bare --resume: a new run from the model, with the run's own arguments
+            print(f"MAPPO/IPPO runs do not continue in place; train on from the model with:\n    "
+                  f"{run.manifest['command']} --resume {final} --logdir NEW_DIR --timesteps {t['target'] - t['done']}",
+                  flush=True)
+        else:
+            print(f"Resume with:\n    python train.py --logdir {run.path} --resume", flush=True)
     raise SystemExit(rundir.INTERRUPTED_EXIT)
+
+
+def _stop_interrupted(run: rundir.RunDirectory) -> None:
+    """After a Ctrl-C saved the final model: plot the curve so far, mark the run, exit (130)."""
+    from baselines.evaluate import plot_learning_curves
+
+    if (run.path / "evaluations.json").is_file():
+        plot_learning_curves([run.path], run.path / "learning_curve.png")
+    run.finish("interrupted")
+    _interrupted(run)
 
 
 def _learn(settings: dict[str, Any], run: rundir.RunDirectory, progress_bar: bool) -> dict[str, Any]:
     from baselines import sb3
-    from baselines.evaluate import plot_learning_curves
 
     config, venv, model, label = settings["config"], settings["venv"], settings["model"], settings["label"]
     tr, logdir = config.train, run.path
@@ -590,10 +702,7 @@ def _learn(settings: dict[str, Any], run: rundir.RunDirectory, progress_bar: boo
         run.progress(int(model.num_timesteps))
         venv.close()
         if stop.requested:
-            if curve.is_file():
-                plot_learning_curves([logdir], logdir / "learning_curve.png")
-            run.finish("interrupted")
-            _interrupted(run)
+            _stop_interrupted(run)
     train_seconds = time.time() - t0
     line = (f"{int(model.num_timesteps):,} agent timesteps, {tr['n_envs']} episodes x {config.layout['n_chasers']} "
             f"chasers, seed {tr['seed']}")
@@ -601,6 +710,33 @@ def _learn(settings: dict[str, Any], run: rundir.RunDirectory, progress_bar: boo
                      {"config": json.loads(config.to_json()), "timesteps": int(model.num_timesteps)}, curves=True)
     run.finish("completed")
     return results
+
+
+def _train_torchrl(settings: dict[str, Any], argv: Sequence[str], progress_bar: bool) -> dict[str, Any]:
+    """``--backend torchrl`` (MAPPO / IPPO): :func:`baselines.torchrl_mappo.train_run`, then the same
+    final evaluation; Ctrl-C stops after the current iteration (the final model is saved)."""
+    from baselines import torchrl_mappo
+
+    tr = settings["run"]
+    config = tr.config
+    run = _open(settings, argv)
+    with _finishing(run):
+        t0 = time.time()
+        print(f"[train] {settings['label']} on {config.scenario!r} ({config.overrides}), {tr.timesteps:,} agent "
+              f"timesteps from {tr.start:,}, {tr.n_envs} episodes x {config.layout['n_chasers']} chasers (TorchRL), "
+              f"device {tr.device}, logdir {run.path}", flush=True)
+        with rundir.Interrupts(on_abort=lambda: run.finish("aborted")) as stop:  # until an interrupted run is saved
+            summary = torchrl_mappo.train_run(tr, progress_bar, stop=lambda: stop.requested,
+                                              on_checkpoint=run.progress)
+            run.progress(summary["timesteps"])
+            if summary["interrupted"]:
+                _stop_interrupted(run)
+        line = (f"{summary['timesteps']:,} agent timesteps, {tr.n_envs} episodes x {config.layout['n_chasers']} "
+                f"chasers, seed {tr.seed}")
+        results = report(settings, summary["checkpoint"], config.overrides, line, summary["train_seconds"], t0,
+                         {"config": summary["config"], "timesteps": summary["timesteps"]}, curves=True)
+        run.finish("completed")
+        return results
 
 
 def _train_rllib(settings: dict[str, Any], argv: Sequence[str], progress_bar: bool) -> dict[str, Any]:

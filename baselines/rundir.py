@@ -38,8 +38,9 @@ from typing import Any
 from uav_pursuit_env.checks import output_dir
 
 MANIFEST = "run.json"
-#: Everything a train.py run may write into its logdir (SB3 and RLlib backends).
-OUTPUTS = frozenset({MANIFEST, "final_model.zip", "best_model.zip", "evaluations.json", "learning_curve.png",
+#: Everything a train.py run may write into its logdir (SB3, RLlib and TorchRL backends).
+OUTPUTS = frozenset({MANIFEST, "final_model.zip", "best_model.zip", "final_model.pt", "best_model.pt",
+                     "evaluations.json", "learning_curve.png",
                      "results.json", "results.md", "history.json", "checkpoints", "checkpoint", "tb"})
 #: Prefix of the temporary files of :func:`atomic_path` (a killed process may leave one behind).
 TEMP_PREFIX = ".tmp-"
@@ -186,8 +187,12 @@ def _alive(session: dict[str, Any]) -> bool:
 
 def _check_resumable(logdir: Path, manifest: dict[str, Any]) -> None:
     if manifest.get("backend", "sb3") != "sb3":
-        raise ValueError(f"--resume: the run in {str(logdir)!r} is a {manifest['backend']} run; only SB3 runs resume "
-                         f"(its checkpoints are in {str(logdir / 'checkpoints')!r})")
+        hint = ""
+        if manifest["backend"] == "torchrl":
+            hint = (f"; start a new run from one of its models instead: --resume {str(logdir / 'final_model.pt')!r} "
+                    f"(or a checkpoint) --logdir NEW_DIR with the run's own arguments (run.json: command)")
+        raise ValueError(f"--resume: the run in {str(logdir)!r} is a {manifest['backend']} run; only SB3 runs continue "
+                         f"in place (its checkpoints are in {str(logdir / 'checkpoints')!r}){hint}")
     if manifest["status"] == "completed":
         raise ValueError(f"--resume: the run in {str(logdir)!r} is complete; to train its model further, start a "
                          f"new run from it: --resume {str(logdir / 'final_model.zip')!r} --logdir NEW_DIR")

@@ -26,7 +26,9 @@ scenario and overrides, hyperparameters, observation layout, the normalisation s
 settings): :func:`load_policy` rebuilds the deterministic policy (:class:`TorchRLPolicy`, with
 ``act_batch`` and ``reset`` for :mod:`baselines.evaluate`) and refuses a checkpoint of another
 algorithm or observation layout. :func:`train` checks every argument before anything runs
-(:func:`resolve` creates nothing; :func:`train_run` creates the logdir and trains).
+(:func:`resolve` creates nothing; :func:`train_run` creates the logdir and trains). ``python train.py
+--algo mappo`` (or ``ippo``) drives the same two steps inside its run directories (manifest, Ctrl-C,
+the final evaluation table).
 """
 
 from __future__ import annotations
@@ -71,12 +73,14 @@ from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS
 from uav_pursuit_env.sim.world import agent_names
 
 ALGORITHMS = ("mappo", "ippo")
-#: Agent timesteps (each chaser's step counts once) of a default run. On 2 idle cores an iteration of
-#: 32 x 256 env frames (24,576 agent steps) takes about 2.7 s (collection 1 s, ten epochs 1.7 s), so
-#: 5M agent steps train in about 10 minutes, validation included, leaving room for the final
-#: evaluation within 15 minutes; the SB3 PPO row needed 3M to reach 1 m, and the last 2M here
-#: refine the tracking while the learning rate decays.
-DEFAULT_TIMESTEPS = 5_000_000
+#: Agent timesteps (each chaser's step counts once) of a default run (``train.py --algo mappo``).
+#: Measured on 2 idle cores, one torch thread: an iteration of 32 x 256 env frames (24,576 agent
+#: steps) takes about 5.4 s (collection 3.0 s, ten epochs 2.4 s) and a validation of 8 episodes
+#: 3.3 s, so 2.5M agent steps (102 iterations) train in about 10 minutes with the 10 validations,
+#: and the final evaluation (20 episodes of each of 3 policies, about 15 s) ends within 15 minutes
+#: with a third of margin for a slower machine. The default run took 11.1 minutes on 2 cores shared
+#: with another job (README).
+DEFAULT_TIMESTEPS = 2_500_000
 #: Episodes stepped together: 96 agents per env step amortise the per-step cost of TorchRL's collector.
 DEFAULT_N_ENVS = 32
 #: The evaluation table's observation mode (as train.py's default): the policy sees the env-run EKFs.

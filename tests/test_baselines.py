@@ -218,13 +218,15 @@ def test_ppo_learning_check_across_seeds():
 # bad input: clear errors before any training starts
 # ---------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("args, message", [
-    (["--algo", "dqn"], "--algo must be one of ['ppo', 'sac'], got 'dqn'"),
+    (["--algo", "dqn"], "--algo must be one of ['ippo', 'mappo', 'ppo', 'sac'], got 'dqn'"),
     (["--scenario", "dogfight"], "got 'dogfight'"),
     (["--obs-mode", "oracle"], "--obs-mode must be one of"),
     (["--vec", "ray"], "--vec must be one of ['native', 'supersuit']"),
     (["--timesteps", "0"], "--timesteps must be a positive integer"),
     (["--residual-scale", "0.5"], "--residual-scale needs --residual"),
-    (["--backend", "tune"], "--backend must be one of ['rllib', 'sb3'], got 'tune'"),
+    (["--backend", "tune"], "--backend must be one of ['rllib', 'sb3', 'torchrl'], got 'tune'"),
+    (["--backend", "torchrl", "--algo", "ppo"], "--backend torchrl does not train --algo ppo"),
+    (["--backend", "sb3", "--algo", "mappo"], "--backend sb3 does not train --algo mappo: mappo and ippo train on"),
     (["--address", "auto"], "--address needs --backend rllib"),
     (["--backend", "rllib", "--algo", "sac"], "--backend rllib trains PPO only, got --algo 'sac'"),
     (["--backend", "rllib", "--vec", "supersuit", "--shaping", "none"], "--vec, --shaping only apply to --backend sb3"),

@@ -331,3 +331,152 @@ def test_running_norm_merges_batches_into_the_overall_statistics():
     assert torch.allclose(norm.mean, x.mean(0), atol=1e-6)
     assert torch.allclose(norm.var, x.var(0, unbiased=False), rtol=1e-4)
 
+
+# ---------------------------------------------------------------------------------------------
+# train.py --algo mappo / ippo
+# ---------------------------------------------------------------------------------------------
+#: train.py options of a tiny TorchRL run: whole iterations of 4 episodes x 64 steps x 3 chasers = 768.
+TRAIN_PY = ["--n-envs", "4", "--obs-mode", "truth", "--max-steps", "50", "--hp", "rollout_steps=64",
+            "--hp", "minibatch_frames=64", "--hp", "epochs=2", "--val-episodes", "2", "--eval-episodes", "2",
+            "--no-progress-bar"]
+
+
+@pytest.fixture(scope="module")
+def train_py_runs(tmp_path_factory):
+    import train
+
+    runs = {}
+    for algo in ("mappo", "ippo"):
+        logdir = tmp_path_factory.mktemp(f"train-{algo}") / "run"
+        runs[algo] = logdir, train.main(["--algo", algo, "--timesteps", "3000", "--logdir", str(logdir), *TRAIN_PY])
+    return runs
+
+
+@pytest.mark.parametrize("algo", ["mappo", "ippo"])
+def test_train_py_trains_mappo_and_ippo_into_a_run_directory(train_py_runs, algo, capsys):
+    import json
+
+    from baselines import torchrl_mappo
+    from baselines.evaluate import main as evaluate_main
+
+    logdir, results = train_py_runs[algo]
+    manifest = json.loads((logdir / "run.json").read_text())
+    assert manifest["status"] == "completed" and manifest["backend"] == "torchrl"
+    assert manifest["config"]["algo"] == algo and manifest["versions"]["torchrl"] == torchrl.__version__
+    # 3000 requested, trained in whole iterations of 768: 4 of them
+    assert manifest["timesteps"] == {"requested": 3000, "target": 3072, "done": 3072} == {
+        **manifest["timesteps"], "done": results["timesteps"]}
+    for name in ("final_model.pt", "best_model.pt", "evaluations.json", "learning_curve.png", "results.json",
+                 "results.md"):
+        assert (logdir / name).is_file(), name
+    assert len(list((logdir / "checkpoints").glob("model_*_steps.pt"))) == torchrl_mappo.CHECKPOINTS
+    assert list((logdir / "tb").rglob("events.out.tfevents.*"))
+    recorded = {p["name"]: p["summary"] for p in json.loads((logdir / "results.json").read_text())["policies"]}
+    assert list(recorded) == ["random", "scripted", algo.upper()] and "return_gap_fraction" in results
+    _, config = torchrl_mappo.read_checkpoint(logdir / "final_model.pt", algo)
+    assert config.overrides == TINY and config.train["timesteps"] == 3072
+    # the evaluate CLI loads the .pt with the env settings it was trained with and flies the same
+    # held-out episodes as the run's own final evaluation
+    table = evaluate_main(["--policy", str(logdir / "final_model.pt"), "--episodes", "2"])[0].summary()
+    assert table["return"][0] == pytest.approx(recorded[algo.upper()]["return"]["mean"], rel=1e-9)
+    assert "obs_mode 'truth'" in capsys.readouterr().out
+
+
+def test_train_py_starts_a_new_run_from_a_saved_checkpoint(train_py_runs, tmp_path):
+    import json
+
+    import train
+
+    source = train_py_runs["ippo"][0] / "final_model.pt"
+    logdir = tmp_path / "more"
+    results = train.main(["--algo", "ippo", "--resume", str(source), "--timesteps", "768", "--logdir", str(logdir),
+                          *TRAIN_PY])
+    manifest = json.loads((logdir / "run.json").read_text())
+    assert manifest["timesteps"] == {"requested": 768, "target": 3072 + 768, "done": 3072 + 768}
+    assert results["timesteps"] == 3072 + 768 and manifest["config"]["train"]["resume"] == str(source)
+
+
+def sb3_like_model(path: Path) -> Path:
+    """A zip holding an SB3 model's config entry (a ppo model as far as train.py's checks read it)."""
+    import zipfile
+
+    from baselines import sb3
+
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr(sb3.CONFIG_ENTRY, sb3.PolicyConfig.create("ppo", "cooperative", TINY).to_json())
+    return path
+
+
+def bad_train_py_cases(runs, tmp_path):
+    ippo = str(runs["ippo"][0] / "final_model.pt")
+    return [
+        (["--hp", "lr=-1"], "--hp: hyperparameter lr must be in (0, 1], got -1"),
+        (["--hp", "n_steps=64"], "--hp: unknown hyperparameter(s) ['n_steps']"),
+        (["--hp", "minibatch_frames=100000"], "exceeds the frames of one iteration"),
+        (["--scenario", "dogfight"], "--scenario must be one of"),
+        (["--device", "nonsense"], "--device 'nonsense' is not a torch device"),
+        (["--resume", ippo], f"--resume {ippo!r} is a TorchRL checkpoint (.pt) of ippo, but --algo is 'mappo'"),
+        (["--resume", str(sb3_like_model(tmp_path / "ppo.zip"))],
+         "is a Stable-Baselines3 model (.zip) of ppo, but --algo is 'mappo'"),
+        (["--resume", str(tmp_path / "missing.pt")], "does not exist"),
+        (["--residual"], "--residual is an SB3 option; --algo mappo learns the command itself"),
+        (["--shaping", "none", "--eval-freq", "768"], "--shaping, --eval-freq do not apply to --algo mappo"),
+        (["--timesteps", "2e10"], "--timesteps must be at most"),
+    ] + ([] if torch.cuda.is_available() else [(["--device", "cuda"], "CUDA is not available on this machine")])
+
+
+def test_train_py_checks_every_mappo_argument_before_the_logdir_exists(train_py_runs, tmp_path, capsys):
+    import train
+
+    cases = bad_train_py_cases(train_py_runs, tmp_path)
+    for args, message in cases:
+        with pytest.raises(SystemExit) as exc:
+            # the case's options last, so that they override TRAIN_PY's; a case that was not refused trains one iteration
+            train.main(["--algo", "mappo", "--logdir", str(tmp_path / "run"), *TRAIN_PY, "--timesteps", "768", *args])
+        assert exc.value.code == 2, args
+        assert message in capsys.readouterr().err, (args, message)
+        assert not (tmp_path / "run").exists(), args
+    # a run directory in use is refused, and a TorchRL run does not continue in place
+    mappo_run = train_py_runs["mappo"][0]
+    for args, message in ((["--algo", "mappo", *TRAIN_PY], "already holds a run (completed"),
+                          (["--resume"], "is a torchrl run; only SB3 runs continue in place")):
+        with pytest.raises(SystemExit):
+            train.main([*args, "--logdir", str(mappo_run)])
+        assert message in capsys.readouterr().err
+    # and an SB3 run is refused a TorchRL checkpoint, naming both
+    with pytest.raises(SystemExit):
+        train.main(["--algo", "ppo", "--resume", str(train_py_runs["mappo"][0] / "final_model.pt"),
+                    "--logdir", str(tmp_path / "run")])
+    assert "is a TorchRL checkpoint (.pt) of mappo, but --algo is 'ppo'" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def test_ctrl_c_stops_a_mappo_run_after_the_iteration_and_saves_it(tmp_path):
+    import json
+    import os
+    import signal
+    import time
+
+    from baselines import rundir, torchrl_mappo
+
+    logdir = tmp_path / "run"
+    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1"}
+    process = subprocess.Popen([sys.executable, str(ROOT / "train.py"), "--algo", "mappo", "--timesteps", "76800",
+                                "--logdir", str(logdir), *TRAIN_PY], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not list((logdir / "checkpoints").glob("model_*_steps.pt")):
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline, "no checkpoint"
+        time.sleep(0.01)
+    process.send_signal(signal.SIGINT)
+    out, err = process.communicate(timeout=120)
+    assert process.returncode == rundir.INTERRUPTED_EXIT, err
+    assert "Traceback" not in err and "Ctrl-C" in err
+    manifest = json.loads((logdir / "run.json").read_text())
+    done = manifest["timesteps"]["done"]
+    assert manifest["status"] == "interrupted" and 768 <= done < 76800 and done % 768 == 0
+    payload, _ = torchrl_mappo.read_checkpoint(logdir / "final_model.pt", "mappo")
+    assert payload["timesteps"] == done  # whole iterations: what the networks were trained on
+    assert f"--resume {logdir / 'final_model.pt'} --logdir NEW_DIR --timesteps {76800 - done}" in out
+    assert (logdir / "learning_curve.png").is_file() and not (logdir / "results.json").exists()

@@ -1,11 +1,7 @@
 """Threaded kernels (``compiled.kernel(..., min_rows=...)``): bit-identical to the serial build on
-any number of blocks, the same error reports, serial in forked children and under concurrent calls,
-on numba's workqueue layer unless the user names another."""
+any number of blocks, the same error reports, serial in forked children and under concurrent calls."""
 
 import multiprocessing as mp
-import os
-import subprocess
-import sys
 import threading
 
 import numba
@@ -168,20 +164,3 @@ def test_kernels_work_from_several_threads_at_once():
     assert not errors
     for k in range(1, 3):
         np.testing.assert_array_equal(results[k], results[0])
-
-
-@pytest.mark.parametrize("chosen", [None, "omp"])
-def test_the_threading_layer_is_workqueue_unless_the_user_names_one(chosen):
-    probe = ("import numpy as np, numba\n"
-             "from uav_pursuit_env.scenarios import make_scenario\n"
-             "from uav_pursuit_env.sim.world import PursuitWorld\n"
-             "numba.set_num_threads(2)\n"
-             "world = PursuitWorld(make_scenario('cooperative', obs_mode='truth'), 512)\n"
-             "world.seed(0); world.reset(); world.step(np.zeros((512, 3, world.action_dim)))\n"
-             "print(numba.threading_layer())\n")
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_THREADING_LAYER"}
-    env["NUMBA_NUM_THREADS"] = "2"
-    if chosen:
-        env["NUMBA_THREADING_LAYER"] = chosen
-    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True)
-    assert out.stdout.split()[-1] == (chosen or "workqueue")

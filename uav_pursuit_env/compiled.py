@@ -21,14 +21,15 @@ twice, serially and with numba's ``parallel=True`` over contiguous blocks of row
 argument ``chunks``, see :func:`block`), used from ``min_rows`` rows per thread on. Rows are
 independent and each is computed by the same instructions in either build, so results are
 bit-identical whatever the thread count. ``numba.set_num_threads(1)`` (or ``NUMBA_NUM_THREADS=1``)
-turns threading off. The threading layer is numba's ``workqueue`` unless ``NUMBA_THREADING_LAYER``
-names another: GNU OpenMP, numba's first choice on Linux, spins its idle threads, and on a machine
-where another process holds a core (a training run beside the env, a second env process) its
-threaded step took 4-8x the serial one here, where ``workqueue`` only loses the parallel gain. A
-forked child process (process pools, ``AsyncVectorEnv``) runs every kernel serially: the parent's
-threads would oversubscribe the cores, and GNU OpenMP does not survive a fork. A call made while
-another thread is inside a threaded kernel runs serially (``workqueue`` does not allow concurrent
-launches).
+turns threading off; ``NUMBA_THREADING_LAYER`` is respected. On a machine where another process
+holds a core (a training run beside the env, a second env process), GNU OpenMP -- numba's first
+choice on Linux -- spins its idle threads and a threaded step took 4-8x the serial one here:
+there, ``NUMBA_NUM_THREADS=1`` or ``NUMBA_THREADING_LAYER=workqueue`` (no spinning, but on idle
+cores no gain in measurement mode either: 4.9 against 3.4 ms per B = 1024 step). A forked child process (process
+pools, ``AsyncVectorEnv``) runs every kernel serially: GNU OpenMP, numba's usual layer on Linux,
+does not survive a fork, and the parent's threads would oversubscribe the cores anyway. A call
+made while another thread is inside a threaded kernel runs serially (numba's ``workqueue`` layer
+does not allow concurrent launches).
 
 numba's disk cache keys a kernel on its own source file only: after editing an inline helper
 that a kernel of *another* module calls (e.g. :func:`.sim.state.wrap`), delete the
@@ -50,8 +51,6 @@ from numba import njit
 from numba.core import event
 
 PATHS = ("compiled", "reference")
-if "NUMBA_THREADING_LAYER" not in os.environ:  # see the module docstring
-    numba.config.THREADING_LAYER = "workqueue"
 #: Options of every compiled body: cached compilation, NumPy's floating-point error model (0/0 is
 #: NaN, as in the NumPy references, instead of Python's ZeroDivisionError).
 OPTIONS = {"cache": True, "error_model": "numpy"}

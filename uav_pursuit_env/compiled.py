@@ -91,7 +91,7 @@ def using(path: str) -> Iterator[None]:
 
 
 COMPILE_NOTICE = ("uav-pursuit-env: compiling its numba kernels (first use after an install or an upgrade, "
-                  "about 10-20 s; later runs load them from numba's on-disk cache)")
+                  "about 20 s on 2 cores; later runs load them from numba's on-disk cache)")
 
 
 class _CompileNotice(event.Listener):

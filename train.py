@@ -162,6 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--residual-scale", type=float, default=None,
                    help="scale of the residual correction (default: uav_pursuit_env.envs.wrappers.RESIDUAL_SCALE)")
     p.add_argument("--max-steps", type=int, default=None, help="episode length (Scenario.max_steps; default: the scenario's)")
+    p.add_argument("--message-dim", type=int, default=None,
+                   help="message channels in each chaser's action (Scenario.message_dim; default: the scenario's)")
     p.add_argument("--logdir", type=Path, default=None, help="default: runs/<algo>[-residual]-<scenario>-<obs>-s<seed>")
     p.add_argument("--overwrite", action="store_true", help="replace the run in --logdir (its outputs are removed first)")
     p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N, mps, auto")
@@ -245,6 +247,8 @@ def _env_overrides(args: argparse.Namespace) -> dict[str, Any]:
     overrides: dict[str, Any] = {"obs_mode": args.obs_mode}
     if args.max_steps is not None:
         overrides["max_steps"] = _positive(args.max_steps, "--max-steps")
+    if args.message_dim is not None:
+        overrides["message_dim"] = args.message_dim
     make_scenario(args.scenario, **overrides)
     return overrides
 

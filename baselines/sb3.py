@@ -70,7 +70,7 @@ VEC_BACKENDS = ("native", "supersuit")
 CONFIG_ENTRY = "uav_pursuit_config.json"
 FORMAT = 2
 #: Scenario fields a saved policy may override (JSON scalars; they define the MDP it was trained on).
-OVERRIDABLE = ("obs_mode", "max_steps")
+OVERRIDABLE = ("obs_mode", "max_steps", "message_dim")
 CLIP_OBS = 10.0
 
 

@@ -63,7 +63,8 @@ def truth_model(tmp_path_factory):
 # ---------------------------------------------------------------------------------------------
 def test_train_py_trains_saves_reloads_and_evaluates(tmp_path):
     logdir = tmp_path / "run"
-    results = train.main(["--timesteps", "3000", "--n-envs", "2", "--max-steps", "100", "--logdir", str(logdir), *FAST])
+    results = train.main(["--timesteps", "3000", "--n-envs", "2", "--max-steps", "100", "--message-dim", "0",
+                          "--logdir", str(logdir), *FAST])
     final = logdir / "final_model.zip"
     assert final.is_file() and (logdir / "best_model.zip").is_file()
     assert len(list((logdir / "checkpoints").glob("model_*_steps.zip"))) == train.CHECKPOINTS
@@ -71,7 +72,8 @@ def test_train_py_trains_saves_reloads_and_evaluates(tmp_path):
     for name in ("results.json", "results.md", "learning_curve.png", "evaluations.json"):
         assert (logdir / name).is_file(), name
     config = sb3.read_config(final)
-    assert config.algo == "ppo" and config.overrides == {"obs_mode": "estimate", "max_steps": 100}
+    assert config.algo == "ppo" and config.overrides == {"obs_mode": "estimate", "max_steps": 100, "message_dim": 0}
+    assert config.make_scenario().message_dim == 0 and config.layout["message_dim"] == 0
     # 3000 requested: PPO trains whole rollouts of n_steps 64 x 6 sub-envs = 384, so 8 of them
     assert config.train["timesteps"] == 3072 and config.train["requested_timesteps"] == 3000
     assert config.obs_norm is not None
@@ -223,6 +225,7 @@ def test_ppo_learning_check_across_seeds():
     (["--obs-mode", "oracle"], "--obs-mode must be one of"),
     (["--vec", "ray"], "--vec must be one of ['native', 'supersuit']"),
     (["--timesteps", "0"], "--timesteps must be a positive integer"),
+    (["--message-dim", "-1"], "message_dim must be a non-negative integer, got -1"),
     (["--residual-scale", "0.5"], "--residual-scale needs --residual"),
     (["--backend", "tune"], "--backend must be one of ['rllib', 'sb3', 'torchrl'], got 'tune'"),
     (["--backend", "torchrl", "--algo", "ppo"], "--backend torchrl does not train --algo ppo"),

@@ -30,7 +30,7 @@ from ..compiled import block, helper, inline, kernel
 from ..sim.dynamics import P_ACCELERATION, P_C1, P_C2, P_C3, VehicleModel, rk4_step
 from ..sim.sensors import SEEKER_ANGLES, seeker_h, seeker_jacobian
 from ..sim.state import CHI, CONTROL_PERIOD, GAMMA, STATE_DIM, wrap, wrap_angle
-from .linalg import copy, fill, joseph_update, lu_solve, matmul
+from .linalg import cholesky, copy, fill, joseph_update, lu_solve, matmul
 from .models import MeasurementModel, ProcessModel, UnknownInputTargetModel, VehicleProcessModel
 
 
@@ -554,19 +554,8 @@ def cholesky_ok(state: np.ndarray, covariance: np.ndarray, finite: np.ndarray, c
             finite[m] = ok
             if not ok or not factorised[chunk]:
                 continue
-            for j in range(n):
-                d = covariance[m, j, j]
-                for k in range(j):
-                    d -= L[j, k] * L[j, k]
-                if not d > 0.0:
-                    factorised[chunk] = False
-                    break
-                L[j, j] = math.sqrt(d)
-                for i in range(j + 1, n):
-                    a = covariance[m, i, j]
-                    for k in range(j):
-                        a -= L[i, k] * L[j, k]
-                    L[i, j] = a / L[j, j]
+            if not cholesky(covariance[m], L):
+                factorised[chunk] = False
     return factorised.all()
 
 

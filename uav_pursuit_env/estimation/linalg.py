@@ -48,6 +48,29 @@ def matmul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
                     out[i, j] += a * B[k, j]
 
 
+@helper
+def product(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """``out = A @ B``, each entry summed over the inner index in order (no fused multiply-add:
+    the rounding of a plain loop, unlike :func:`matmul`)."""
+    for i in range(A.shape[0]):
+        for j in range(B.shape[1]):
+            a = 0.0
+            for q in range(A.shape[1]):
+                a += A[i, q] * B[q, j]
+            out[i, j] = a
+
+
+@helper
+def product_transposed(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """``out = A @ B^T``, summed in order as :func:`product`."""
+    for i in range(A.shape[0]):
+        for j in range(B.shape[0]):
+            a = 0.0
+            for q in range(A.shape[1]):
+                a += A[i, q] * B[j, q]
+            out[i, j] = a
+
+
 @inline
 def cholesky(P: np.ndarray, L: np.ndarray) -> bool:
     """``L`` ``(n, n)`` lower triangular with ``L L^T = P`` (the lower triangle of ``P`` read), as

@@ -20,8 +20,8 @@ import numpy as np
 from numba import prange
 
 from ..compiled import block, helper, inline, kernel
-from .linalg import cholesky, lu_solve
-from .discrete import SERIES_ORDER, series_discretisation, unscented_transition
+from .discrete import SERIES_ORDER, unscented_transition
+from .linalg import cholesky, lu_solve, product, product_transposed
 from .models import FRAME_HORIZONTAL_FLOOR, FRAME_SPEED_FLOOR, ManeuveringTargetModel
 
 #: Kinematic states ``[p, v, u]`` of a track (shaping states follow).
@@ -135,16 +135,11 @@ def _series(F: np.ndarray, dt: float, out: np.ndarray, term: np.ndarray, tmp: np
         for j in range(K):
             out[i, j] = term[i, j] = 1.0 if i == j else 0.0
     for k in range(1, SERIES_ORDER + 1):
+        product(term, F, tmp)
         for i in range(K):
             for j in range(K):
-                a = 0.0
-                for q in range(K):
-                    a += term[i, q] * F[q, j]
-                tmp[i, j] = a * (dt / k)
-        for i in range(K):
-            for j in range(K):
-                term[i, j] = tmp[i, j]
-                out[i, j] += tmp[i, j]
+                term[i, j] = tmp[i, j] * (dt / k)
+                out[i, j] += term[i, j]
 
 
 # -- propagation -----------------------------------------------------------------------------------
@@ -292,40 +287,15 @@ def _simpson_noise(x: np.ndarray, p: np.ndarray, dt: float, F: np.ndarray, Qc: n
         for j in range(K):
             Qd[i, j] = Qc[i, j]
     for weight, M in ((4.0, half), (1.0, full)):
-        for i in range(K):  # tmp = M Qc
-            for j in range(K):
-                a = 0.0
-                for q in range(K):
-                    a += M[i, q] * Qc[q, j]
-                tmp[i, j] = a
+        product(M, Qc, tmp)
+        product_transposed(tmp, M, term)  # the series' scratch, free again
         for i in range(K):
             for j in range(K):
-                a = 0.0
-                for q in range(K):
-                    a += tmp[i, q] * M[j, q]
-                Qd[i, j] += weight * a
+                Qd[i, j] += weight * term[i, j]
     for i in range(K):
         for j in range(i, K):
             a = 0.5 * dt / 6.0 * (Qd[i, j] + Qd[j, i])
             Qd[i, j] = Qd[j, i] = a
-
-
-@inline
-def _move_cross(phi: np.ndarray, own_phi: np.ndarray, C: np.ndarray, scratch: np.ndarray) -> None:
-    """The cross-covariance with the own filter over the period: ``C <- phi C own_phi^T``."""
-    n, m = C.shape
-    for i in range(n):
-        for j in range(m):
-            a = 0.0
-            for q in range(n):
-                a += phi[i, q] * C[q, j]
-            scratch[i, j] = a
-    for i in range(n):
-        for j in range(m):
-            a = 0.0
-            for q in range(m):
-                a += scratch[i, q] * own_phi[j, q]
-            C[i, j] = a
 
 
 @kernel(_track_propagate_reference, min_rows=32)
@@ -375,12 +345,7 @@ def track_propagate(state: np.ndarray, covariance: np.ndarray, active: np.ndarra
                     full_phi[i, j] = phi[i, j]
             for i in range(s_dim):
                 full_phi[K + i, K + i] = shaping_phi[i]
-            for i in range(n):  # W = full_phi P (rows), for the shaping and cross blocks
-                for j in range(n):
-                    a = 0.0
-                    for q in range(n):
-                        a += full_phi[i, q] * P[q, j]
-                    W[i, j] = a
+            product(full_phi, P, W)  # for the shaping and cross blocks
             for i in range(n):
                 for j in range(n):
                     if i < K and j < K:
@@ -397,5 +362,6 @@ def track_propagate(state: np.ndarray, covariance: np.ndarray, active: np.ndarra
                 x[i] = mean[i]
             for i in range(s_dim):
                 x[K + i] *= shaping_phi[i]
-            if m_own and with_phi:
-                _move_cross(full_phi, own_phi[r], C, CW)
+            if m_own and with_phi:  # C <- full_phi C own_phi^T
+                product(full_phi, C, CW)
+                product_transposed(CW, own_phi[r], C)

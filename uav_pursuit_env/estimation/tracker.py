@@ -226,7 +226,7 @@ class TargetTracker:
         the speed of the velocity estimate)."""
         if not np.any(mask):
             return
-        n, stats = self.dim, self.statistics
+        n = self.dim
         x = np.zeros(self.batch_shape + (n,))
         P = np.zeros(self.batch_shape + (n, n))
         C = None if self.cross is None else np.zeros(self.cross.shape)

@@ -46,7 +46,7 @@ import json
 import math
 import os
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -62,6 +62,7 @@ from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS, Scenario, make_
 from uav_pursuit_env.sim.actions import COMMAND_DIM
 from uav_pursuit_env.sim.world import PursuitWorld, agent_names
 
+from .policy import BatchPolicy
 from .rundir import atomic_path, atomic_write
 
 #: Seed of the final evaluation episodes (training uses small seeds; callbacks use VALIDATION_SEED).
@@ -92,7 +93,7 @@ def _positive_int(value: Any, name: str) -> int:
     return int(value)
 
 
-class RandomPolicy:
+class RandomPolicy(BatchPolicy):
     """Uniform random actions in ``[-1, 1]^A`` from a seeded generator (the lower reference)."""
 
     def __init__(self, source: Any, seed: int = 0) -> None:
@@ -114,10 +115,6 @@ class RandomPolicy:
         if obs.ndim != 3 or obs.shape[1] != self.n:
             raise ValueError(f"obs must have shape (B, {self.n}, D), got {obs.shape}")
         return self.rng.uniform(-1.0, 1.0, (obs.shape[0], self.n, self.action_dim)).astype(np.float32)
-
-    def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        actions = self.act_batch(np.stack([observations[a] for a in self.agents])[None])[0]
-        return {a: actions[i] for i, a in enumerate(self.agents)}
 
 
 @dataclass

@@ -63,6 +63,7 @@ from uav_pursuit_env.sim.observations import ObservationLayout
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS, Scenario, make_scenario
 from uav_pursuit_env.sim.world import PursuitWorld, agent_names
 
+from .policy import BatchPolicy
 from .rundir import atomic_write
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
@@ -658,7 +659,7 @@ def _loads(cls: type[BaseAlgorithm], path: str | Path, device: str) -> bool:
 # ---------------------------------------------------------------------------------------------
 # the policy wrapper
 # ---------------------------------------------------------------------------------------------
-class SB3Policy:
+class SB3Policy(BatchPolicy):
     """A trained SB3 model with the scripted policy's interface.
 
     ``act(observations: dict[agent, obs]) -> dict[agent, action]`` for one PettingZoo episode and
@@ -711,13 +712,6 @@ class SB3Policy:
         if self._residual is not None:  # the network's action corrects the scripted controller's
             return self._residual.compose(obs, actions.astype(np.float64))[0]
         return actions
-
-    def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        missing = [a for a in self.agents if a not in observations]
-        if missing:
-            raise ValueError(f"observations must hold every agent {self.agents}; missing {missing}")
-        actions = self.act_batch(np.stack([np.asarray(observations[a]) for a in self.agents])[None])[0]
-        return {a: actions[i] for i, a in enumerate(self.agents)}
 
 
 def load_policy(path: str | Path, scenario: Scenario | None = None, device: str = "cpu",

@@ -66,6 +66,7 @@ except ImportError as _error:  # the optional "torchrl" extra
 import uav_pursuit_env
 from baselines import sb3
 from baselines.evaluate import VALIDATION_SEED, evaluate
+from baselines.policy import BatchPolicy
 from baselines.rundir import atomic_path, write_json
 from uav_pursuit_env.checks import output_dir, positive_int
 from uav_pursuit_env.envs.torchrl import GROUP, PursuitTorchRLEnv, check_device
@@ -370,7 +371,7 @@ def make_env(config: sb3.PolicyConfig, n_envs: int, seed: int | None = None, dev
 # ---------------------------------------------------------------------------------------------
 # the policy, checkpoints
 # ---------------------------------------------------------------------------------------------
-class TorchRLPolicy:
+class TorchRLPolicy(BatchPolicy):
     """A trained actor with the scripted policy's interface: ``act_batch(obs (B, N, D)) -> (B, N, A)``
     (deterministic: the squashed mean), ``act(observations dict)``, ``reset()`` (stateless).
 
@@ -403,13 +404,6 @@ class TorchRLPolicy:
         with set_exploration_type(ExplorationType.DETERMINISTIC):
             action = self.actor(td).get((GROUP, "action"))
         return action.cpu().numpy().astype(np.float32)
-
-    def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        missing = [a for a in self.agents if a not in observations]
-        if missing:
-            raise ValueError(f"observations must hold every agent {self.agents}; missing {missing}")
-        actions = self.act_batch(np.stack([np.asarray(observations[a]) for a in self.agents])[None])[0]
-        return {a: actions[i] for i, a in enumerate(self.agents)}
 
 
 def save_checkpoint(path: str | Path, modules: Modules, config: sb3.PolicyConfig,

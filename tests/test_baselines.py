@@ -24,6 +24,7 @@ from uav_pursuit_env.sim.state import CHI
 from uav_pursuit_env.control.scripted import ScriptedPolicy
 from uav_pursuit_env.scenarios import make_scenario
 from uav_pursuit_env.sim.world import PursuitWorld
+from uav_pursuit_env.sim.observations import ObservationLayout
 
 FAST = ["--no-progress-bar", "--val-episodes", "2", "--eval-episodes", "4", "--hp", "n_steps=64", "--hp", "batch_size=192"]
 TINY = {"obs_mode": "truth", "max_steps": 50}
@@ -303,3 +304,13 @@ def test_chunked_evaluation_is_one_batch_per_chunk_on_any_backend():
     np.testing.assert_array_equal(serial[0].metrics["return"][2:4], second.metrics["return"])
     assert serial[0].metrics["return"].shape == (5,) and serial[0].distance.shape == (5, 30)
     assert ranking(serial) == ["scripted", "random"]
+
+
+def test_a_policy_acting_on_one_episode_needs_every_agent():
+    sc = make_scenario("cooperative", obs_mode="truth")
+    policy = RandomPolicy(sc)
+    obs = {a: np.zeros(ObservationLayout.for_scenario(sc).size, dtype=np.float32) for a in policy.agents}
+    assert sorted(policy.act(obs)) == policy.agents
+    del obs["chaser_1"]
+    with pytest.raises(ValueError, match=r"missing \['chaser_1'\]"):
+        policy.act(obs)

@@ -13,7 +13,7 @@ from uav_pursuit_env import compiled
 from uav_pursuit_env.estimation import consistency, ekf, fusion, kinematics, linalg, models, track_kernels
 from uav_pursuit_env.estimation.literal import ThesisTargetFilter
 from uav_pursuit_env.scenarios import ActionLimits, FaultConfig, LinkFaults, RewardConfig, SensorFaults, make_scenario
-from uav_pursuit_env.sim import actions, observations, rewards, sensors
+from uav_pursuit_env.sim import actions, rewards, sensors
 from uav_pursuit_env.sim import dynamics as dyn
 from uav_pursuit_env.sim import state as st
 from uav_pursuit_env.sim.observations import ObservationLayout

@@ -12,7 +12,6 @@ import pytest
 torchrl = pytest.importorskip("torchrl")
 import gymnasium  # noqa: E402
 import torch  # noqa: E402
-from tensordict import TensorDict  # noqa: E402
 from torchrl.envs import GymEnv, GymWrapper, PettingZooWrapper  # noqa: E402
 from torchrl.envs.utils import check_env_specs  # noqa: E402
 

@@ -289,21 +289,11 @@ def is_rllib_checkpoint(spec: str | Path) -> bool:
 
 def _evaluate_chunk(spec: str, scenario: str, episodes: int, seed: int, capture_radius: float, device: str,
                     overrides: dict[str, Any]) -> Evaluation:
-    """One task of :func:`evaluate_many`: load ``spec`` and evaluate it on one batch of episodes.
-
-    A network policy runs on one torch thread: a float32 forward pass summed over another number of
-    threads rounds differently, and then a task's numbers would depend on the worker it ran on.
-    """
+    """One task of :func:`evaluate_many`: load ``spec`` and evaluate it on one batch of episodes
+    (a network policy acts on one torch thread, :func:`baselines.policy.one_torch_thread`, so a
+    task's numbers do not depend on the worker it ran on)."""
     name, policy, env_overrides = load(spec, scenario, device=device, **overrides)
-    torch = sys.modules.get("torch")  # imported by load() for a saved model
-    threads = torch.get_num_threads() if torch is not None else None
-    try:
-        if torch is not None:
-            torch.set_num_threads(1)
-        return evaluate(policy, scenario, episodes, seed, capture_radius, name=name, **env_overrides)
-    finally:
-        if torch is not None:
-            torch.set_num_threads(threads)
+    return evaluate(policy, scenario, episodes, seed, capture_radius, name=name, **env_overrides)
 
 
 def chunks(episodes: int, chunk_size: int | None) -> list[int]:

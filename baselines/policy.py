@@ -4,9 +4,31 @@ episode (dicts keyed by agent) and ``reset()``."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import contextlib
+import sys
+from collections.abc import Iterator, Mapping
 
 import numpy as np
+
+
+@contextlib.contextmanager
+def one_torch_thread() -> Iterator[None]:
+    """Run a network's forward pass on one torch thread, whatever the process's setting.
+
+    A float32 forward pass summed over another number of threads rounds differently, so a policy's
+    actions -- and every table made from them -- would depend on where it runs (a training
+    process, a test worker, an evaluation task). With one thread they do not.
+    """
+    torch = sys.modules.get("torch")
+    if torch is None:
+        yield
+        return
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
 
 
 class BatchPolicy:

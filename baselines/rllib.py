@@ -26,6 +26,7 @@ from uav_pursuit_env.scenarios import make_scenario
 from uav_pursuit_env.sim.actions import COMMAND_DIM
 from uav_pursuit_env.sim.world import agent_names
 
+from .policy import one_torch_thread
 from .rundir import write_json
 
 MODULE_ID = "shared"
@@ -182,7 +183,7 @@ class RLlibPolicy:
 
         obs = np.asarray(obs)
         flat = torch.as_tensor(obs.reshape(-1, obs.shape[-1]), dtype=torch.float32)
-        with torch.no_grad():
+        with torch.no_grad(), one_torch_thread():
             out = self.module.forward_inference({Columns.OBS: flat})
         mean = out[Columns.ACTION_DIST_INPUTS][:, : self.action_dim].numpy()
         actions = np.clip(mean, -1.0, 1.0).astype(np.float32).reshape(*obs.shape[:-1], self.action_dim)

@@ -63,7 +63,7 @@ from uav_pursuit_env.sim.observations import ObservationLayout
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS, Scenario, make_scenario
 from uav_pursuit_env.sim.world import PursuitWorld, agent_names
 
-from .policy import BatchPolicy
+from .policy import BatchPolicy, one_torch_thread
 from .rundir import atomic_write
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
@@ -707,7 +707,8 @@ class SB3Policy(BatchPolicy):
         flat = self.config.network_input(obs.reshape(-1, self.obs_dim)).astype(np.float64)
         if self._rms is not None:
             flat = np.clip((flat - self._rms.mean) / np.sqrt(self._rms.var + self._epsilon), -self._clip, self._clip)
-        actions, _ = self.model.predict(flat.astype(np.float32), deterministic=self.deterministic)
+        with one_torch_thread():
+            actions, _ = self.model.predict(flat.astype(np.float32), deterministic=self.deterministic)
         actions = np.asarray(actions, dtype=np.float32).reshape(obs.shape[0], self.n, self.action_dim)
         if self._residual is not None:  # the network's action corrects the scripted controller's
             return self._residual.compose(obs, actions.astype(np.float64))[0]

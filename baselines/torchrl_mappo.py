@@ -66,7 +66,7 @@ except ImportError as _error:  # the optional "torchrl" extra
 import uav_pursuit_env
 from baselines import sb3
 from baselines.evaluate import VALIDATION_SEED, evaluate
-from baselines.policy import BatchPolicy
+from baselines.policy import BatchPolicy, one_torch_thread
 from baselines.rundir import atomic_path, write_json
 from uav_pursuit_env.checks import output_dir, positive_int
 from uav_pursuit_env.envs.torchrl import GROUP, PursuitTorchRLEnv, check_device
@@ -401,7 +401,7 @@ class TorchRLPolicy(BatchPolicy):
         features = torch.from_numpy(self.config.network_input(obs.astype(np.float32))).to(self.device)
         td = TensorDict({GROUP: TensorDict({"features": features}, batch_size=obs.shape[:2])},
                         batch_size=obs.shape[:1], device=self.device)
-        with set_exploration_type(ExplorationType.DETERMINISTIC):
+        with set_exploration_type(ExplorationType.DETERMINISTIC), one_torch_thread():
             action = self.actor(td).get((GROUP, "action"))
         return action.cpu().numpy().astype(np.float32)
 

@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 torch = pytest.importorskip("torch")
-torch.set_num_threads(1)  # CI runs two test workers on two cores
+pytestmark = pytest.mark.usefixtures("training_threads")  # conftest: their results must not depend on the load
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # train.py and baselines/ live at the repository root, not in the wheel
     sys.path.insert(0, str(ROOT))

@@ -22,6 +22,10 @@ def test_readme_example_runs(capsys):
 def test_readme_commands_match_ci():
     ci = (README.parent / ".ci" / "run").read_text()
     text = README.read_text()
+    sections = re.findall(r'README, section "([^"]+)"', ci)
+    assert sections, ".ci/run no longer says which README section it follows"
+    headings = re.findall(r"^#+ (.+)$", text, flags=re.M)
+    assert all(s in headings for s in sections), f".ci/run names README sections {sections}; README has {headings}"
     for line in ci.splitlines():
         if line.startswith(("python3 -m venv", "python -m pytest")):
             assert line in text, f".ci/run line not in README: {line}"

@@ -4,15 +4,31 @@
 tests/test_regression.py --record``): observations, rewards, diagnostics and the generator's final
 state (compared exactly, so that a part which draws while switched off -- a fault, a noise
 process -- fails here). The traces are re-recorded only for an intended change of behaviour, once
-per change, named in the commit (git log tests/data). Floating-point values are compared to 1e-12
-relative: bit-identical on the machine that recorded them; the tolerance only absorbs a different
-BLAS/LAPACK rounding on another machine.
+per change, named in the commit (git log tests/data).
+
+Two promises, tested apart:
+
+- **Bit for bit on one install.** The same seed gives the same episode across processes and
+  numba thread counts: :func:`test_one_install_replays_bit_for_bit` records every case in a fresh
+  process on one thread and compares it with this process's run with ``np.array_equal``. Where
+  the install is the one that recorded the pinned traces (the same versions of Python, NumPy,
+  SciPy and numba, stored in the file as ``versions``), the pinned floats must match bit for bit
+  too.
+- **The same behaviour on any allowed install.** Another NumPy/SciPy/numba (and their BLAS/LAPACK
+  and LLVM) rounds the filters' linear algebra differently in the last bits: 2,880 NEES values
+  of one case moved by up to 6e-12 between two installs that ``pip`` resolved months apart. So
+  across installs the pinned floats are compared to :data:`RTOL` relative (plus :data:`ATOL`
+  absolute for values near zero; observations are scaled to order one), the number of random
+  draws exactly. The dependency ranges stay open; the tolerance is what absorbs them.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import pathlib
+import platform
+import subprocess
 import sys
 
 import numpy as np
@@ -28,6 +44,9 @@ from uav_pursuit_env.sim.world import PursuitWorld
 DATA = pathlib.Path(__file__).resolve().parent / "data" / "fault_free_traces.npz"
 STEPS = 240
 STRIDE = 8
+#: Cross-install tolerances of the pinned floats (module docstring): 1e-9 relative, 1e-12 absolute.
+RTOL, ATOL = 1e-9, 1e-12
+FLOATS = ("obs", "rewards", "distances", "nees")
 
 #: name -> (scenario overrides, policy: "scripted", "random" or "residual" (random residuals of
 #: the scripted policy, residual_scale 0.25), batch size)
@@ -98,10 +117,28 @@ def env_info_keys() -> list[str]:
     return keys
 
 
-def record(path: pathlib.Path = DATA) -> None:
+def install_versions() -> str:
+    """The versions that decide the floats' last bits: Python, NumPy, SciPy, numba, llvmlite."""
+    import llvmlite
+    import numba
+    import scipy
+
+    return json.dumps({"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
+                       "numba": numba.__version__, "llvmlite": llvmlite.__version__,
+                       "machine": platform.machine()}, sort_keys=True)
+
+
+def traces() -> dict[str, np.ndarray]:
+    """Every case's trace, keyed ``case/array``."""
+    return {f"{name}/{key}": value for name in CASES for key, value in trace(name).items()}
+
+
+def record(path: pathlib.Path = DATA, with_info_keys: bool = True) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {f"{name}/{key}": value for name in CASES for key, value in trace(name).items()}
-    arrays["info_keys"] = np.array(env_info_keys())
+    arrays = traces()
+    if with_info_keys:
+        arrays["info_keys"] = np.array(env_info_keys())
+        arrays["versions"] = np.array(install_versions())
     np.savez_compressed(path, **arrays)
 
 
@@ -111,14 +148,39 @@ def pinned():
         return {k: data[k] for k in data.files}
 
 
+@pytest.fixture(scope="module")
+def replayed():
+    """This process's traces (numba's default thread count)."""
+    return traces()
+
+
+def recording_install(pinned) -> bool:
+    return "versions" in pinned and str(pinned["versions"]) == install_versions()
+
+
 @pytest.mark.parametrize("name", list(CASES))
-def test_fault_free_episode_replays_pinned_trace(pinned, name):
-    now = trace(name)
+def test_fault_free_episode_replays_pinned_trace(pinned, replayed, name):
+    now = {k.split("/", 1)[1]: v for k, v in replayed.items() if k.startswith(name + "/")}
     assert set(now) == {k.split("/", 1)[1] for k in pinned if k.startswith(name + "/")}
     assert bytes(now["rng_state"]) == bytes(pinned[f"{name}/rng_state"]), "a different number of random draws"
-    for key in ("obs", "rewards", "distances", "nees"):
+    for key in FLOATS:
         if key in now:
-            np.testing.assert_allclose(now[key], pinned[f"{name}/{key}"], rtol=1e-12, atol=1e-12, err_msg=key)
+            if recording_install(pinned):
+                assert np.array_equal(now[key], pinned[f"{name}/{key}"]), f"{key}: not bit for bit on the recording install"
+            np.testing.assert_allclose(now[key], pinned[f"{name}/{key}"], rtol=RTOL, atol=ATOL, err_msg=key)
+
+
+def test_one_install_replays_bit_for_bit(replayed, tmp_path):
+    """The traces of a fresh process on one numba thread equal this process's, bit for bit."""
+    path = tmp_path / "traces.npz"
+    code = (f"import sys; sys.path.insert(0, {str(pathlib.Path(__file__).parent)!r}); import pathlib, test_regression; "
+            f"test_regression.record(pathlib.Path({str(path)!r}), with_info_keys=False)")
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
+    subprocess.run([sys.executable, "-c", code], check=True, env=env, timeout=600)
+    with np.load(path) as other:
+        assert set(other.files) == set(replayed)
+        unequal = [k for k in other.files if not np.array_equal(other[k], replayed[k], equal_nan=True)]
+    assert not unequal, f"not bit for bit across processes and thread counts: {unequal}"
 
 
 def test_default_info_keys_are_kept(pinned):

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("ray.rllib", reason="the ray extra is not installed")
+pytestmark = pytest.mark.usefixtures("training_threads")  # conftest: their results must not depend on the load
 
 import train
 import uav_pursuit_env

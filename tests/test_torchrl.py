@@ -20,7 +20,7 @@ from uav_pursuit_env.envs.torchrl import GROUP, INFO_FIELDS, PursuitTorchRLEnv  
 from uav_pursuit_env.scenarios import make_scenario  # noqa: E402
 from uav_pursuit_env.sim.world import PursuitWorld, agent_names  # noqa: E402
 
-torch.set_num_threads(1)  # CI runs two test workers on two cores
+pytestmark = pytest.mark.usefixtures("training_threads")  # conftest: their results must not depend on the load
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # baselines/ lives at the repository root, not in the wheel
     sys.path.insert(0, str(ROOT))

@@ -5,7 +5,7 @@
     python -m baselines.evaluate --policy scripted random runs/ppo/final_model.zip runs/mappo/final_model.pt \\
         --scenario cooperative --obs-mode estimate --episodes 20 [--plot d.png] [--video out.gif]
 
-Every policy flies the same batch of episodes: one :class:`~uav_pursuit_env.sim.world.PursuitWorld`
+Every policy flies the same batch of episodes: one :class:`~uav_pursuit_env.world.PursuitWorld`
 of ``episodes`` episodes seeded with ``seed`` (default :data:`TEST_SEED`, never used by training),
 so initial states, target maneuvers and -- while no episode ends early -- sensor noise are
 identical for all policies. The evaluation set is fixed by ``(seed, episodes)``. Per episode (means
@@ -60,7 +60,8 @@ from uav_pursuit_env.sim.observations import ObservationLayout
 from uav_pursuit_env.control.scripted import ScriptedPolicy
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS, Scenario, make_scenario
 from uav_pursuit_env.sim.actions import COMMAND_DIM
-from uav_pursuit_env.sim.world import PursuitWorld, agent_names
+from uav_pursuit_env.world import PursuitWorld
+from uav_pursuit_env.sim.agents import agent_names
 
 from .policy import BatchPolicy
 from .rundir import atomic_path, atomic_write

@@ -24,7 +24,7 @@ import uav_pursuit_env
 from uav_pursuit_env.envs.wrappers import ResidualController, ResidualParallelEnv
 from uav_pursuit_env.scenarios import make_scenario
 from uav_pursuit_env.sim.actions import COMMAND_DIM
-from uav_pursuit_env.sim.world import agent_names
+from uav_pursuit_env.sim.agents import agent_names
 
 from .policy import one_torch_thread
 from .rundir import write_json

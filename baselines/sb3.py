@@ -61,7 +61,8 @@ from uav_pursuit_env.checks import number
 from uav_pursuit_env.envs.wrappers import ResidualController, ResidualParallelEnv, ResidualVecEnv
 from uav_pursuit_env.sim.observations import ObservationLayout
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS, Scenario, make_scenario
-from uav_pursuit_env.sim.world import PursuitWorld, agent_names
+from uav_pursuit_env.world import PursuitWorld
+from uav_pursuit_env.sim.agents import agent_names
 
 from .policy import BatchPolicy, one_torch_thread
 from .rundir import atomic_write

@@ -71,7 +71,7 @@ from baselines.rundir import atomic_path, write_json
 from uav_pursuit_env.checks import output_dir, positive_int
 from uav_pursuit_env.envs.torchrl import GROUP, PursuitTorchRLEnv, check_device
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS
-from uav_pursuit_env.sim.world import agent_names
+from uav_pursuit_env.sim.agents import agent_names
 
 ALGORITHMS = ("mappo", "ippo")
 #: Agent timesteps (each chaser's step counts once) of a default run (``train.py --algo mappo``).

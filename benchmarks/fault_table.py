@@ -22,7 +22,7 @@ from uav_pursuit_env.sim import topology as topo
 from uav_pursuit_env.scenarios import FaultConfig, LinkFaults, SensorFaults
 from uav_pursuit_env.sim.targets.evasive import EvasiveTarget
 from uav_pursuit_env.sim.targets.singer import SingerTarget
-from uav_pursuit_env.control.scripted import fly_batch
+from uav_pursuit_env.experiments.episodes import fly_batch
 from uav_pursuit_env.scenarios import make_scenario, ring_offsets
 
 RATIO = 2.0

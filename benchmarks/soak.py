@@ -35,7 +35,7 @@ from uav_pursuit_env.sim.targets.evasive import EvasiveTarget
 from uav_pursuit_env.sim.targets.singer import SingerTarget
 from uav_pursuit_env.control.scripted import ScriptedPolicy
 from uav_pursuit_env.scenarios import make_scenario, ring_offsets
-from uav_pursuit_env.sim.world import PursuitWorld
+from uav_pursuit_env.world import PursuitWorld
 
 
 def random_topology(rng: np.random.Generator, n: int):

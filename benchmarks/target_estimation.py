@@ -24,7 +24,7 @@ import numpy as np
 from uav_pursuit_env.control.scripted import ScriptedPolicy
 from uav_pursuit_env.estimation.consistency import chi2_band
 from uav_pursuit_env.scenarios import FaultConfig, LinkFaults, make_scenario
-from uav_pursuit_env.sim.world import PursuitWorld
+from uav_pursuit_env.world import PursuitWorld
 
 SETTLE = 5.0  # s
 SEED = 10_000  # the evaluation table's (baselines.evaluate.TEST_SEED)

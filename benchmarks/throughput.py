@@ -55,7 +55,7 @@ import numpy as np
 import uav_pursuit_env
 from uav_pursuit_env.envs.parallel import parallel_env
 from uav_pursuit_env.scenarios import make_scenario
-from uav_pursuit_env.sim.world import PursuitWorld
+from uav_pursuit_env.world import PursuitWorld
 
 SCENARIO = "cooperative"
 POOL = 16  # pre-drawn action sets cycled through

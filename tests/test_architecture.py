@@ -13,14 +13,14 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "uav_pursuit_env"
 
-#: Layers from the bottom; a module may import its own layer and those below. ``sim.world``
+#: Layers from the bottom; a module may import its own layer and those below. ``world``
 #: composes the simulation from a Scenario, so it sits above the parts, the configs and the filters.
 LAYERS = [
     ("checks", "compiled"),
     ("sim",),
     ("scenarios",),
     ("estimation",),
-    ("sim.world",),
+    ("world",),
     ("control",),
     ("envs",),
     ("experiments",),

@@ -21,7 +21,7 @@ from uav_pursuit_env.sim.targets.singer import SingerTarget
 from uav_pursuit_env.estimation.filter_bank import NavigationFilters
 from uav_pursuit_env.control.scripted import ScriptedPolicy
 from uav_pursuit_env.scenarios import make_scenario
-from uav_pursuit_env.sim.world import PursuitWorld
+from uav_pursuit_env.world import PursuitWorld
 
 NAN, INF = float("nan"), float("inf")
 ERRORS = (ValueError, TypeError)

@@ -23,7 +23,7 @@ from baselines.evaluate import main as evaluate_main
 from uav_pursuit_env.sim.state import CHI
 from uav_pursuit_env.control.scripted import ScriptedPolicy
 from uav_pursuit_env.scenarios import make_scenario
-from uav_pursuit_env.sim.world import PursuitWorld
+from uav_pursuit_env.world import PursuitWorld
 from uav_pursuit_env.sim.observations import ObservationLayout
 
 FAST = ["--no-progress-bar", "--val-episodes", "2", "--eval-episodes", "4", "--hp", "n_steps=64", "--hp", "batch_size=192"]

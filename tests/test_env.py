@@ -261,7 +261,7 @@ def test_a_crash_is_charged_the_remaining_steps_at_its_distance(terminal_charge)
     from uav_pursuit_env.scenarios import RewardConfig
     from uav_pursuit_env.sim.state import GAMMA, Z
     from uav_pursuit_env.scenarios import make_scenario
-    from uav_pursuit_env.sim.world import PursuitWorld
+    from uav_pursuit_env.world import PursuitWorld
 
     sc = make_scenario("cooperative", obs_mode="truth", reward=RewardConfig(terminal_charge=terminal_charge))
     world = PursuitWorld(sc, batch_size=2)

@@ -19,11 +19,12 @@ from uav_pursuit_env.sim.targets.evasive import EvasiveTarget
 from uav_pursuit_env.sim.targets.singer import SingerTarget
 from uav_pursuit_env.estimation.filter_bank import NavigationFilters
 from uav_pursuit_env.sim.observations import POSITION_SCALE
-from uav_pursuit_env.control.scripted import ScriptedPolicy, fly_batch
+from uav_pursuit_env.control.scripted import ScriptedPolicy
+from uav_pursuit_env.experiments.episodes import fly_batch
 from uav_pursuit_env.scenarios import make_scenario
 from uav_pursuit_env.sim.sensor_faults import SensorFaultProcess
 from uav_pursuit_env.sim.sensors import Seeker, seeker_h
-from uav_pursuit_env.sim.world import PursuitWorld
+from uav_pursuit_env.world import PursuitWorld
 
 
 def make_world(mode="truth", faults=None, batch=4, seed=0, **overrides):

@@ -11,7 +11,7 @@ from uav_pursuit_env.estimation import fusion
 from uav_pursuit_env.estimation.consistency import chi2_band
 from uav_pursuit_env.scenarios import EstimationConfig, FaultConfig, LinkFaults, make_scenario
 from uav_pursuit_env.sim import topology as topo
-from uav_pursuit_env.sim.world import PursuitWorld
+from uav_pursuit_env.world import PursuitWorld
 
 
 def _random_joint(rng, n, k, rho):

@@ -19,7 +19,7 @@ from uav_pursuit_env.sim import state as st
 from uav_pursuit_env.sim.observations import ObservationLayout
 from uav_pursuit_env.sim.targets import THESIS_INPUT, PiecewiseConstant, random_schedule
 from uav_pursuit_env.sim.targets.random import scheduled_command
-from uav_pursuit_env.sim.world import PursuitWorld
+from uav_pursuit_env.world import PursuitWorld
 
 NO_NOISE = np.zeros(0)
 NO_NORMALS = np.zeros((1, 1, 3))

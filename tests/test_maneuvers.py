@@ -77,7 +77,7 @@ def test_weave_commands_a_sinusoidal_lateral_acceleration():
 
 def test_weave_flies_in_the_world_by_name_with_a_seeded_random_phase():
     from uav_pursuit_env.scenarios import make_scenario
-    from uav_pursuit_env.sim.world import PursuitWorld
+    from uav_pursuit_env.world import PursuitWorld
 
     sc = make_scenario("pursuit", target_program="weave", max_steps=200)
     assert isinstance(sc.target_program, maneuvers.WeaveTarget)

@@ -12,9 +12,10 @@ from uav_pursuit_env.control import backstepping
 from uav_pursuit_env.control import consensus
 from uav_pursuit_env.sim.state import CHI, acceleration, velocity
 from uav_pursuit_env.sim.targets.inputs import THESIS_INPUT
-from uav_pursuit_env.control.scripted import ScriptedPolicy, fly_batch
+from uav_pursuit_env.control.scripted import ScriptedPolicy
+from uav_pursuit_env.experiments.episodes import fly_batch
 from uav_pursuit_env.scenarios import EstimationConfig, make_scenario
-from uav_pursuit_env.sim.world import PursuitWorld
+from uav_pursuit_env.world import PursuitWorld
 
 
 def run_batch(scenario, batch, seed):

@@ -31,7 +31,7 @@ from uav_pursuit_env.sim.targets.singer import SingerTarget
 from uav_pursuit_env.sim.observations import OBS_BOUND
 from uav_pursuit_env.control.scripted import ScriptedPolicy
 from uav_pursuit_env.scenarios import make_scenario, ring_offsets
-from uav_pursuit_env.sim.world import PursuitWorld
+from uav_pursuit_env.world import PursuitWorld
 
 STEPS = 2000
 # no shrinking: one example is 2000 steps, and the printed falsifying example reproduces as it is

@@ -39,7 +39,7 @@ from uav_pursuit_env.sim import topology as topo
 from uav_pursuit_env.control.scripted import ScriptedPolicy
 from uav_pursuit_env.envs.wrappers import ResidualController
 from uav_pursuit_env.scenarios import NoiseConfig, make_scenario
-from uav_pursuit_env.sim.world import PursuitWorld
+from uav_pursuit_env.world import PursuitWorld
 
 DATA = pathlib.Path(__file__).resolve().parent / "data" / "fault_free_traces.npz"
 STEPS = 240

@@ -13,7 +13,7 @@ from uav_pursuit_env.envs import render as render_mod
 from uav_pursuit_env.sim import topology as topo
 from uav_pursuit_env.envs.render import CHASER_COLORS, SceneRenderer, record_episode, save_episode
 from uav_pursuit_env.scenarios import make_scenario
-from uav_pursuit_env.sim.world import PursuitWorld
+from uav_pursuit_env.world import PursuitWorld
 
 iio = pytest.importorskip("imageio.v3")
 

@@ -37,7 +37,7 @@ from baselines import rundir, sb3
 from uav_pursuit_env.envs.gym_env import PursuitEnv
 from uav_pursuit_env.experiments import reproduce as rp
 from uav_pursuit_env.scenarios import make_scenario
-from uav_pursuit_env.sim.world import PursuitWorld
+from uav_pursuit_env.world import PursuitWorld
 
 #: A run of one PPO rollout: n_steps 512 x (2 episodes x 3 chasers) = 3072 agent timesteps.
 ROLLOUT = 512 * 6

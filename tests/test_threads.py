@@ -13,7 +13,7 @@ from uav_pursuit_env.estimation.consistency import quadratic_form
 from uav_pursuit_env.estimation.ekf import cholesky_ok
 from uav_pursuit_env.scenarios import make_scenario
 from uav_pursuit_env.sim.dynamics import vehicle_step
-from uav_pursuit_env.sim.world import PursuitWorld
+from uav_pursuit_env.world import PursuitWorld
 
 THREADED = {k.__name__: k.compiled for k in compiled.KERNELS if k.threaded}
 

@@ -18,7 +18,8 @@ from torchrl.envs.utils import check_env_specs  # noqa: E402
 import uav_pursuit_env  # noqa: E402
 from uav_pursuit_env.envs.torchrl import GROUP, INFO_FIELDS, PursuitTorchRLEnv  # noqa: E402
 from uav_pursuit_env.scenarios import make_scenario  # noqa: E402
-from uav_pursuit_env.sim.world import PursuitWorld, agent_names  # noqa: E402
+from uav_pursuit_env.world import PursuitWorld  # noqa: E402
+from uav_pursuit_env.sim.agents import agent_names  # noqa: E402
 
 pytestmark = pytest.mark.usefixtures("training_threads")  # conftest: their results must not depend on the load
 ROOT = Path(__file__).resolve().parents[1]

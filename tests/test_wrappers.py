@@ -15,7 +15,7 @@ from uav_pursuit_env.envs.wrappers import (
     ResidualVecEnv,
 )
 from uav_pursuit_env.scenarios import make_scenario
-from uav_pursuit_env.sim.world import PursuitWorld
+from uav_pursuit_env.world import PursuitWorld
 
 SETTINGS = dict(obs_mode="measurement", max_steps=60)
 

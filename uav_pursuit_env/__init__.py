@@ -7,7 +7,7 @@ version; ``gymnasium.make("uav_pursuit_env/Pursuit-v0")`` the single-chaser Gymn
 :class:`PursuitVecEnv` (Stable-Baselines3) and :class:`PursuitGymVectorEnv` (Gymnasium) the
 batched vector envs; :class:`ScriptedPolicy` the dissertation's controller acting on observations.
 The layers (``ARCHITECTURE.md``), from the bottom: ``sim`` (vehicles, targets, sensors, faults,
-links, topology, observation schema), ``scenarios``, ``estimation``, ``sim.world``, ``control``,
+links, topology, observation schema), ``scenarios``, ``estimation``, ``world``, ``control``,
 ``envs``, ``experiments``.
 """
 

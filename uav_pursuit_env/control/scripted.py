@@ -56,12 +56,12 @@ from ..estimation.fusion import ESTIMATE_MESSAGE_DIM, decode_estimate, encode_es
 from ..scenarios import make_scenario
 from ..scenarios.config import TARGET_FILTERS, Scenario
 from ..sim.actions import COMMAND_DIM
+from ..sim.agents import agent_names
 from ..sim.dynamics import Model
 from ..sim.formation import heading_offsets, offset_rate, turn_rate
 from ..sim.topology import TopologySchedule
 from ..sim.observations import ObservationLayout
 from ..sim.state import CHI, GAMMA, STATE_DIM, V, velocity
-from ..sim.world import PursuitWorld, agent_names
 from .backstepping import BacksteppingGains, backstepping_acceleration, backstepping_autopilot, zoh_bandwidth
 from .config import ControllerConfig, controller_for
 from .consensus import ConsensusGains, consensus_autopilot, consensus_target_estimate
@@ -495,20 +495,3 @@ class ScriptedPolicy:
                                     np.broadcast_to(r.t[:, None, None], heard.shape)[heard])
         means[heard], covs[heard] = x, P
         f.fuse(means, covs, heard)
-
-
-def fly_batch(scenario: Scenario, batch: int, seed: int, policy: Any = None) -> tuple[np.ndarray, int]:
-    """Fly whole episodes of a :class:`~uav_pursuit_env.sim.world.PursuitWorld` of ``batch`` episodes
-    seeded ``seed`` with ``policy`` (anything with ``act_batch``; default: a fresh
-    :class:`ScriptedPolicy`). Returns the distances to slot ``(max_steps, batch, N)`` (episodes that
-    ended early stay frozen at their last state) and the number of episodes that terminated."""
-    world = PursuitWorld(scenario, batch)
-    world.seed(seed)
-    policy = ScriptedPolicy(scenario) if policy is None else policy
-    obs = world.reset()
-    distances, ended = [], 0
-    for _ in range(scenario.max_steps):
-        obs, _, terminated, _, info = world.step(policy.act_batch(obs))
-        ended += int(np.count_nonzero(terminated))
-        distances.append(info.distance_to_slot)
-    return np.array(distances), ended

@@ -14,7 +14,8 @@ from ..scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
 from ..sim.actions import check_actions
 from ..sim.observations import OBS_BOUND
 from ..sim.state import CHI
-from ..sim.world import PursuitWorld, StepInfo, agent_names
+from ..world import PursuitWorld, StepInfo
+from ..sim.agents import agent_names
 
 
 def stack_actions(actions: dict[str, Any], agents: list[str], dim: int) -> np.ndarray:

@@ -2,7 +2,7 @@
 
 :class:`SceneRenderer` is what the envs use for ``render_mode="rgb_array"`` and ``"human"``: after
 every reset/step the env calls :meth:`SceneRenderer.record` with its
-:class:`~uav_pursuit_env.sim.world.PursuitWorld`, and :meth:`SceneRenderer.draw` turns the recorded
+:class:`~uav_pursuit_env.world.PursuitWorld`, and :meth:`SceneRenderer.draw` turns the recorded
 episode 0 into an RGB frame. The scene shows
 
 * the target (red star) and its trail;
@@ -35,7 +35,7 @@ import numpy as np
 
 from ..checks import output_file
 from ..sim import topology as topo
-from ..sim.world import agent_names
+from ..sim.agents import agent_names
 from ..scenarios.config import Scenario
 
 TARGET_COLOR = "#d62728"
@@ -114,7 +114,7 @@ def _legend_image(ground: bool, max_height: int, max_width: int) -> np.ndarray:
 
 
 class SceneRenderer:
-    """Draws episode 0 of a :class:`~uav_pursuit_env.sim.world.PursuitWorld` as a 3D scene.
+    """Draws episode 0 of a :class:`~uav_pursuit_env.world.PursuitWorld` as a 3D scene.
 
     Parameters
     ----------

@@ -1,8 +1,8 @@
-"""A TorchRL-native batched env: one :class:`~uav_pursuit_env.sim.world.PursuitWorld` of B episodes
+"""A TorchRL-native batched env: one :class:`~uav_pursuit_env.world.PursuitWorld` of B episodes
 as a :class:`torchrl.envs.EnvBase` with ``batch_size=[B]``, the path VMAS offers TorchRL users.
 
 The chasers form one agent group, ``"chasers"`` (agents ``chaser_0 .. chaser_{N-1}`` in index
-order, :func:`~uav_pursuit_env.sim.world.agent_names`); every entry of the group has the leading
+order, :func:`~uav_pursuit_env.sim.agents.agent_names`); every entry of the group has the leading
 dimensions ``(B, N)``:
 
 =============================================  ======================  ===========================
@@ -47,7 +47,8 @@ except ImportError as _error:  # TorchRL is the optional "torchrl" extra
 from ..checks import positive_int
 from ..scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
 from ..sim.observations import OBS_BOUND
-from ..sim.world import PursuitWorld, StepInfo, agent_names
+from ..world import PursuitWorld, StepInfo
+from ..sim.agents import agent_names
 
 #: The agent group of every chaser.
 GROUP = "chasers"

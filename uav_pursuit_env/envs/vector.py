@@ -1,4 +1,4 @@
-"""Vector envs for RL throughput: B episodes of one :class:`~uav_pursuit_env.sim.world.PursuitWorld`,
+"""Vector envs for RL throughput: B episodes of one :class:`~uav_pursuit_env.world.PursuitWorld`,
 with every chaser flattened into its own sub-env so that one policy is shared by all agents.
 
 Sub-env ``k = b * N + i`` is chaser ``i`` of episode ``b``, so ``num_envs = B * N``; observations are
@@ -30,7 +30,7 @@ from ..checks import observation_dtype
 from ..scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
 from ..sim.actions import check_actions
 from ..sim.observations import OBS_BOUND, ObservationLayout
-from ..sim.world import PursuitWorld, StepInfo
+from ..world import PursuitWorld, StepInfo
 
 try:
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv as _SB3VecEnv

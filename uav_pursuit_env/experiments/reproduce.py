@@ -6,7 +6,7 @@ Usage::
     python -m uav_pursuit_env.reproduce --case thesis_3_2_white --case thesis_4_3_fixed
 
 Every case is a preset of :mod:`uav_pursuit_env.scenarios` (``THESIS_CASES``), run end to end
-through the package's own machinery: a :class:`~uav_pursuit_env.sim.world.PursuitWorld` of B
+through the package's own machinery: a :class:`~uav_pursuit_env.world.PursuitWorld` of B
 episodes and the :class:`~uav_pursuit_env.control.scripted.ScriptedPolicy` acting on the observations
 of the preset's mode (``truth`` for complete target information, ``measurement`` for the
 estimation cases, with ``known_target_input=True`` as in Eq. 3.16 and the stated initial
@@ -57,7 +57,7 @@ from .bounds import target_bound
 from ..scenarios import THESIS_CASES, THESIS_PRIORS, EstimatorPrior, make_scenario
 from ..scenarios.config import Scenario
 from ..sim.state import CHI, GAMMA, STATE_DIM, V, velocity, wrap_angle
-from ..sim.world import PursuitWorld
+from ..world import PursuitWorld
 from .backends import BACKENDS, run_tasks
 
 __all__ = ["CaseInfo", "CASES", "Trace", "simulate", "run_case", "write_tables", "main"]

@@ -31,6 +31,7 @@ elsewhere.
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -41,6 +42,26 @@ from numba import prange
 from ..compiled import block, kernel
 from .dynamics import VehicleModel, vehicle_rhs
 from .state import CHI, GAMMA, V, acceleration, velocity
+
+
+
+class ObsMode(str, enum.Enum):
+    """What an agent observes of itself and of the target (the ``own`` and ``target`` blocks).
+
+    ``truth``: the true states; ``measurement``: the GPS+IMU and seeker readings; ``estimate``:
+    the env-run filters' estimates with their 1-sigmas. A member equals its value (``ObsMode.TRUTH
+    == "truth"``) and prints as it, so configurations and tables read the same as strings.
+    """
+
+    TRUTH = "truth"
+    MEASUREMENT = "measurement"
+    ESTIMATE = "estimate"
+
+    def __str__(self) -> str:
+        return self.value
+
+    __format__ = str.__format__
+
 
 POSITION_SCALE = 100.0
 SPEED_SCALE = 20.0

@@ -3,14 +3,14 @@
 :class:`PursuitWorld` composes the simulation's parts from a :class:`Scenario` and runs them in
 the order of one control period (``ARCHITECTURE.md``, "A step"):
 
-1. actions -> commands (:mod:`.actions`: clipped, mapped, saturated);
-2. vehicles: the chasers' and the target's truth integrated over the period (:mod:`.dynamics`,
-   the target driven by its program, :mod:`.targets`), with process noise;
-3. sensors and their noise (:mod:`.sensors`), then sensor faults (:mod:`.sensor_faults`);
+1. actions -> commands (:mod:`~uav_pursuit_env.sim.actions`: clipped, mapped, saturated);
+2. vehicles: the chasers' and the target's truth integrated over the period (:mod:`~uav_pursuit_env.sim.dynamics`,
+   the target driven by its program, :mod:`~uav_pursuit_env.sim.targets`), with process noise;
+3. sensors and their noise (:mod:`~uav_pursuit_env.sim.sensors`), then sensor faults (:mod:`~uav_pursuit_env.sim.sensor_faults`);
 4. filters (``estimate`` mode, :mod:`uav_pursuit_env.estimation.filter_bank`): predict, update;
-5. links: every chaser's broadcast through the faulty channel (:mod:`.links`, with link faults);
+5. links: every chaser's broadcast through the faulty channel (:mod:`~uav_pursuit_env.sim.links`, with link faults);
 6. the target program's own state moves on; the task: rewards and episode ends
-   (:mod:`.rewards`), infos, observations (:mod:`.observations`).
+   (:mod:`~uav_pursuit_env.sim.rewards`), infos, observations (:mod:`~uav_pursuit_env.sim.observations`).
 
 Observations ``(B, N, D)``, rewards ``(B, N)`` and termination flags ``(B,)`` come back; the
 PettingZoo env is this world with ``B = 1``, the vector envs use larger B. All randomness comes
@@ -29,11 +29,11 @@ from ..estimation.consistency import nees, standard_deviations
 from ..estimation.filter_bank import FAULT_OUTLIER_GATE, NavigationFilters
 from ..estimation.tracker import KINEMATIC_DIM as SHARED_DIM
 from ..scenarios.config import Scenario
-from .actions import COMMAND_DIM, check_actions, clip_actions, commands
-from .dynamics import NO_NOISE, NO_NORMALS, Model, VehicleModel, vehicle_step
-from .formation import heading_offsets
-from .links import LinkChannel
-from .observations import (
+from ..sim.actions import COMMAND_DIM, check_actions, clip_actions, commands
+from ..sim.dynamics import NO_NOISE, NO_NORMALS, Model, VehicleModel, vehicle_step
+from ..sim.formation import heading_offsets
+from ..sim.links import LinkChannel
+from ..sim.observations import (
     ACCEL_SCALE,
     AGE_SCALE,
     OBS_BOUND,
@@ -45,22 +45,15 @@ from .observations import (
     observe,
     others_index,
 )
-from .rewards import rewards
-from .sensor_faults import SensorFaultProcess
-from .sensors import SensorSuite
-from .state import CHI, GAMMA, STATE_DIM, acceleration, velocity, wrap_angle
-from .topology import TopologySchedule
+from ..sim.rewards import rewards
+from ..sim.sensor_faults import SensorFaultProcess
+from ..sim.sensors import SensorSuite
+from ..sim.state import CHI, GAMMA, STATE_DIM, acceleration, velocity, wrap_angle
+from ..sim.topology import TopologySchedule
 
-#: Agents are named ``chaser_0 .. chaser_{N-1}`` in every env.
-AGENT_PREFIX = "chaser_"
-#: Stand-in for the seeker readings passed to :data:`.observations.observe` outside measurement mode.
+#: Stand-in for the seeker readings passed to :data:`~uav_pursuit_env.sim.observations.observe` outside measurement mode.
 _NO_READINGS = np.zeros((0, 0, 3))
 _NO_TARGET, _NO_COMMAND = np.zeros((0, STATE_DIM)), np.zeros((0, 3))
-
-
-def agent_names(n: int) -> list[str]:
-    """The names of ``n`` chasers, in index order."""
-    return [f"{AGENT_PREFIX}{i}" for i in range(n)]
 
 
 def _decay_rates(vehicle: VehicleModel, relative_course: bool) -> np.ndarray:
@@ -195,7 +188,7 @@ class PursuitWorld:
         return self.topology.at(t)
 
     def action_from_command(self, command: np.ndarray, course: np.ndarray) -> np.ndarray:
-        """Normalised actions of physical commands (:meth:`~.actions.ActionLimits.action_from_command`)."""
+        """Normalised actions of physical commands (:meth:`~uav_pursuit_env.sim.actions.ActionLimits.action_from_command`)."""
         return self.scenario.action_limits.action_from_command(self.scenario.chaser, command, course)
 
     # ------------------------------------------------------------------------------------------

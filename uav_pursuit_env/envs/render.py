@@ -33,7 +33,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..checks import output_file
+from ..checks import output_file, positive_int
 from ..sim import topology as topo
 from ..sim.agents import agent_names
 from ..scenarios.config import Scenario
@@ -49,12 +49,6 @@ MARGIN = 0.2  # view box margin, a fraction of the team's extent
 Z_RATIO = 0.6  # height of the view box relative to its width (same scale on every axis)
 HEAD = (0.62, 0.85)  # where along a link j -> i its thick head (pointing at the listener i) sits
 LEGEND_CORNER = 4  # px from the frame's top-left corner to the legend
-
-
-def _positive_int(value: Any, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
 
 
 def _interactive_backend() -> bool:
@@ -130,9 +124,9 @@ class SceneRenderer:
         if not isinstance(scenario, Scenario):
             raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
         self.scenario = scenario
-        self.width = _positive_int(width, "width")
-        self.height = _positive_int(height, "height")
-        self.trail_length = _positive_int(trail_length, "trail_length")
+        self.width = positive_int("width", width)
+        self.height = positive_int("height", height)
+        self.trail_length = positive_int("trail_length", trail_length)
         self.n = n = scenario.n_chasers
         self._offsets = np.asarray(scenario.offsets, dtype=float)
         self._ground = scenario.seeker == "ground"
@@ -409,7 +403,7 @@ def record_episode(
         act = policy
     else:
         raise TypeError(f"policy must have an act(observations) method or be callable, got {type(policy).__name__}")
-    limit = None if max_steps is None else _positive_int(max_steps, "max_steps")
+    limit = None if max_steps is None else positive_int("max_steps", max_steps)
     observations, _ = env.reset(seed=seed)
     frames = [env.render()]
     steps = 0

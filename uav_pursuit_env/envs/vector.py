@@ -26,7 +26,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from ..checks import observation_dtype
+from ..checks import observation_dtype, positive_int
 from ..scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
 from ..sim.actions import check_actions
 from ..sim.observations import OBS_BOUND, ObservationLayout
@@ -86,11 +86,10 @@ class _FlatWorld:
 
     def __init__(self, scenario: str | Scenario, num_episodes: int, same_step: bool, obs_dtype: str,
                  overrides: dict) -> None:
-        if isinstance(num_episodes, bool) or not isinstance(num_episodes, (int, np.integer)) or num_episodes < 1:
-            raise ValueError(f"num_episodes (episodes stepped together) must be a positive integer, got {num_episodes!r}")
+        num_episodes = positive_int("num_episodes", num_episodes)
         self.obs_dtype = observation_dtype(obs_dtype)
         self.scenario = make_scenario(scenario, **overrides)
-        self.world = PursuitWorld(self.scenario, batch_size=int(num_episodes))
+        self.world = PursuitWorld(self.scenario, batch_size=num_episodes)
         self.num_episodes = B = self.world.batch_size
         self.n_agents = N = self.world.n
         self.num_envs = B * N

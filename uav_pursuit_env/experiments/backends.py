@@ -21,6 +21,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
+from ..checks import positive_int
+
 BACKENDS = ("local", "ray")
 
 
@@ -58,8 +60,7 @@ def run_tasks(
     called as each task finishes (for progress bars)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+    positive_int("jobs", jobs)
     results: list[Any] = [None] * len(tasks)
 
     def done(i: int, value: Any) -> None:

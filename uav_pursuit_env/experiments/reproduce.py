@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from ..checks import output_dir
+from ..checks import output_dir, positive_int
 from ..control.config import ControllerConfig, controller_for
 from ..control.scripted import ScriptedPolicy
 from ..estimation.consistency import chi2_band, nees, standard_deviations
@@ -221,8 +221,7 @@ def simulate(scenario: Scenario, batch: int = 1, seed: int = 0, prior: Estimator
     the scripted policy's (default: the preset's); ``target_filter``: ``"cartesian"`` (the
     package's) or ``"literal"`` (the dissertation's, knowing the target's input as Eq. 3.16 does).
     """
-    if isinstance(batch, bool) or not isinstance(batch, (int, np.integer)) or batch < 1:
-        raise ValueError(f"batch must be a positive integer, got {batch!r}")
+    positive_int("batch", batch)
     T = scenario.max_steps if steps is None else min(int(steps), scenario.max_steps)
     if T < 1:
         raise ValueError(f"steps must be a positive integer, got {steps!r}")

@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..checks import check_keywords
+from ..checks import check_keywords, positive_int
 from ..sim import topology as topo
 from ..sim.actions import ActionLimits
 from ..sim.links import LinkFaults
@@ -58,9 +58,7 @@ def make_scenario(scenario: str | Scenario = DEFAULT_SCENARIO, **overrides) -> S
         raise TypeError(f"scenario must be a preset name or a Scenario, got {type(scenario).__name__}")
     n = overrides.pop("n_chasers", None)
     if n is not None:
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise ValueError(f"n_chasers must be a positive integer, got {n!r}")
-        n = int(n)
+        n = positive_int("n_chasers", n)
         if n != base.n_chasers:
             overrides = _resize_team(base, n, overrides)
     return base.replace(**overrides) if overrides else base

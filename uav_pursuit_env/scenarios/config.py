@@ -19,7 +19,7 @@ from typing import Union
 
 import numpy as np
 
-from ..checks import check_keywords, finite_array, finite_tuple, real, shown
+from ..checks import check_keywords, finite_array, finite_tuple, positive_int, real, shown
 from ..sim import topology as topo
 from ..sim.actions import ActionLimits
 from ..sim.dynamics import Model, VehicleModel, target_model
@@ -202,8 +202,7 @@ class Scenario:
             raise ValueError(f"dt must be a finite positive number of seconds, got {shown(self.dt)}")
         if not DT_RANGE[0] <= self.dt <= DT_RANGE[1]:
             raise ValueError(f"dt must lie in [{DT_RANGE[0]:g}, {DT_RANGE[1]:g}] s (the control period), got {self.dt!r}")
-        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, (int, np.integer)) or self.max_steps < 1:
-            raise ValueError(f"max_steps must be a positive integer, got {self.max_steps!r}")
+        positive_int("max_steps", self.max_steps)
         if self.max_steps > MAX_STEPS:
             raise ValueError(f"max_steps must be at most {MAX_STEPS:,} (episode memory grows with every step), "
                              f"got {self.max_steps:,}")

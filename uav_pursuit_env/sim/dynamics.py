@@ -44,6 +44,7 @@ import math
 import numpy as np
 from numba import prange
 
+from ..checks import positive_int
 from ..compiled import block, inline, kernel
 from .state import CHI, CONTROL_PERIOD, GAMMA, STATE_DIM, V, velocity, wrap, wrap_angle
 
@@ -191,8 +192,7 @@ class VehicleModel:
             bound = getattr(self, name)
             if bound is not None and np.shape(bound) != (3,):
                 raise ValueError(f"{name} must be None or a length-3 sequence, got {bound!r}")
-        if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) or self.substeps < 1:
-            raise ValueError(f"substeps must be a positive integer, got {self.substeps!r}")
+        positive_int("substeps", self.substeps)
         object.__setattr__(self, "_gains", gains)
         params = np.array([self.model is Model.ACCELERATION, *gains, v_min, v_max, self.gamma_limit, self.substeps],
                           dtype=float)

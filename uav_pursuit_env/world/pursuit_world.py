@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..checks import positive_int
 from ..estimation.consistency import nees, standard_deviations
 from ..estimation.filter_bank import FAULT_OUTLIER_GATE, NavigationFilters
 from ..estimation.tracker import KINEMATIC_DIM as SHARED_DIM
@@ -118,11 +119,9 @@ class PursuitWorld:
     def __init__(self, scenario: Scenario, batch_size: int = 1) -> None:
         if not isinstance(scenario, Scenario):
             raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
-        if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
-            raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
         sc = scenario
         self.scenario = sc
-        self.batch_size = B = int(batch_size)
+        self.batch_size = B = positive_int("batch_size", batch_size)
         self.n = N = sc.n_chasers
         self.layout = ObservationLayout.for_scenario(sc)
         self.action_dim = COMMAND_DIM + sc.message_dim

@@ -9,9 +9,10 @@ compiled solve rounds differently from LAPACK).
 
 The switch: ``UAV_PURSUIT_KERNELS=reference`` in the environment, or :func:`use` /
 :func:`using` at run time, sends every kernel call to its reference -- useful to debug a
-kernel, to check a change of the physics against plain NumPy, and on machines without a working
-numba. The default is ``compiled``. The switch only chooses an implementation; random numbers
-are drawn by the callers, never inside a kernel, so both paths draw the same numbers.
+kernel and to check a change of the physics against plain NumPy. The default is ``compiled``.
+numba is a dependency either way (this module imports it to build the bodies); on the reference
+path nothing is compiled. The switch only chooses an implementation; random numbers are drawn by
+the callers, never inside a kernel, so both paths draw the same numbers.
 
 Conventions of the compiled bodies: float64 C-contiguous arrays only (one compiled signature each,
 cached on disk, ``cache=True``); outputs are written into arrays the caller owns.
@@ -23,13 +24,14 @@ independent and each is computed by the same instructions in either build, so re
 bit-identical whatever the thread count. ``numba.set_num_threads(1)`` (or ``NUMBA_NUM_THREADS=1``)
 turns threading off; ``NUMBA_THREADING_LAYER`` is respected. On a machine where another process
 holds a core (a training run beside the env, a second env process), GNU OpenMP -- numba's first
-choice on Linux -- spins its idle threads and a threaded step took 4-8x the serial one here:
-there, ``NUMBA_NUM_THREADS=1`` or ``NUMBA_THREADING_LAYER=workqueue`` (no spinning, but on idle
-cores no gain in measurement mode either: 4.9 against 3.4 ms per B = 1024 step). A forked child process (process
-pools, ``AsyncVectorEnv``) runs every kernel serially: GNU OpenMP, numba's usual layer on Linux,
-does not survive a fork, and the parent's threads would oversubscribe the cores anyway. A call
-made while another thread is inside a threaded kernel runs serially (numba's ``workqueue`` layer
-does not allow concurrent launches).
+choice on Linux -- spins its idle threads, and a threaded step can take several times the serial
+one: there, set ``NUMBA_NUM_THREADS=1`` or ``NUMBA_THREADING_LAYER=workqueue`` (which does not
+spin, but gains less from idle cores); ``benchmarks/throughput.py`` run under each setting
+measures the difference on a given machine. A forked child process (process pools,
+``AsyncVectorEnv``) runs every kernel serially: GNU OpenMP, numba's usual layer on Linux, does not
+survive a fork, and the parent's threads would oversubscribe the cores anyway. A call made while
+another thread is inside a threaded kernel runs serially (numba's ``workqueue`` layer does not
+allow concurrent launches).
 
 numba's disk cache keys a kernel on its own source file only: after editing an inline helper
 that a kernel of *another* module calls (e.g. :func:`.sim.state.wrap`), delete the
@@ -90,8 +92,8 @@ def using(path: str) -> Iterator[None]:
         use(before)
 
 
-COMPILE_NOTICE = ("uav-pursuit-env: compiling its numba kernels (first use after an install or an upgrade, "
-                  "about 20 s on 2 cores; later runs load them from numba's on-disk cache)")
+COMPILE_NOTICE = ("uav-pursuit-env: compiling its numba kernels, once after an install or an upgrade "
+                  "(later runs load them from numba's on-disk cache)")
 
 
 class _CompileNotice(event.Listener):

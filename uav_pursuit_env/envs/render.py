@@ -80,8 +80,8 @@ def _clip_to_box(start: np.ndarray, end: np.ndarray, lo: np.ndarray, hi: np.ndar
 def _legend_image(ground: bool, max_height: int, max_width: int) -> np.ndarray:
     """The (static) legend, rendered once as straight RGBA floats in [0, 1], cropped to its box.
 
-    Drawing a matplotlib legend costs about a fifth of a frame and it never changes, so
-    :meth:`SceneRenderer.draw` pastes this image instead.
+    A matplotlib legend is slow to draw and never changes, so :meth:`SceneRenderer.draw` pastes
+    this image instead.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -152,7 +152,7 @@ class SceneRenderer:
         ax.set_ylabel("y [m]", fontsize=8, labelpad=-2)
         ax.set_zlabel("z [m]", fontsize=8, labelpad=-4)
         ax.tick_params(labelsize=7, pad=-2)
-        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):  # tick labels are most of a frame's cost
+        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):  # few ticks: tick labels are slow to draw
             axis.set_major_locator(MaxNLocator(nbins=4))
         self._title = self._fig.text(0.5, 0.975, "", ha="center", va="top", fontsize=10)
 

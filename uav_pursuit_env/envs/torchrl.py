@@ -113,7 +113,7 @@ class PursuitTorchRLEnv(EnvBase):
         Seeds the world's generator now (``set_seed`` later); ``None`` leaves it unseeded.
     state:
         Whether to hand out the world's global state under ``"state"`` (for centralised critics;
-        about 0.4 ms a step at B = 1024, which decentralised learners can save).
+        building it is work every step, which decentralised learners can save).
     **overrides:
         ``Scenario`` fields (plus ``n_chasers``), as for the other envs.
     """

@@ -24,6 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo-only ba
 
 from baselines.evaluate import evaluate_many
 from uav_pursuit_env.experiments.backends import init_ray
+from uav_pursuit_env.sim.observations import ObsMode
 
 
 def _timed(**kwargs) -> tuple[float, list]:
@@ -41,7 +42,7 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--policy", default="scripted")
     p.add_argument("--scenario", default="cooperative")
-    p.add_argument("--obs-mode", default="estimate")
+    p.add_argument("--obs-mode", default=ObsMode.ESTIMATE.value, choices=[m.value for m in ObsMode])
     p.add_argument("--episodes", type=int, default=64)
     p.add_argument("--chunk-size", type=int, default=8)
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="worker processes / Ray CPUs")

@@ -35,6 +35,8 @@ from uav_pursuit_env.sim.targets.evasive import EvasiveTarget
 from uav_pursuit_env.sim.targets.singer import SingerTarget
 from uav_pursuit_env.control.scripted import ScriptedPolicy
 from uav_pursuit_env.scenarios import make_scenario, ring_offsets
+from uav_pursuit_env.sim.observations import ObsMode
+from uav_pursuit_env.sim.sensors import GPS_NOISE_KINDS, NoiseKind, SeekerMode
 from uav_pursuit_env.world import PursuitWorld
 
 
@@ -72,13 +74,14 @@ def random_sensors(rng: np.random.Generator, onboard: bool) -> SensorFaults:
 
 def random_scenario(rng: np.random.Generator):
     n = int(rng.integers(1, 5))
-    mode = str(rng.choice(["truth", "measurement", "estimate"]))
-    seeker = str(rng.choice(["onboard", "ground"]))
+    mode = ObsMode(rng.choice([m.value for m in ObsMode]))
+    seeker = SeekerMode(rng.choice([s.value for s in SeekerMode]))
     links = random_links(rng, n) if n > 1 and rng.random() < 0.8 else None
-    sensors = random_sensors(rng, seeker == "onboard") if mode != "truth" and rng.random() < 0.8 else None
+    sensors = random_sensors(rng, seeker is SeekerMode.ONBOARD) if mode.takes_readings and rng.random() < 0.8 else None
     program = [make_scenario("cooperative").target_program, EvasiveTarget(),
                SingerTarget(sigma=tuple(rng.uniform(0, [3, 3, 1])))][int(rng.integers(3))]
-    noise = NoiseConfig(seeker=str(rng.choice(["white", "colored", "range"])), gps=str(rng.choice(["white", "colored"])),
+    noise = NoiseConfig(seeker=rng.choice([k.value for k in NoiseKind]),
+                        gps=rng.choice([k.value for k in GPS_NOISE_KINDS]),
                         process_variance=(0.0, 0.0, 0.0) if rng.random() < 0.5 else (0.05, 1e-4, 1e-4))
     # a ground site 80-300 m from the target's start, never right below it: at the zenith the
     # azimuth of Eq. 2.9 is singular and the EKFs (the thesis's, not a fault model) can diverge

@@ -5,11 +5,12 @@ a NaN or an infinity says "non-finite". The output-path checks (:func:`output_fi
 
 from __future__ import annotations
 
+import enum
 import os
 import tempfile
 from pathlib import Path
 from collections.abc import Iterable
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -45,6 +46,35 @@ def check_keywords(function: str, given: Iterable[str], accepted: Iterable[str])
     raise TypeError(f"{function}() got an unexpected keyword argument {first!r}{also}; "
                     f"accepted: {sorted(accepted)}")
 
+
+
+_C = TypeVar("_C", bound="Choice")
+
+
+class Choice(str, enum.Enum):
+    """Base of the package's modes (observation mode, seeker site, noise kind, formation frame): a
+    ``str`` enumeration whose members equal their values and print as them (``str``, f-strings), so
+    configurations, JSON and tables read the same as with plain strings; ``repr`` shows the member.
+    A configuration turns a given value into a member once, at construction, with :meth:`parse`."""
+
+    def __str__(self) -> str:
+        return self.value
+
+    __format__ = str.__format__
+
+    @classmethod
+    def parse(cls: type[_C], name: str, value: Any, allowed: Iterable[_C] | None = None) -> _C:
+        """``value`` (a member or its value) as a member of ``allowed`` (default: every member),
+        or a ``ValueError`` naming ``name`` and the choices."""
+        choices = tuple(cls) if allowed is None else tuple(allowed)
+        try:
+            member = cls(value)
+        except ValueError:
+            member = None
+        if member not in choices:
+            given = value.value if isinstance(value, Choice) else value
+            raise ValueError(f"{name} must be one of {tuple(c.value for c in choices)}, got {given!r}")
+        return member
 
 
 #: The observation dtypes an env can hand out (``obs_dtype``); the world computes in float64.

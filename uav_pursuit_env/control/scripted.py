@@ -58,7 +58,7 @@ from ..scenarios.config import TARGET_FILTERS, Scenario
 from ..sim.actions import COMMAND_DIM
 from ..sim.agents import agent_names
 from ..sim.dynamics import Model
-from ..sim.formation import heading_offsets, offset_rate, turn_rate
+from ..sim.formation import FormationFrame, heading_offsets, offset_rate, turn_rate
 from ..sim.topology import TopologySchedule
 from ..sim.observations import ObservationLayout
 from ..sim.state import CHI, GAMMA, STATE_DIM, V, velocity
@@ -226,9 +226,9 @@ class ScriptedPolicy:
         target estimate acts on it, and in ``measurement`` mode broadcasts it
         (:func:`~uav_pursuit_env.estimation.fusion.encode_estimate`); otherwise the thesis's flow,
         with the target's velocity and acceleration spread by consensus (``[v_hat / 40, a_hat / 10]``)."""
-        self.fuses = (self.cooperative and sc.obs_mode != "truth" and sc.estimation.fuses
-                      and (sc.obs_mode == "estimate" or self.target_filter == "cartesian"))
-        self.sends_estimates = self.fuses and sc.obs_mode == "measurement"
+        self.fuses = (self.cooperative and sc.obs_mode.takes_readings and sc.estimation.fuses
+                      and (sc.obs_mode.runs_filters or self.target_filter == "cartesian"))
+        self.sends_estimates = self.fuses and sc.obs_mode.observes_readings
         self.shares = self.cooperative and ctrl.feedforward == "estimate" and not self.fuses
         need, what = ((ESTIMATE_MESSAGE_DIM, "fusion sends target estimates") if self.sends_estimates else
                       (MESSAGE_DIM, "feedforward='estimate' shares the target's velocity and acceleration")
@@ -319,7 +319,7 @@ class ScriptedPolicy:
         """Own state and the target's position, velocity, acceleration as the agent knows them;
         ``measurement`` mode runs the policy's own EKFs (an agent without a target estimate acts
         as unpinned)."""
-        if self.scenario.obs_mode == "measurement":
+        if self.scenario.obs_mode.observes_readings:
             own, ref_pos, ref_vel, ref_acc = self._filter(r)
             holds = self._filters.target_started
             return own, ref_pos, ref_vel, ref_acc, holds if self.fuses else r.pinned & holds
@@ -346,7 +346,7 @@ class ScriptedPolicy:
         course and turn rate ``(B, N)`` -- from its target estimate, or, not knowing the target, the
         velocity the consensus spreads (if shared) else its own course with no turn; ``(None, None)``
         for world-frame slots."""
-        if self.scenario.formation_frame != "heading":
+        if self.scenario.formation_frame is not FormationFrame.HEADING:
             return None, None
         vel = ref_vel if not self.shares else np.where(pinned[..., None], ref_vel, self._vel_hat)
         acc = ref_acc if not self.shares else np.where(pinned[..., None], ref_acc, self._acc_hat)
@@ -444,7 +444,7 @@ class ScriptedPolicy:
         faulty = sc.link_faults is not None or sc.sensor_faults is not None
         self._filters = (NavigationFilters(sc, (B, self.n), self.target_filter, self.known_target_input,
                                            outlier_gate=self.outlier_gate, repair=faulty)
-                         if sc.obs_mode == "measurement" else None)
+                         if sc.obs_mode.observes_readings else None)
         self._started = np.zeros(B, dtype=bool)
         self._unseen = np.zeros((B, self.n))  # seconds since each agent's seeker last measured
         self._pinning = TopologySchedule(sc.topology, B)

@@ -37,6 +37,7 @@ from ..checks import output_file, positive_int
 from ..sim import topology as topo
 from ..sim.agents import agent_names
 from ..scenarios.config import Scenario
+from ..sim.sensors import SeekerMode
 
 TARGET_COLOR = "#d62728"
 LOS_COLOR = "#555555"
@@ -129,7 +130,7 @@ class SceneRenderer:
         self.trail_length = positive_int("trail_length", trail_length)
         self.n = n = scenario.n_chasers
         self._offsets = np.asarray(scenario.offsets, dtype=float)
-        self._ground = scenario.seeker == "ground"
+        self._ground = scenario.seeker is SeekerMode.GROUND
         self._site = np.asarray(scenario.seeker_site, dtype=float)
         self._target_trail: deque[np.ndarray] = deque(maxlen=self.trail_length)
         self._chaser_trail: deque[np.ndarray] = deque(maxlen=self.trail_length)

@@ -18,7 +18,7 @@ from ..estimation.models import VehicleProcessModel
 from ..estimation.pcrb import posterior_crb
 from ..scenarios import EstimatorPrior
 from ..scenarios.config import Scenario
-from ..sim.sensors import seeker_jacobian
+from ..sim.sensors import NoiseKind, SeekerMode, seeker_jacobian
 from ..sim.state import STATE_DIM
 from ..sim.topology import TopologySchedule
 
@@ -30,10 +30,10 @@ COLORED_WHITE_FLOOR = 1e-6
 def _layout(scenario: Scenario) -> tuple[int, int | None, int | None]:
     """State size and the offsets of the shaping states and of the chaser (None if absent)."""
     n, shaping, chaser = STATE_DIM, None, None
-    if scenario.noise.seeker == "colored":
+    if scenario.noise.seeker is NoiseKind.COLORED:
         shaping, n = n, n + 3
-    if scenario.seeker == "onboard":
-        if scenario.n_chasers != 1 or scenario.noise.gps != "white":
+    if scenario.seeker is SeekerMode.ONBOARD:
+        if scenario.n_chasers != 1 or scenario.noise.gps is not NoiseKind.WHITE:
             raise ValueError("the bound with an onboard seeker is implemented for one chaser with white GPS+IMU noise")
         chaser, n = n, n + STATE_DIM
     return n, shaping, chaser
@@ -85,7 +85,7 @@ def _information(scenario: Scenario, target: np.ndarray, chasers: np.ndarray, t:
         H[..., chaser:chaser + 3] = -Hp
     noise = sc.noise
     extra = np.zeros((K, R, n, n))
-    if noise.seeker == "range":
+    if noise.seeker is NoiseKind.RANGE:
         rng = np.linalg.norm(los, axis=-1)
         variance = sc.make_seeker().noise.variance(rng)
         a0, a1, a2 = noise.range_coefficients[:3]
@@ -97,7 +97,7 @@ def _information(scenario: Scenario, target: np.ndarray, chasers: np.ndarray, t:
             grad[..., chaser:chaser + 3] = -grad[..., :3]
         weight = 1.5 * (2.0 * a2 * (rng - a1) / s2) ** 2
         extra = weight[..., None, None] * grad[..., :, None] * grad[..., None, :]
-    elif noise.seeker == "colored":
+    elif noise.seeker is NoiseKind.COLORED:
         variance = np.broadcast_to(COLORED_WHITE_FLOOR * np.asarray(noise.seeker_variance), (K, R, 3))
         H[..., shaping:shaping + 3] = np.eye(3)
     else:

@@ -56,6 +56,7 @@ from ..estimation.pcrb import position_root_trace
 from .bounds import target_bound
 from ..scenarios import THESIS_CASES, THESIS_PRIORS, EstimatorPrior, make_scenario
 from ..scenarios.config import Scenario
+from ..sim.sensors import NoiseKind
 from ..sim.state import CHI, GAMMA, STATE_DIM, V, velocity, wrap_angle
 from ..world import PursuitWorld
 from .backends import BACKENDS, run_tasks
@@ -100,7 +101,7 @@ class CaseInfo:
 
     @property
     def estimation(self) -> bool:
-        return self.scenario.obs_mode == "measurement"
+        return self.scenario.obs_mode.observes_readings
 
     @property
     def monte_carlo(self) -> bool:
@@ -225,7 +226,7 @@ def simulate(scenario: Scenario, batch: int = 1, seed: int = 0, prior: Estimator
     T = scenario.max_steps if steps is None else min(int(steps), scenario.max_steps)
     if T < 1:
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
-    estimating = scenario.obs_mode == "measurement"
+    estimating = scenario.obs_mode.observes_readings
     rng = np.random.default_rng(seed)
     kwargs: dict[str, Any] = {}
     if estimating:
@@ -620,7 +621,7 @@ def run_case(name: str, runs: int, out: str | os.PathLike, seed: int = 0, steps:
             comp = _derivative_comparison(main_trace, base.dt)
             result["derivative"] = {k: v for k, v in comp.items() if not k.endswith("_series")}
             figs.append(fig_derivative(comp["acceleration_series"], main_trace.t, info, out / f"{name}_derivative.png"))
-    if base.noise.seeker == "range" and base.obs_mode != "truth":
+    if base.noise.seeker is NoiseKind.RANGE and base.obs_mode.takes_readings:
         figs.append(fig_variance(main_trace, base, info, out / f"{name}_measurement_variance.png"))
     if main_trace.target_est is not None and prior is not None:
         literal = simulate(base, batch, case_seed(seed, name), prior, steps, variant_controller(base, "improved"),

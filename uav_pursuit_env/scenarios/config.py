@@ -23,15 +23,17 @@ from ..checks import check_keywords, finite_array, finite_tuple, positive_int, r
 from ..sim import topology as topo
 from ..sim.actions import ActionLimits
 from ..sim.dynamics import Model, VehicleModel, target_model
+from ..sim.formation import FormationFrame
 from ..sim.links import LinkFaults
+from ..sim.observations import ObsMode
 from ..sim.rewards import RewardConfig
 from ..sim.sensor_faults import SensorFaults
-from ..sim.sensors import GpsImu, NoiseConfig, Seeker
+from ..sim.sensors import GpsImu, NoiseConfig, Seeker, SeekerMode
 from ..sim.state import CONTROL_PERIOD
 from ..sim.targets import TARGET_PROGRAMS, THESIS_INPUT, TargetProgram, as_program
 
-OBS_MODES = ("truth", "measurement", "estimate")
-SEEKER_MODES = ("onboard", "ground")
+#: The observation modes' values (command-line choices): :class:`~uav_pursuit_env.sim.observations.ObsMode`.
+OBS_MODES = tuple(mode.value for mode in ObsMode)
 #: Target filters: the package's (docs/dissertation.md#cartesian-target) and the dissertation's.
 TARGET_FILTERS = ("cartesian", "literal")
 #: How chasers share target estimates: covariance intersection over the links, or the thesis's
@@ -41,9 +43,6 @@ FUSION_RULES = ("covariance_intersection", "none")
 #: :func:`uav_pursuit_env.estimation.fusion.encode_estimate`'s): what fusion in ``measurement``
 #: mode needs of ``message_dim``.
 ESTIMATE_MESSAGE_DIM = 54
-#: Frames formation offsets are given in: the world's, or the target's heading (x forward along
-#: the target's horizontal velocity, y to its left, z up).
-FORMATION_FRAMES = ("world", "heading")
 
 #: Bounds beyond physical sense, refused at construction (a finite value past them cannot work:
 #: episode arrays too large to allocate, overflowing rewards, an unstable integration).
@@ -159,8 +158,8 @@ class Scenario:
     target: VehicleModel = field(default_factory=target_model)
     target_program: TargetProgram | str = THESIS_INPUT
     offsets: tuple[tuple[float, float, float], ...] | None = None
-    obs_mode: str = "truth"
-    seeker: str = "onboard"
+    obs_mode: ObsMode = ObsMode.TRUTH
+    seeker: SeekerMode = SeekerMode.ONBOARD
     seeker_site: tuple[float, float, float] = (0.0, 0.0, 0.0)
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -172,7 +171,7 @@ class Scenario:
     message_dim: int = 0
     faults: FaultConfig | None = None
     estimation: EstimationConfig = field(default_factory=EstimationConfig)
-    formation_frame: str = "world"
+    formation_frame: FormationFrame = FormationFrame.WORLD
 
     def __post_init__(self) -> None:
         for name in ("name", "description"):
@@ -193,10 +192,8 @@ class Scenario:
             raise ValueError(f"topology has {self.topology.n_agents} agents but initial.chasers has {n}")
         offsets = np.zeros((n, 3)) if self.offsets is None else finite_array(self.offsets, (n, 3), "offsets")
         object.__setattr__(self, "offsets", tuple(tuple(float(v) for v in row) for row in offsets))
-        if self.obs_mode not in OBS_MODES:
-            raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {self.obs_mode!r}")
-        if self.seeker not in SEEKER_MODES:
-            raise ValueError(f"seeker must be one of {SEEKER_MODES}, got {self.seeker!r}")
+        object.__setattr__(self, "obs_mode", ObsMode.parse("obs_mode", self.obs_mode))
+        object.__setattr__(self, "seeker", SeekerMode.parse("seeker", self.seeker))
         object.__setattr__(self, "seeker_site", finite_tuple(self.seeker_site, 3, "seeker_site"))
         if isinstance(self.dt, bool) or not (isinstance(self.dt, (int, float)) and np.isfinite(self.dt) and self.dt > 0):
             raise ValueError(f"dt must be a finite positive number of seconds, got {shown(self.dt)}")
@@ -233,9 +230,8 @@ class Scenario:
         self._check_speed()
         self._check_reward()
         self._check_faults(n)
-        if self.formation_frame not in FORMATION_FRAMES:
-            raise ValueError(f"formation_frame must be one of {FORMATION_FRAMES}, got {self.formation_frame!r}")
-        if self.estimation.fuses and self.obs_mode != "truth" and not np.any(self.topology.union().pinning > 0):
+        object.__setattr__(self, "formation_frame", FormationFrame.parse("formation_frame", self.formation_frame))
+        if self.estimation.fuses and self.obs_mode.takes_readings and not np.any(self.topology.union().pinning > 0):
             raise ValueError("estimation.fusion needs at least one pinned agent (a chaser that measures the target); "
                              "the topology pins none: pin one, or use fusion='none'")
 
@@ -272,10 +268,10 @@ class Scenario:
             if bad:
                 raise ValueError(f"faults.links.radio_failures names agents {bad}, but the scenario has {n} chasers")
         if faults.sensors is not None:
-            if self.obs_mode == "truth":
+            if not self.obs_mode.takes_readings:
                 raise ValueError("faults.sensors needs obs_mode 'measurement' or 'estimate' "
                                  "(truth mode has perfect sensors)")
-            if faults.sensors.field_of_view is not None and self.seeker != "onboard":
+            if faults.sensors.field_of_view is not None and self.seeker is not SeekerMode.ONBOARD:
                 raise ValueError("faults.sensors.field_of_view needs an onboard seeker (seeker='onboard'); "
                                  "a ground site has no body axis")
 

@@ -1,4 +1,5 @@
-"""Formation slots: the offsets of ``Scenario.offsets`` in the frame ``Scenario.formation_frame``.
+"""Formation slots: the offsets of ``Scenario.offsets`` in the frame ``Scenario.formation_frame``
+(a :class:`FormationFrame`).
 
 ``"world"`` (the dissertation's, Section 4.2's ``d_i``): offsets fixed in the inertial frame.
 ``"heading"``: offsets in the target's horizontal heading frame -- x forward along the target's
@@ -11,6 +12,16 @@ forward.
 from __future__ import annotations
 
 import numpy as np
+
+from ..checks import Choice
+
+
+class FormationFrame(Choice):
+    """The frame formation offsets are given in (see the module docstring): the world's, or the
+    target's heading. Members equal and print as their values (:class:`~uav_pursuit_env.checks.Choice`)."""
+
+    WORLD = "world"
+    HEADING = "heading"
 
 
 def heading_offsets(offsets: np.ndarray, heading: np.ndarray) -> np.ndarray:

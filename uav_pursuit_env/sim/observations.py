@@ -31,7 +31,6 @@ elsewhere.
 
 from __future__ import annotations
 
-import enum
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -39,30 +38,44 @@ from typing import Any
 import numpy as np
 from numba import prange
 
+from ..checks import Choice
 from ..compiled import block, kernel
 from .dynamics import VehicleModel, vehicle_rhs
 from .state import CHI, GAMMA, V, acceleration, velocity
 
 
-
-class ObsMode(str, enum.Enum):
+class ObsMode(Choice):
     """What an agent observes of itself and of the target (the ``own`` and ``target`` blocks).
 
     ``truth``: the true states; ``measurement``: the GPS+IMU and seeker readings; ``estimate``:
-    the env-run filters' estimates with their 1-sigmas. A member equals its value (``ObsMode.TRUTH
-    == "truth"``) and prints as it, so configurations and tables read the same as strings.
+    the env-run filters' estimates with their 1-sigmas. Members equal and print as their values
+    (:class:`~uav_pursuit_env.checks.Choice`).
     """
 
     TRUTH = "truth"
     MEASUREMENT = "measurement"
     ESTIMATE = "estimate"
 
-    def __str__(self) -> str:
-        return self.value
+    @property
+    def takes_readings(self) -> bool:
+        """Whether the chasers' GPS+IMU units and seekers take readings (every mode but ``truth``)."""
+        return self is not ObsMode.TRUTH
 
-    __format__ = str.__format__
+    @property
+    def runs_filters(self) -> bool:
+        """Whether the env runs the own-state and target filters on the readings and the observation
+        holds their estimates and 1-sigmas (``estimate``)."""
+        return self is ObsMode.ESTIMATE
+
+    @property
+    def observes_readings(self) -> bool:
+        """Whether the observation holds the readings themselves, which a policy filters on its own
+        (``measurement``)."""
+        return self.takes_readings and not self.runs_filters
 
 
+#: The units observations are expressed in: L (m), V (m/s), A (m/s^2); each field's table entry
+#: names the one it is divided by.
 POSITION_SCALE = 100.0
 SPEED_SCALE = 20.0
 ACCEL_SCALE = 5.0
@@ -142,8 +155,8 @@ _KINEMATICS = (
 )
 #: The target block of each observation mode.
 TARGET_FIELDS = {
-    "truth": _KINEMATICS,
-    "measurement": (
+    ObsMode.TRUTH: _KINEMATICS,
+    ObsMode.MEASUREMENT: (
         Field("mask", 1, 1.0, "flag", None, "1 while pinned and measured"),
         Field("range", 1, _L, "m / L", "mask", "seeker range"),
         Field("azimuth", 1, np.pi, "rad / pi", "mask", "seeker azimuth"),
@@ -184,7 +197,8 @@ NEIGHBOR_MESSAGE = _NEIGHBOR.width
 
 @dataclass(frozen=True)
 class ObservationLayout:
-    """The blocks of the observation vector for ``n_chasers`` agents in ``obs_mode``.
+    """The blocks of the observation vector for ``n_chasers`` agents in ``obs_mode`` (an
+    :class:`ObsMode` or its value).
 
     ``neighbor_ages`` adds the neighbour slots' ``age`` entry, ``sensor_flags`` the ``gps_valid`` and
     ``measured`` flags (see the module docstring); :meth:`for_scenario` sets them from a scenario.
@@ -192,14 +206,16 @@ class ObservationLayout:
     """
 
     n_chasers: int
-    obs_mode: str
+    obs_mode: ObsMode
     message_dim: int = 0
     neighbor_ages: bool = False
     sensor_flags: bool = False
 
     def __post_init__(self) -> None:
-        own = OWN_FIELDS + ((OWN_SIGMA,) if self.obs_mode == "estimate" else ()) + ((GPS_VALID,) if self.sensor_flags else ())
-        target = TARGET_FIELDS[self.obs_mode] + ((MEASURED,) if self.sensor_flags else ())
+        mode = ObsMode.parse("obs_mode", self.obs_mode)
+        object.__setattr__(self, "obs_mode", mode)
+        own = OWN_FIELDS + ((OWN_SIGMA,) if mode.runs_filters else ()) + ((GPS_VALID,) if self.sensor_flags else ())
+        target = TARGET_FIELDS[mode] + ((MEASURED,) if self.sensor_flags else ())
         neighbor = list(NEIGHBOR_FIELDS)
         if self.neighbor_ages:
             neighbor[0] = Field("mask", 1, 1.0, "flag", None, "1 while a packet from this chaser (at most max_age old) is held")

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..checks import finite_tuple
+from ..checks import Choice, finite_tuple
 from ..checks import vectors as _vectors
 from ..compiled import inline, kernel
 from .state import CHI, CONTROL_PERIOD, STATE_DIM, X, Z, mod_2pi, wrap, wrap_angle
@@ -495,14 +495,24 @@ class _NoisySensor:
         return clean + self.noise.draw(rng, noise_state, range)
 
 
+class SeekerMode(Choice):
+    """Where the seeker sits: on the chaser (line of sight ``p_target - p_chaser``,
+    docs/dissertation.md#measurement-geometry) or at a fixed ground site (``p_target - site``, Eq. 2.9
+    literally). Members equal and print as their values (:class:`~uav_pursuit_env.checks.Choice`)."""
+
+    ONBOARD = "onboard"
+    GROUND = "ground"
+
+
 class Seeker(_NoisySensor):
     """Range / azimuth / elevation sensor (Eqs. 2.8-2.9).
 
     Parameters
     ----------
     mode:
-        ``"onboard"``: line of sight ``p_target - p_chaser`` (a seeker on the chaser);
-        ``"ground"``: ``p_target - site`` (Eq. 2.9 literally, with ``site`` at the origin).
+        A :class:`SeekerMode` or its value: ``"onboard"``: line of sight ``p_target - p_chaser`` (a
+        seeker on the chaser); ``"ground"``: ``p_target - site`` (Eq. 2.9 literally, with ``site`` at
+        the origin).
     site:
         Ground site position ``(3,)``, used in ground mode only.
     noise:
@@ -515,16 +525,14 @@ class Seeker(_NoisySensor):
     """
 
     dim = SEEKER_DIM
-    MODES = ("onboard", "ground")
 
     def __init__(
         self,
-        mode: str = "onboard",
+        mode: SeekerMode | str = SeekerMode.ONBOARD,
         site: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0),
         noise: NoiseProcess | None = None,
     ) -> None:
-        if mode not in self.MODES:
-            raise ValueError(f"mode must be one of {self.MODES}, got {mode!r}")
+        mode = SeekerMode.parse("mode", mode)
         site_arr = np.array(site, dtype=float)
         if site_arr.shape != (3,) or not np.all(np.isfinite(site_arr)):
             raise ValueError(f"site must be three finite numbers, got {site!r}")
@@ -534,12 +542,12 @@ class Seeker(_NoisySensor):
         self.site = site_arr
 
     def __repr__(self) -> str:
-        return f"Seeker(mode={self.mode!r}, site={tuple(self.site)}, noise={self.noise!r})"
+        return f"Seeker(mode={self.mode.value!r}, site={tuple(self.site)}, noise={self.noise!r})"
 
     def line_of_sight(self, target_state: np.ndarray, chaser_state: np.ndarray | None = None) -> np.ndarray:
         """``p_target - p_sensor`` ``(..., 3)`` for states ``(..., 6)`` (batch axes broadcast)."""
         target = _vectors("target_state", target_state, STATE_DIM)
-        if self.mode == "ground":
+        if self.mode is SeekerMode.GROUND:
             return target[..., X : Z + 1] - self.site
         if chaser_state is None:
             raise ValueError("chaser_state is required by an onboard seeker")
@@ -616,38 +624,49 @@ class GpsImu(_NoisySensor):
 
 
 # -- configuration ---------------------------------------------------------------------------
-#: Seeker noise kinds (:class:`NoiseConfig`); GPS+IMU noise is white or colored.
-NOISE_KINDS = ("white", "colored", "range")
+class NoiseKind(Choice):
+    """A sensor's noise process (:class:`NoiseConfig`): white (:class:`WhiteNoise`, Sec. 3.2),
+    colored (a first-order shaping filter, :class:`ColoredNoise`, Eq. 2.15, Sec. 3.3) or white with
+    a range-dependent variance (:class:`RangeDependentVariance`, Eqs. 3.37-3.38, Sec. 3.4; seeker
+    only). Members equal and print as their values (:class:`~uav_pursuit_env.checks.Choice`)."""
+
+    WHITE = "white"
+    COLORED = "colored"
+    RANGE = "range"
+
+
+#: The noise kinds of a GPS+IMU unit (its noise does not depend on a range).
+GPS_NOISE_KINDS = (NoiseKind.WHITE, NoiseKind.COLORED)
 
 
 @dataclass(frozen=True)
 class NoiseConfig:
     """Sensor and process noise.
 
-    seeker: ``"white"`` (Sec. 3.2), ``"colored"`` (first-order shaping filter, Eq. 2.15, Sec. 3.3)
-    or ``"range"`` (range-dependent variance, Eqs. 3.37-3.38, Sec. 3.4).
+    seeker: a :class:`NoiseKind` or its value, ``"white"`` (Sec. 3.2), ``"colored"`` (first-order
+    shaping filter, Eq. 2.15, Sec. 3.3) or ``"range"`` (range-dependent variance, Eqs. 3.37-3.38,
+    Sec. 3.4).
     seeker_variance: stationary variances of [range (m^2), azimuth, elevation (rad^2)].
     seeker_bandwidth: shaping-filter bandwidths B (1/s) for colored seeker noise.
     range_coefficients: ``(a0, a1, a2, alpha_phi, alpha_theta)`` of Eqs. 3.37-3.38.
-    gps: ``"white"`` or ``"colored"``; gps_variance of [x, y, z, v, gamma, chi]; gps_bandwidth.
+    gps: ``"white"`` or ``"colored"`` (:data:`GPS_NOISE_KINDS`); gps_variance of [x, y, z, v, gamma,
+    chi]; gps_bandwidth.
     process_variance: continuous-time densities on the truth's [v, gamma, chi] channels (Eq. 3.19's
     Q), applied to target and chasers; zeros for a deterministic truth.
     """
 
-    seeker: str = "white"
+    seeker: NoiseKind = NoiseKind.WHITE
     seeker_variance: tuple[float, float, float] = tuple(SEEKER_WHITE_VARIANCE)
     seeker_bandwidth: tuple[float, float, float] = (2.0, 2.0, 2.0)
     range_coefficients: tuple[float, float, float, float, float] = (1.0, 1.0, 0.0024, 1e-5, 1e-5)
-    gps: str = "white"
+    gps: NoiseKind = NoiseKind.WHITE
     gps_variance: tuple[float, ...] = tuple(GPS_IMU_WHITE_VARIANCE)
     gps_bandwidth: tuple[float, ...] = (2.0,) * 6
     process_variance: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        for name in ("seeker", "gps"):
-            kinds = NOISE_KINDS if name == "seeker" else NOISE_KINDS[:2]
-            if getattr(self, name) not in kinds:
-                raise ValueError(f"noise.{name} must be one of {kinds}, got {getattr(self, name)!r}")
+        object.__setattr__(self, "seeker", NoiseKind.parse("noise.seeker", self.seeker))
+        object.__setattr__(self, "gps", NoiseKind.parse("noise.gps", self.gps, GPS_NOISE_KINDS))
         for name, n in (("seeker_variance", 3), ("seeker_bandwidth", 3), ("range_coefficients", 5),
                         ("gps_variance", 6), ("gps_bandwidth", 6), ("process_variance", 3)):
             values = finite_tuple(getattr(self, name), n, f"noise.{name}")
@@ -657,15 +676,15 @@ class NoiseConfig:
 
     def seeker_noise(self, dt: float) -> NoiseProcess:
         """The seeker's noise process (Sections 3.2, 3.3, 3.4)."""
-        if self.seeker == "colored":
+        if self.seeker is NoiseKind.COLORED:
             return ColoredNoise(self.seeker_bandwidth, self.seeker_variance, dt)
-        if self.seeker == "range":
+        if self.seeker is NoiseKind.RANGE:
             return RangeDependentVariance(*self.range_coefficients)
         return WhiteNoise(self.seeker_variance)
 
     def gps_noise(self, dt: float) -> NoiseProcess:
         """The GPS+IMU noise process (Sections 3.2, 3.3)."""
-        if self.gps == "colored":
+        if self.gps is NoiseKind.COLORED:
             return ColoredNoise(self.gps_bandwidth, self.gps_variance, dt)
         return WhiteNoise(self.gps_variance)
 
@@ -711,7 +730,7 @@ class SensorSuite:
         seeker = self.seeker_unit
         gps_values, gps_scale = self.gps_unit.noise.draw_scaled(rng, self.gps_noise[idx])
         geometry = np.empty((m, self.n, 4))
-        seeker_geometry(target, chasers, seeker.site, seeker.mode == "onboard", geometry)
+        seeker_geometry(target, chasers, seeker.site, seeker.mode is SeekerMode.ONBOARD, geometry)
         true_range = geometry[..., 0]
         seeker_values, seeker_scale = seeker.noise.draw_scaled(rng, self.seeker_noise[idx], range=true_range)
         gps, readings = np.empty_like(chasers), np.empty((m, self.n, 3))

@@ -32,7 +32,7 @@ from ..estimation.tracker import KINEMATIC_DIM as SHARED_DIM
 from ..scenarios.config import Scenario
 from ..sim.actions import COMMAND_DIM, check_actions, clip_actions, commands
 from ..sim.dynamics import NO_NOISE, NO_NORMALS, Model, VehicleModel, vehicle_step
-from ..sim.formation import heading_offsets
+from ..sim.formation import FormationFrame, heading_offsets
 from ..sim.links import LinkChannel
 from ..sim.observations import (
     ACCEL_SCALE,
@@ -151,12 +151,12 @@ class PursuitWorld:
     def _build_parts(self) -> None:
         """The sensors, faults, links, filters and process noise the scenario configures."""
         sc, B, N = self.scenario, self.batch_size, self.n
-        self.sensing = sc.obs_mode != "truth"
+        self.sensing = sc.obs_mode.takes_readings
         seeker = sc.make_seeker()
         self.sensors = SensorSuite(seeker, sc.make_gps(), B, N, self.rng)
         link_faults, sensor_faults = sc.link_faults, sc.sensor_faults
         #: estimate mode with fusion: chasers share their target estimates (estimation.fusion)
-        self.fusing = sc.obs_mode == "estimate" and sc.estimation.fuses and N > 1
+        self.fusing = sc.obs_mode.runs_filters and sc.estimation.fuses and N > 1
         self._estimate_packet = (1 + SHARED_DIM + SHARED_DIM**2) if self.fusing else 0
         self.links = (LinkChannel(link_faults, B, N, STATE_DIM + sc.message_dim + self._estimate_packet, sc.dt)
                       if link_faults is not None and N > 1 else None)
@@ -167,7 +167,7 @@ class PursuitWorld:
             np.sqrt(_period_variance(q, _decay_rates(sc.target, relative_course=False), sc.dt)),
             np.sqrt(_period_variance(q, _decay_rates(sc.chaser, relative_course=True), sc.dt)),
         )
-        if sc.obs_mode == "estimate":
+        if sc.obs_mode.runs_filters:
             # repair: a filter whose covariance lost definiteness (possible in hard geometries,
             # e.g. a ground seeker right below the target) would put NaN 1-sigmas into the
             # observations; it restarts instead (a no-op for every healthy filter)
@@ -431,7 +431,7 @@ class PursuitWorld:
         crashed, collided = np.empty((B, N), dtype=bool), np.empty((B, N), dtype=bool)
         terminated, truncated = np.empty(B, dtype=bool), np.empty(B, dtype=bool)
         offsets = self._slot_offsets
-        if self.scenario.formation_frame == "heading":
+        if self.scenario.formation_frame is FormationFrame.HEADING:
             offsets = np.ascontiguousarray(heading_offsets(self._formation, self.target[:, None, CHI]))
         rewards(self.chasers, self.target, offsets, applied, live, self.steps, self._reward_params,
                 slot_error, distance, distance_to_target, crashed, collided, effort, reward, terminated, truncated)
@@ -470,10 +470,11 @@ class PursuitWorld:
     # ------------------------------------------------------------------------------------------
     def navigation(self) -> np.ndarray:
         """Each agent's own navigation state (B, N, 6) as the observation mode exposes it."""
-        if self.scenario.obs_mode == "measurement":
-            return self.sensors.gps
-        if self.scenario.obs_mode == "estimate":
+        mode = self.scenario.obs_mode
+        if mode.runs_filters:
             return self.filters.own_state
+        if mode.takes_readings:
+            return self.sensors.gps
         return self.chasers
 
     def observe(self) -> np.ndarray:
@@ -481,17 +482,17 @@ class PursuitWorld:
         sc, lay = self.scenario, self.layout
         out = np.zeros((self.batch_size, self.n, lay.size))
         nav = np.ascontiguousarray(self.navigation())
-        measurement, truth = sc.obs_mode == "measurement", sc.obs_mode == "truth"
+        readings, truth = sc.obs_mode.observes_readings, not sc.obs_mode.takes_readings
         # own block, fault-free neighbour slots and the measurement- and truth-mode target blocks
         observe(nav, self._scaled_offsets, self._rel_offsets, self._others, self.steps / sc.max_steps,
                 self.topology.index(self.time), self.topology.adjacency, self.topology.pinning, self.messages,
-                self.links is None, self.sensors.seeker if measurement else _NO_READINGS,
+                self.links is None, self.sensors.seeker if readings else _NO_READINGS,
                 self.target if truth else _NO_TARGET, self._target_command() if truth else _NO_COMMAND,
                 sc.target.kernel_params, lay.target_start, lay.neighbor_start(0), lay.neighbor_dim, out)
         faults = self.sensor_faults
         if faults is not None:
             out[..., lay.gps_valid_index] = faults.gps_valid
-        if sc.obs_mode == "estimate" or faults is not None:
+        if sc.obs_mode.runs_filters or faults is not None:
             self._observe_target(nav, out)
         if self.n > 1 and self.links is not None:
             self._observe_links(nav, out)
@@ -507,7 +508,7 @@ class PursuitWorld:
         _, b = self.topology_at(self.time)
         pinned = b > 0  # (B, N)
         tgt = out[..., lay.target_start : lay.target_start + lay.target_dim]
-        if sc.obs_mode == "estimate":
+        if sc.obs_mode.runs_filters:
             f = self.filters
             pinned = f.target_started  # every chaser that holds a target estimate (measured or fused)
             t_pos, t_vel, t_acc = f.target_kinematics(self.time)
@@ -564,6 +565,6 @@ class PursuitWorld:
         """Formation slot positions ``(B, N, 3)``: target position plus offsets (reward reference)."""
         if self.scenario.reward.reference == "target":
             return np.broadcast_to(self.target[:, None, :3], (self.batch_size, self.n, 3))
-        if self.scenario.formation_frame == "heading":
+        if self.scenario.formation_frame is FormationFrame.HEADING:
             return self.target[:, None, :3] + heading_offsets(self._formation, self.target[:, None, CHI])
         return self.target[:, None, :3] + self._formation

@@ -18,15 +18,20 @@ below say what each entry holds, its scale and which mask gates it):
     link faults the slot shows the last packet received and ends with its ``age`` (s), and the
     mask means "a packet no older than ``max_age`` is held". All zeros while not linked.
 
-Scales: L = 100 m, V = 20 m/s, A = 5 m/s^2, ages in seconds. Values are clipped to
-+-``OBS_BOUND`` (far beyond anything a 100 km flight produces) so that they always lie in the
-observation space.
+The global state handed to centralised critics is a block of its own, ``state``
+(:func:`state_fields`).
 
-Nothing outside this module writes an observation offset as a number: the kernels read the
-module constants below (``OWN_*``, ``TARGET_*``, ``NEIGHBOR_*``; numba freezes them at compile
-time), everything else the named slices of :class:`Block` (``layout.own["offset"]``). To add a
-field, add it to its table; ``tests/test_architecture.py`` checks that no literal offset is left
-elsewhere.
+Scales: L = 100 m, V = 20 m/s, A = 5 m/s^2, ages in seconds; each field's table entry names its
+scale (dimensionless entries -- flags, sines and cosines, fractions, graph weights, messages --
+have scale 1 and are written as they are). Values are clipped to +-``OBS_BOUND`` (far beyond
+anything a 100 km flight produces) so that they always lie in the observation space.
+
+Nothing outside this module writes an observation offset or scale as a number: the kernels read
+the module constants below (``OWN_*``, ``TARGET_*``, ``TRUTH_*``, ``NEIGHBOR_*``, offsets and
+``*_SCALE`` s; numba freezes them at compile time), everything else the named slices of
+:class:`Block` (``layout.own["offset"]``) and its :meth:`Block.encode` / :meth:`Block.decode`. To
+add a field, add it to its table; ``tests/test_architecture.py`` checks that no literal offset is
+left elsewhere.
 """
 
 from __future__ import annotations
@@ -79,37 +84,41 @@ class ObsMode(Choice):
 POSITION_SCALE = 100.0
 SPEED_SCALE = 20.0
 ACCEL_SCALE = 5.0
-AGE_SCALE = 1.0
 OBS_BOUND = 1000.0
-#: Scales of the own 1-sigma entries in estimate-mode observations: position, speed, gamma, chi.
-SIGMA_SCALE = np.array([POSITION_SCALE] * 3 + [SPEED_SCALE, 1.0, 1.0])
-#: Scales of the target 1-sigma entries: position and inertial velocity.
-TARGET_SIGMA_SCALE = np.array([POSITION_SCALE] * 3 + [SPEED_SCALE] * 3)
 
 
 @dataclass(frozen=True)
 class Field:
     """One entry group of an observation block: ``width`` entries, each the physical value divided
-    by ``scale`` (``unit`` says it in words), zero unless ``masked_by`` holds (``None``: always)."""
+    by ``scale`` (one number, or one per entry; ``unit`` says it in words), zero unless
+    ``masked_by`` holds (``None``: always)."""
 
     name: str
     width: int
-    scale: float
+    scale: float | tuple[float, ...]
     unit: str
     masked_by: str | None
     meaning: str
 
+    def __post_init__(self) -> None:
+        if isinstance(self.scale, tuple) and len(self.scale) != self.width:
+            raise ValueError(f"field {self.name!r}: scale must be one number or {self.width}, got {self.scale!r}")
+
 
 class Block:
     """An ordered table of :class:`Field` s with its offsets: ``block["name"]`` is the field's
-    slice within the block, :meth:`start` its first index."""
+    slice within the block, :meth:`start` its first index; :meth:`encode` and :meth:`decode` apply
+    the field's scale."""
 
     def __init__(self, fields: tuple[Field, ...]) -> None:
         self.fields = fields
+        self._fields = {f.name: f for f in fields}
         self._slices: dict[str, slice] = {}
+        self._scales: dict[str, float | np.ndarray] = {}
         start = 0
         for f in fields:
             self._slices[f.name] = slice(start, start + f.width)
+            self._scales[f.name] = np.array(f.scale) if isinstance(f.scale, tuple) else f.scale
             start += f.width
         self.width = start
 
@@ -123,11 +132,22 @@ class Block:
         return self._slices[name].start
 
     def field(self, name: str) -> Field:
-        return next(f for f in self.fields if f.name == name)
+        return self._fields[name]
+
+    def scale(self, name: str) -> float:
+        """The scale of field ``name``, which must be one number (the compiled kernels read these)."""
+        scale = self._scales[name]
+        if isinstance(scale, np.ndarray):
+            raise ValueError(f"field {name!r} has one scale per entry, {self.field(name).scale!r}")
+        return float(scale)
+
+    def encode(self, physical: np.ndarray, name: str) -> np.ndarray:
+        """Field ``name``'s entries ``(..., width)`` of its physical value: ``physical / scale``."""
+        return physical / self._scales[name]
 
     def decode(self, values: np.ndarray, name: str) -> np.ndarray:
         """The physical value of field ``name`` from this block's entries ``values`` ``(..., width)``."""
-        return values[..., self._slices[name]] * self.field(name).scale
+        return values[..., self._slices[name]] * self._scales[name]
 
 
 _L, _V, _A = POSITION_SCALE, SPEED_SCALE, ACCEL_SCALE
@@ -143,7 +163,8 @@ OWN_FIELDS = (
     Field("offset", 3, _L, "m / L", None, "own formation offset"),
     Field("time", 1, 1.0, "fraction", None, "elapsed fraction of max_steps"),
 )
-OWN_SIGMA = Field("sigma", 6, 1.0, "L, V, rad, rad", None, "own EKF 1-sigma: position / L, speed / V, gamma, chi")
+OWN_SIGMA = Field("sigma", 6, (_L, _L, _L, _V, 1.0, 1.0), "L, V, rad, rad", None,
+                  "own EKF 1-sigma: position / L, speed / V, gamma, chi")
 GPS_VALID = Field("gps_valid", 1, 1.0, "flag", None, "1 while the GPS fix is fresh, 0 during an outage")
 
 _KINEMATICS = (
@@ -162,8 +183,9 @@ TARGET_FIELDS = {
         Field("azimuth", 1, np.pi, "rad / pi", "mask", "seeker azimuth"),
         Field("elevation", 1, np.pi / 2, "rad / (pi/2)", "mask", "seeker elevation"),
     ),
-    "estimate": _KINEMATICS + (
-        Field("sigma", 6, 1.0, "L, V", "mask", "target estimate's 1-sigma: position / L, velocity / V"),
+    ObsMode.ESTIMATE: _KINEMATICS + (
+        Field("sigma", 6, (_L, _L, _L, _V, _V, _V), "L, V", "mask",
+              "target estimate's 1-sigma: position / L, velocity / V"),
     ),
 }
 MEASURED = Field("measured", 1, 1.0, "flag", "mask", "1 when the seeker took a reading this period")
@@ -174,25 +196,48 @@ NEIGHBOR_FIELDS = (
     Field("rel_velocity", 3, _V, "m/s / V", "mask", "neighbour - own velocity"),
     Field("rel_offset", 3, _L, "m / L", "mask", "neighbour - own formation offset"),
 )
-AGE = Field("age", 1, AGE_SCALE, "s", "mask", "age of the held packet")
+AGE = Field("age", 1, 1.0, "s", "mask", "age of the held packet")
 
-# Offsets the compiled kernels read (module constants: numba freezes them at compile time).
+
+def state_fields(n_chasers: int) -> tuple[Field, ...]:
+    """The global state's table for ``n_chasers`` chasers (centralised critics): the vehicles
+    listed target first, then the chasers in index order."""
+    n = n_chasers
+    return (
+        Field("position", 3 * (n + 1), _L, "m / L", None, "every vehicle's position"),
+        Field("velocity", 3 * (n + 1), _V, "m/s / V", None, "every vehicle's inertial velocity"),
+        Field("time", 1, 1.0, "fraction", None, "elapsed fraction of max_steps"),
+        Field("adjacency", n * n, 1.0, "", None, "the adjacency A in force, row by row"),
+        Field("pinning", n, 1.0, "", None, "the pinning gains b in force"),
+    )
+
+
+# Offsets and scales the compiled kernels read (module constants: numba freezes them at compile time).
 _OWN = Block(OWN_FIELDS)
 OWN_POSITION, OWN_VELOCITY, OWN_SPEED = _OWN.start("position"), _OWN.start("velocity"), _OWN.start("speed")
 OWN_SIN_GAMMA, OWN_COS_GAMMA = _OWN.start("sin_gamma"), _OWN.start("cos_gamma")
 OWN_SIN_CHI, OWN_COS_CHI = _OWN.start("sin_chi"), _OWN.start("cos_chi")
 OWN_OFFSET, OWN_TIME = _OWN.start("offset"), _OWN.start("time")
-_MEASURED_TARGET = Block(TARGET_FIELDS["measurement"])
+OWN_POSITION_SCALE, OWN_VELOCITY_SCALE = _OWN.scale("position"), _OWN.scale("velocity")
+OWN_SPEED_SCALE = _OWN.scale("speed")
+_MEASURED_TARGET = Block(TARGET_FIELDS[ObsMode.MEASUREMENT])
 TARGET_MASK = _MEASURED_TARGET.start("mask")
 TARGET_RANGE, TARGET_AZIMUTH = _MEASURED_TARGET.start("range"), _MEASURED_TARGET.start("azimuth")
 TARGET_ELEVATION = _MEASURED_TARGET.start("elevation")
-_TRUTH_TARGET = Block(TARGET_FIELDS["truth"])
+TARGET_RANGE_SCALE, TARGET_AZIMUTH_SCALE = _MEASURED_TARGET.scale("range"), _MEASURED_TARGET.scale("azimuth")
+TARGET_ELEVATION_SCALE = _MEASURED_TARGET.scale("elevation")
+_TRUTH_TARGET = Block(TARGET_FIELDS[ObsMode.TRUTH])
 TRUTH_MASK, TRUTH_REL_POSITION = _TRUTH_TARGET.start("mask"), _TRUTH_TARGET.start("rel_position")
 TRUTH_REL_VELOCITY, TRUTH_ACCELERATION = _TRUTH_TARGET.start("rel_velocity"), _TRUTH_TARGET.start("acceleration")
+TRUTH_REL_POSITION_SCALE = _TRUTH_TARGET.scale("rel_position")
+TRUTH_REL_VELOCITY_SCALE = _TRUTH_TARGET.scale("rel_velocity")
+TRUTH_ACCELERATION_SCALE = _TRUTH_TARGET.scale("acceleration")
 _NEIGHBOR = Block(NEIGHBOR_FIELDS)
 NEIGHBOR_MASK, NEIGHBOR_REL_POSITION = _NEIGHBOR.start("mask"), _NEIGHBOR.start("rel_position")
 NEIGHBOR_REL_VELOCITY, NEIGHBOR_REL_OFFSET = _NEIGHBOR.start("rel_velocity"), _NEIGHBOR.start("rel_offset")
 NEIGHBOR_MESSAGE = _NEIGHBOR.width
+NEIGHBOR_REL_POSITION_SCALE = _NEIGHBOR.scale("rel_position")
+NEIGHBOR_REL_VELOCITY_SCALE = _NEIGHBOR.scale("rel_velocity")
 
 
 @dataclass(frozen=True)
@@ -202,7 +247,8 @@ class ObservationLayout:
 
     ``neighbor_ages`` adds the neighbour slots' ``age`` entry, ``sensor_flags`` the ``gps_valid`` and
     ``measured`` flags (see the module docstring); :meth:`for_scenario` sets them from a scenario.
-    ``own``, ``target`` and ``neighbor`` are the blocks (named slices within each block).
+    ``own``, ``target`` and ``neighbor`` are the blocks (named slices within each block), ``state``
+    the global state's (:func:`state_fields`).
     """
 
     n_chasers: int
@@ -226,6 +272,7 @@ class ObservationLayout:
         object.__setattr__(self, "own", Block(own))
         object.__setattr__(self, "target", Block(target))
         object.__setattr__(self, "neighbor", Block(tuple(neighbor)))
+        object.__setattr__(self, "state", Block(state_fields(self.n_chasers)))
 
     @classmethod
     def for_scenario(cls, scenario: Any) -> "ObservationLayout":
@@ -312,9 +359,9 @@ def _observe_reference(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.nda
                        neighbor_start: int, neighbor_dim: int, out: np.ndarray) -> None:
     B, N = nav.shape[:2]
     vel = velocity(nav)
-    out[..., OWN_POSITION : OWN_POSITION + 3] = nav[..., :3] / POSITION_SCALE
-    out[..., OWN_VELOCITY : OWN_VELOCITY + 3] = vel / SPEED_SCALE
-    out[..., OWN_SPEED] = nav[..., V] / SPEED_SCALE
+    out[..., OWN_POSITION : OWN_POSITION + 3] = nav[..., :3] / OWN_POSITION_SCALE
+    out[..., OWN_VELOCITY : OWN_VELOCITY + 3] = vel / OWN_VELOCITY_SCALE
+    out[..., OWN_SPEED] = nav[..., V] / OWN_SPEED_SCALE
     out[..., OWN_SIN_GAMMA], out[..., OWN_COS_GAMMA] = np.sin(nav[..., GAMMA]), np.cos(nav[..., GAMMA])
     out[..., OWN_SIN_CHI], out[..., OWN_COS_CHI] = np.sin(nav[..., CHI]), np.cos(nav[..., CHI])
     out[..., OWN_OFFSET : OWN_OFFSET + 3] = offsets
@@ -323,20 +370,20 @@ def _observe_reference(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.nda
         m = (pinning[topology] > 0).astype(float)
         t0 = target_start
         out[..., t0 + TARGET_MASK] = m
-        out[..., t0 + TARGET_RANGE] = seeker[..., 0] / POSITION_SCALE * m
-        out[..., t0 + TARGET_AZIMUTH] = seeker[..., 1] / np.pi * m
-        out[..., t0 + TARGET_ELEVATION] = seeker[..., 2] / (np.pi / 2) * m
+        out[..., t0 + TARGET_RANGE] = seeker[..., 0] / TARGET_RANGE_SCALE * m
+        out[..., t0 + TARGET_AZIMUTH] = seeker[..., 1] / TARGET_AZIMUTH_SCALE * m
+        out[..., t0 + TARGET_ELEVATION] = seeker[..., 2] / TARGET_ELEVATION_SCALE * m
     if target.shape[0] > 0:
         m = (pinning[topology] > 0).astype(float)[..., None]
         t0 = target_start
         rates = VehicleModel.from_kernel_params(target_params).rhs(target, target_command)
         out[..., t0 + TRUTH_MASK] = m[..., 0]
         out[..., t0 + TRUTH_REL_POSITION : t0 + TRUTH_REL_POSITION + 3] = (
-            (target[:, None, :3] - nav[..., :3]) / POSITION_SCALE * m)
+            (target[:, None, :3] - nav[..., :3]) / TRUTH_REL_POSITION_SCALE * m)
         out[..., t0 + TRUTH_REL_VELOCITY : t0 + TRUTH_REL_VELOCITY + 3] = (
-            (velocity(target)[:, None, :] - vel) / SPEED_SCALE * m)
+            (velocity(target)[:, None, :] - vel) / TRUTH_REL_VELOCITY_SCALE * m)
         out[..., t0 + TRUTH_ACCELERATION : t0 + TRUTH_ACCELERATION + 3] = (
-            acceleration(target, rates)[:, None, :] / ACCEL_SCALE * m)
+            acceleration(target, rates)[:, None, :] / TRUTH_ACCELERATION_SCALE * m)
     if not neighbours or N < 2:
         return
     A = adjacency[topology]  # (B, N, N)
@@ -344,8 +391,10 @@ def _observe_reference(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.nda
     nb = out[..., neighbor_start:].reshape(B, N, N - 1, neighbor_dim)
     m = linked[..., None]
     nb[..., NEIGHBOR_MASK] = linked
-    nb[..., NEIGHBOR_REL_POSITION : NEIGHBOR_REL_POSITION + 3] = (nav[:, others, :3] - nav[:, :, None, :3]) / POSITION_SCALE * m
-    nb[..., NEIGHBOR_REL_VELOCITY : NEIGHBOR_REL_VELOCITY + 3] = (vel[:, others] - vel[:, :, None]) / SPEED_SCALE * m
+    nb[..., NEIGHBOR_REL_POSITION : NEIGHBOR_REL_POSITION + 3] = (
+        (nav[:, others, :3] - nav[:, :, None, :3]) / NEIGHBOR_REL_POSITION_SCALE * m)
+    nb[..., NEIGHBOR_REL_VELOCITY : NEIGHBOR_REL_VELOCITY + 3] = (
+        (vel[:, others] - vel[:, :, None]) / NEIGHBOR_REL_VELOCITY_SCALE * m)
     nb[..., NEIGHBOR_REL_OFFSET : NEIGHBOR_REL_OFFSET + 3] = rel_offsets * m
     nb[..., NEIGHBOR_MESSAGE : NEIGHBOR_MESSAGE + messages.shape[2]] = messages[:, others] * m
 
@@ -396,25 +445,25 @@ def observe(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, other
                 vel[i, 0], vel[i, 1], vel[i, 2] = vcg * cc, vcg * sc, v * sg
                 o = out[b, i]
                 for j in range(3):
-                    o[OWN_POSITION + j] = nav[b, i, j] / POSITION_SCALE
-                    o[OWN_VELOCITY + j] = vel[i, j] / SPEED_SCALE
+                    o[OWN_POSITION + j] = nav[b, i, j] / OWN_POSITION_SCALE
+                    o[OWN_VELOCITY + j] = vel[i, j] / OWN_VELOCITY_SCALE
                     o[OWN_OFFSET + j] = offsets[i, j]
-                o[OWN_SPEED] = v / SPEED_SCALE
+                o[OWN_SPEED] = v / OWN_SPEED_SCALE
                 o[OWN_SIN_GAMMA], o[OWN_COS_GAMMA], o[OWN_SIN_CHI], o[OWN_COS_CHI] = sg, cg, sc, cc
                 o[OWN_TIME] = frac[b]
                 if measured:
                     m = 1.0 if pinning[topology[b], i] > 0 else 0.0
                     o[target_start + TARGET_MASK] = m
-                    o[target_start + TARGET_RANGE] = seeker[b, i, 0] / POSITION_SCALE * m
-                    o[target_start + TARGET_AZIMUTH] = seeker[b, i, 1] / np.pi * m
-                    o[target_start + TARGET_ELEVATION] = seeker[b, i, 2] / (np.pi / 2) * m
+                    o[target_start + TARGET_RANGE] = seeker[b, i, 0] / TARGET_RANGE_SCALE * m
+                    o[target_start + TARGET_AZIMUTH] = seeker[b, i, 1] / TARGET_AZIMUTH_SCALE * m
+                    o[target_start + TARGET_ELEVATION] = seeker[b, i, 2] / TARGET_ELEVATION_SCALE * m
                 if truth:
                     m = 1.0 if pinning[topology[b], i] > 0 else 0.0
                     o[target_start + TRUTH_MASK] = m
                     for j in range(3):
-                        o[target_start + TRUTH_REL_POSITION + j] = (target[b, j] - nav[b, i, j]) / POSITION_SCALE * m
-                        o[target_start + TRUTH_REL_VELOCITY + j] = (t_vel[j] - vel[i, j]) / SPEED_SCALE * m
-                        o[target_start + TRUTH_ACCELERATION + j] = t_acc[j] / ACCEL_SCALE * m
+                        o[target_start + TRUTH_REL_POSITION + j] = (target[b, j] - nav[b, i, j]) / TRUTH_REL_POSITION_SCALE * m
+                        o[target_start + TRUTH_REL_VELOCITY + j] = (t_vel[j] - vel[i, j]) / TRUTH_REL_VELOCITY_SCALE * m
+                        o[target_start + TRUTH_ACCELERATION + j] = t_acc[j] / TRUTH_ACCELERATION_SCALE * m
             if not neighbours:
                 continue
             A = adjacency[topology[b]]
@@ -426,8 +475,8 @@ def observe(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, other
                     s = neighbor_start + k * neighbor_dim
                     o[s + NEIGHBOR_MASK] = m
                     for d in range(3):
-                        o[s + NEIGHBOR_REL_POSITION + d] = (nav[b, j, d] - nav[b, i, d]) / POSITION_SCALE * m
-                        o[s + NEIGHBOR_REL_VELOCITY + d] = (vel[j, d] - vel[i, d]) / SPEED_SCALE * m
+                        o[s + NEIGHBOR_REL_POSITION + d] = (nav[b, j, d] - nav[b, i, d]) / NEIGHBOR_REL_POSITION_SCALE * m
+                        o[s + NEIGHBOR_REL_VELOCITY + d] = (vel[j, d] - vel[i, d]) / NEIGHBOR_REL_VELOCITY_SCALE * m
                         o[s + NEIGHBOR_REL_OFFSET + d] = rel_offsets[i, k, d] * m
                     for d in range(M):
                         o[s + NEIGHBOR_MESSAGE + d] = messages[b, j, d] * m

@@ -34,18 +34,7 @@ from ..sim.actions import COMMAND_DIM, check_actions, clip_actions, commands
 from ..sim.dynamics import NO_NOISE, NO_NORMALS, Model, VehicleModel, vehicle_step
 from ..sim.formation import FormationFrame, heading_offsets
 from ..sim.links import LinkChannel
-from ..sim.observations import (
-    ACCEL_SCALE,
-    AGE_SCALE,
-    OBS_BOUND,
-    POSITION_SCALE,
-    SIGMA_SCALE,
-    TARGET_SIGMA_SCALE,
-    SPEED_SCALE,
-    ObservationLayout,
-    observe,
-    others_index,
-)
+from ..sim.observations import OBS_BOUND, ObservationLayout, observe, others_index
 from ..sim.rewards import rewards
 from ..sim.sensor_faults import SensorFaultProcess
 from ..sim.sensors import SensorSuite
@@ -131,8 +120,8 @@ class PursuitWorld:
         self._reward_params = sc.reward.kernel_params(sc.ground_altitude, sc.collision_radius, sc.max_steps)
         self._others = others_index(N)
         offsets = np.asarray(sc.offsets, dtype=float)  # (N, 3)
-        self._scaled_offsets = offsets / POSITION_SCALE
-        self._rel_offsets = (offsets[self._others] - offsets[:, None, :]) / POSITION_SCALE
+        self._scaled_offsets = self.layout.own.encode(offsets, "offset")
+        self._rel_offsets = self.layout.neighbor.encode(offsets[self._others] - offsets[:, None, :], "rel_offset")
         # the reward's reference points relative to the target: the formation slots, or the target
         self._formation = offsets.copy() if sc.reward.reference == "slot" else np.zeros((N, 3))
         self._slot_offsets = np.ascontiguousarray(np.broadcast_to(self._formation, (B, N, 3)))
@@ -514,11 +503,11 @@ class PursuitWorld:
             t_pos, t_vel, t_acc = f.target_kinematics(self.time)
             pos, vel = nav[..., :3], velocity(nav)
             tgt[..., T["mask"]] = pinned[..., None]
-            tgt[..., T["rel_position"]] = (t_pos - pos) / POSITION_SCALE
-            tgt[..., T["rel_velocity"]] = (t_vel - vel) / SPEED_SCALE
-            tgt[..., T["acceleration"]] = t_acc / ACCEL_SCALE
-            tgt[..., T["sigma"]] = standard_deviations(f.target_mean_covariance) / TARGET_SIGMA_SCALE
-            out[..., lay.own["sigma"]] = standard_deviations(f.own_covariance) / SIGMA_SCALE
+            tgt[..., T["rel_position"]] = T.encode(t_pos - pos, "rel_position")
+            tgt[..., T["rel_velocity"]] = T.encode(t_vel - vel, "rel_velocity")
+            tgt[..., T["acceleration"]] = T.encode(t_acc, "acceleration")
+            tgt[..., T["sigma"]] = T.encode(standard_deviations(f.target_mean_covariance), "sigma")
+            out[..., lay.own["sigma"]] = lay.own.encode(standard_deviations(f.own_covariance), "sigma")
         if self.sensor_faults is not None:
             tgt[..., T["measured"]] = self.sensor_faults.seeker_valid[..., None]
         tgt *= pinned[..., None]  # (measurement mode: the kernel's entries are already masked, x * 1 * 1 = x)
@@ -534,32 +523,32 @@ class PursuitWorld:
         linked = self.links.held_mask(self.steps)
         pos, vel = nav[..., :3], velocity(nav)
         nb[..., S["mask"]] = linked[..., None]
-        nb[..., S["rel_position"]] = (held[..., :3] - pos[:, :, None, :]) / POSITION_SCALE
-        nb[..., S["rel_velocity"]] = (held[..., 3:6] - vel[:, :, None, :]) / SPEED_SCALE
+        nb[..., S["rel_position"]] = S.encode(held[..., :3] - pos[:, :, None, :], "rel_position")
+        nb[..., S["rel_velocity"]] = S.encode(held[..., 3:6] - vel[:, :, None, :], "rel_velocity")
         nb[..., S["rel_offset"]] = self._rel_offsets
         if self.scenario.message_dim:
             nb[..., S["message"]] = held[..., STATE_DIM : STATE_DIM + self.scenario.message_dim]
-        nb[..., S["age"]] = (self.links.ages(self.steps) / AGE_SCALE)[..., None]
+        nb[..., S["age"]] = S.encode(self.links.ages(self.steps), "age")[..., None]
         nb *= linked[..., None]
 
     def state(self) -> np.ndarray:
-        """Global state ``(B, S)`` for centralised critics: every vehicle's position / L and
-        velocity / V (target first), the elapsed fraction, the adjacency and pinning in force."""
-        B = self.batch_size
+        """Global state ``(B, state_dim)`` for centralised critics (the layout's ``state`` block):
+        every vehicle's position / L and velocity / V (target first), the elapsed fraction, the
+        adjacency and pinning in force."""
+        B, S = self.batch_size, self.layout.state
         vehicles = np.concatenate((self.target[:, None], self.chasers), axis=1)
         A, b = self.topology_at(self.time)
-        parts = [
-            (vehicles[..., :3] / POSITION_SCALE).reshape(B, -1),
-            (velocity(vehicles) / SPEED_SCALE).reshape(B, -1),
-            (self.steps / self.scenario.max_steps)[:, None],
-            A.reshape(B, -1),
-            b,
-        ]
-        return np.clip(np.concatenate(parts, axis=1), -OBS_BOUND, OBS_BOUND)
+        out = np.empty((B, S.width))
+        out[:, S["position"]] = S.encode(vehicles[..., :3], "position").reshape(B, -1)
+        out[:, S["velocity"]] = S.encode(velocity(vehicles), "velocity").reshape(B, -1)
+        out[:, S["time"]] = (self.steps / self.scenario.max_steps)[:, None]
+        out[:, S["adjacency"]] = A.reshape(B, -1)
+        out[:, S["pinning"]] = b
+        return np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
 
     @property
     def state_dim(self) -> int:
-        return 6 * (self.n + 1) + 1 + self.n * self.n + self.n
+        return self.layout.state.width
 
     def slots(self) -> np.ndarray:
         """Formation slot positions ``(B, N, 3)``: target position plus offsets (reward reference)."""

@@ -33,10 +33,11 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..checks import output_file
+from ..checks import output_file, positive_int
 from ..sim import topology as topo
 from ..sim.agents import agent_names
 from ..scenarios.config import Scenario
+from ..sim.sensors import SeekerMode
 
 TARGET_COLOR = "#d62728"
 LOS_COLOR = "#555555"
@@ -49,12 +50,6 @@ MARGIN = 0.2  # view box margin, a fraction of the team's extent
 Z_RATIO = 0.6  # height of the view box relative to its width (same scale on every axis)
 HEAD = (0.62, 0.85)  # where along a link j -> i its thick head (pointing at the listener i) sits
 LEGEND_CORNER = 4  # px from the frame's top-left corner to the legend
-
-
-def _positive_int(value: Any, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
 
 
 def _interactive_backend() -> bool:
@@ -86,8 +81,8 @@ def _clip_to_box(start: np.ndarray, end: np.ndarray, lo: np.ndarray, hi: np.ndar
 def _legend_image(ground: bool, max_height: int, max_width: int) -> np.ndarray:
     """The (static) legend, rendered once as straight RGBA floats in [0, 1], cropped to its box.
 
-    Drawing a matplotlib legend costs about a fifth of a frame and it never changes, so
-    :meth:`SceneRenderer.draw` pastes this image instead.
+    A matplotlib legend is slow to draw and never changes, so :meth:`SceneRenderer.draw` pastes
+    this image instead.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -130,12 +125,12 @@ class SceneRenderer:
         if not isinstance(scenario, Scenario):
             raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
         self.scenario = scenario
-        self.width = _positive_int(width, "width")
-        self.height = _positive_int(height, "height")
-        self.trail_length = _positive_int(trail_length, "trail_length")
+        self.width = positive_int("width", width)
+        self.height = positive_int("height", height)
+        self.trail_length = positive_int("trail_length", trail_length)
         self.n = n = scenario.n_chasers
         self._offsets = np.asarray(scenario.offsets, dtype=float)
-        self._ground = scenario.seeker == "ground"
+        self._ground = scenario.seeker is SeekerMode.GROUND
         self._site = np.asarray(scenario.seeker_site, dtype=float)
         self._target_trail: deque[np.ndarray] = deque(maxlen=self.trail_length)
         self._chaser_trail: deque[np.ndarray] = deque(maxlen=self.trail_length)
@@ -158,7 +153,7 @@ class SceneRenderer:
         ax.set_ylabel("y [m]", fontsize=8, labelpad=-2)
         ax.set_zlabel("z [m]", fontsize=8, labelpad=-4)
         ax.tick_params(labelsize=7, pad=-2)
-        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):  # tick labels are most of a frame's cost
+        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):  # few ticks: tick labels are slow to draw
             axis.set_major_locator(MaxNLocator(nbins=4))
         self._title = self._fig.text(0.5, 0.975, "", ha="center", va="top", fontsize=10)
 
@@ -409,7 +404,7 @@ def record_episode(
         act = policy
     else:
         raise TypeError(f"policy must have an act(observations) method or be callable, got {type(policy).__name__}")
-    limit = None if max_steps is None else _positive_int(max_steps, "max_steps")
+    limit = None if max_steps is None else positive_int("max_steps", max_steps)
     observations, _ = env.reset(seed=seed)
     frames = [env.render()]
     steps = 0

@@ -25,26 +25,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..checks import positive_int
 from ..estimation.consistency import nees, standard_deviations
 from ..estimation.filter_bank import FAULT_OUTLIER_GATE, NavigationFilters
 from ..estimation.tracker import KINEMATIC_DIM as SHARED_DIM
 from ..scenarios.config import Scenario
 from ..sim.actions import COMMAND_DIM, check_actions, clip_actions, commands
 from ..sim.dynamics import NO_NOISE, NO_NORMALS, Model, VehicleModel, vehicle_step
-from ..sim.formation import heading_offsets
+from ..sim.formation import FormationFrame, heading_offsets
 from ..sim.links import LinkChannel
-from ..sim.observations import (
-    ACCEL_SCALE,
-    AGE_SCALE,
-    OBS_BOUND,
-    POSITION_SCALE,
-    SIGMA_SCALE,
-    TARGET_SIGMA_SCALE,
-    SPEED_SCALE,
-    ObservationLayout,
-    observe,
-    others_index,
-)
+from ..sim.observations import OBS_BOUND, ObservationLayout, observe, others_index
 from ..sim.rewards import rewards
 from ..sim.sensor_faults import SensorFaultProcess
 from ..sim.sensors import SensorSuite
@@ -118,11 +108,9 @@ class PursuitWorld:
     def __init__(self, scenario: Scenario, batch_size: int = 1) -> None:
         if not isinstance(scenario, Scenario):
             raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
-        if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
-            raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
         sc = scenario
         self.scenario = sc
-        self.batch_size = B = int(batch_size)
+        self.batch_size = B = positive_int("batch_size", batch_size)
         self.n = N = sc.n_chasers
         self.layout = ObservationLayout.for_scenario(sc)
         self.action_dim = COMMAND_DIM + sc.message_dim
@@ -132,8 +120,8 @@ class PursuitWorld:
         self._reward_params = sc.reward.kernel_params(sc.ground_altitude, sc.collision_radius, sc.max_steps)
         self._others = others_index(N)
         offsets = np.asarray(sc.offsets, dtype=float)  # (N, 3)
-        self._scaled_offsets = offsets / POSITION_SCALE
-        self._rel_offsets = (offsets[self._others] - offsets[:, None, :]) / POSITION_SCALE
+        self._scaled_offsets = self.layout.own.encode(offsets, "offset")
+        self._rel_offsets = self.layout.neighbor.encode(offsets[self._others] - offsets[:, None, :], "rel_offset")
         # the reward's reference points relative to the target: the formation slots, or the target
         self._formation = offsets.copy() if sc.reward.reference == "slot" else np.zeros((N, 3))
         self._slot_offsets = np.ascontiguousarray(np.broadcast_to(self._formation, (B, N, 3)))
@@ -152,12 +140,12 @@ class PursuitWorld:
     def _build_parts(self) -> None:
         """The sensors, faults, links, filters and process noise the scenario configures."""
         sc, B, N = self.scenario, self.batch_size, self.n
-        self.sensing = sc.obs_mode != "truth"
+        self.sensing = sc.obs_mode.takes_readings
         seeker = sc.make_seeker()
         self.sensors = SensorSuite(seeker, sc.make_gps(), B, N, self.rng)
         link_faults, sensor_faults = sc.link_faults, sc.sensor_faults
         #: estimate mode with fusion: chasers share their target estimates (estimation.fusion)
-        self.fusing = sc.obs_mode == "estimate" and sc.estimation.fuses and N > 1
+        self.fusing = sc.obs_mode.runs_filters and sc.estimation.fuses and N > 1
         self._estimate_packet = (1 + SHARED_DIM + SHARED_DIM**2) if self.fusing else 0
         self.links = (LinkChannel(link_faults, B, N, STATE_DIM + sc.message_dim + self._estimate_packet, sc.dt)
                       if link_faults is not None and N > 1 else None)
@@ -168,7 +156,7 @@ class PursuitWorld:
             np.sqrt(_period_variance(q, _decay_rates(sc.target, relative_course=False), sc.dt)),
             np.sqrt(_period_variance(q, _decay_rates(sc.chaser, relative_course=True), sc.dt)),
         )
-        if sc.obs_mode == "estimate":
+        if sc.obs_mode.runs_filters:
             # repair: a filter whose covariance lost definiteness (possible in hard geometries,
             # e.g. a ground seeker right below the target) would put NaN 1-sigmas into the
             # observations; it restarts instead (a no-op for every healthy filter)
@@ -432,7 +420,7 @@ class PursuitWorld:
         crashed, collided = np.empty((B, N), dtype=bool), np.empty((B, N), dtype=bool)
         terminated, truncated = np.empty(B, dtype=bool), np.empty(B, dtype=bool)
         offsets = self._slot_offsets
-        if self.scenario.formation_frame == "heading":
+        if self.scenario.formation_frame is FormationFrame.HEADING:
             offsets = np.ascontiguousarray(heading_offsets(self._formation, self.target[:, None, CHI]))
         rewards(self.chasers, self.target, offsets, applied, live, self.steps, self._reward_params,
                 slot_error, distance, distance_to_target, crashed, collided, effort, reward, terminated, truncated)
@@ -471,10 +459,11 @@ class PursuitWorld:
     # ------------------------------------------------------------------------------------------
     def navigation(self) -> np.ndarray:
         """Each agent's own navigation state (B, N, 6) as the observation mode exposes it."""
-        if self.scenario.obs_mode == "measurement":
-            return self.sensors.gps
-        if self.scenario.obs_mode == "estimate":
+        mode = self.scenario.obs_mode
+        if mode.runs_filters:
             return self.filters.own_state
+        if mode.takes_readings:
+            return self.sensors.gps
         return self.chasers
 
     def observe(self) -> np.ndarray:
@@ -482,17 +471,17 @@ class PursuitWorld:
         sc, lay = self.scenario, self.layout
         out = np.zeros((self.batch_size, self.n, lay.size))
         nav = np.ascontiguousarray(self.navigation())
-        measurement, truth = sc.obs_mode == "measurement", sc.obs_mode == "truth"
+        readings, truth = sc.obs_mode.observes_readings, not sc.obs_mode.takes_readings
         # own block, fault-free neighbour slots and the measurement- and truth-mode target blocks
         observe(nav, self._scaled_offsets, self._rel_offsets, self._others, self.steps / sc.max_steps,
                 self.topology.index(self.time), self.topology.adjacency, self.topology.pinning, self.messages,
-                self.links is None, self.sensors.seeker if measurement else _NO_READINGS,
+                self.links is None, self.sensors.seeker if readings else _NO_READINGS,
                 self.target if truth else _NO_TARGET, self._target_command() if truth else _NO_COMMAND,
                 sc.target.kernel_params, lay.target_start, lay.neighbor_start(0), lay.neighbor_dim, out)
         faults = self.sensor_faults
         if faults is not None:
             out[..., lay.gps_valid_index] = faults.gps_valid
-        if sc.obs_mode == "estimate" or faults is not None:
+        if sc.obs_mode.runs_filters or faults is not None:
             self._observe_target(nav, out)
         if self.n > 1 and self.links is not None:
             self._observe_links(nav, out)
@@ -508,17 +497,17 @@ class PursuitWorld:
         _, b = self.topology_at(self.time)
         pinned = b > 0  # (B, N)
         tgt = out[..., lay.target_start : lay.target_start + lay.target_dim]
-        if sc.obs_mode == "estimate":
+        if sc.obs_mode.runs_filters:
             f = self.filters
             pinned = f.target_started  # every chaser that holds a target estimate (measured or fused)
             t_pos, t_vel, t_acc = f.target_kinematics(self.time)
             pos, vel = nav[..., :3], velocity(nav)
             tgt[..., T["mask"]] = pinned[..., None]
-            tgt[..., T["rel_position"]] = (t_pos - pos) / POSITION_SCALE
-            tgt[..., T["rel_velocity"]] = (t_vel - vel) / SPEED_SCALE
-            tgt[..., T["acceleration"]] = t_acc / ACCEL_SCALE
-            tgt[..., T["sigma"]] = standard_deviations(f.target_mean_covariance) / TARGET_SIGMA_SCALE
-            out[..., lay.own["sigma"]] = standard_deviations(f.own_covariance) / SIGMA_SCALE
+            tgt[..., T["rel_position"]] = T.encode(t_pos - pos, "rel_position")
+            tgt[..., T["rel_velocity"]] = T.encode(t_vel - vel, "rel_velocity")
+            tgt[..., T["acceleration"]] = T.encode(t_acc, "acceleration")
+            tgt[..., T["sigma"]] = T.encode(standard_deviations(f.target_mean_covariance), "sigma")
+            out[..., lay.own["sigma"]] = lay.own.encode(standard_deviations(f.own_covariance), "sigma")
         if self.sensor_faults is not None:
             tgt[..., T["measured"]] = self.sensor_faults.seeker_valid[..., None]
         tgt *= pinned[..., None]  # (measurement mode: the kernel's entries are already masked, x * 1 * 1 = x)
@@ -534,37 +523,37 @@ class PursuitWorld:
         linked = self.links.held_mask(self.steps)
         pos, vel = nav[..., :3], velocity(nav)
         nb[..., S["mask"]] = linked[..., None]
-        nb[..., S["rel_position"]] = (held[..., :3] - pos[:, :, None, :]) / POSITION_SCALE
-        nb[..., S["rel_velocity"]] = (held[..., 3:6] - vel[:, :, None, :]) / SPEED_SCALE
+        nb[..., S["rel_position"]] = S.encode(held[..., :3] - pos[:, :, None, :], "rel_position")
+        nb[..., S["rel_velocity"]] = S.encode(held[..., 3:6] - vel[:, :, None, :], "rel_velocity")
         nb[..., S["rel_offset"]] = self._rel_offsets
         if self.scenario.message_dim:
             nb[..., S["message"]] = held[..., STATE_DIM : STATE_DIM + self.scenario.message_dim]
-        nb[..., S["age"]] = (self.links.ages(self.steps) / AGE_SCALE)[..., None]
+        nb[..., S["age"]] = S.encode(self.links.ages(self.steps), "age")[..., None]
         nb *= linked[..., None]
 
     def state(self) -> np.ndarray:
-        """Global state ``(B, S)`` for centralised critics: every vehicle's position / L and
-        velocity / V (target first), the elapsed fraction, the adjacency and pinning in force."""
-        B = self.batch_size
+        """Global state ``(B, state_dim)`` for centralised critics (the layout's ``state`` block):
+        every vehicle's position / L and velocity / V (target first), the elapsed fraction, the
+        adjacency and pinning in force."""
+        B, S = self.batch_size, self.layout.state
         vehicles = np.concatenate((self.target[:, None], self.chasers), axis=1)
         A, b = self.topology_at(self.time)
-        parts = [
-            (vehicles[..., :3] / POSITION_SCALE).reshape(B, -1),
-            (velocity(vehicles) / SPEED_SCALE).reshape(B, -1),
-            (self.steps / self.scenario.max_steps)[:, None],
-            A.reshape(B, -1),
-            b,
-        ]
-        return np.clip(np.concatenate(parts, axis=1), -OBS_BOUND, OBS_BOUND)
+        out = np.empty((B, S.width))
+        out[:, S["position"]] = S.encode(vehicles[..., :3], "position").reshape(B, -1)
+        out[:, S["velocity"]] = S.encode(velocity(vehicles), "velocity").reshape(B, -1)
+        out[:, S["time"]] = (self.steps / self.scenario.max_steps)[:, None]
+        out[:, S["adjacency"]] = A.reshape(B, -1)
+        out[:, S["pinning"]] = b
+        return np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
 
     @property
     def state_dim(self) -> int:
-        return 6 * (self.n + 1) + 1 + self.n * self.n + self.n
+        return self.layout.state.width
 
     def slots(self) -> np.ndarray:
         """Formation slot positions ``(B, N, 3)``: target position plus offsets (reward reference)."""
         if self.scenario.reward.reference == "target":
             return np.broadcast_to(self.target[:, None, :3], (self.batch_size, self.n, 3))
-        if self.scenario.formation_frame == "heading":
+        if self.scenario.formation_frame is FormationFrame.HEADING:
             return self.target[:, None, :3] + heading_offsets(self._formation, self.target[:, None, CHI])
         return self.target[:, None, :3] + self._formation

@@ -99,7 +99,7 @@ def layout_of(scenario: Scenario) -> dict[str, Any]:
 
 
 def _describe(layout: Mapping[str, Any]) -> str:
-    return (f"{layout['n_chasers']} chasers, obs_mode={layout['obs_mode']!r}, message_dim={layout['message_dim']} "
+    return (f"{layout['n_chasers']} chasers, obs_mode={str(layout['obs_mode'])!r}, message_dim={layout['message_dim']} "
             f"-> observation ({layout['observation_dim']},), action ({layout['action_dim']},)")
 
 
@@ -198,7 +198,7 @@ def check_layout(config: PolicyConfig, scenario: Scenario, source: str = "the po
         raise ValueError(
             f"{source} was trained for another observation layout: {_describe(saved)}; "
             f"the env ({scenario.name!r}) has {_describe(actual)} ({differ}). Use the scenario and --obs-mode "
-            f"{saved['obs_mode']!r} it was trained with."
+            f"{str(saved['obs_mode'])!r} it was trained with."
         )
 
 
@@ -273,7 +273,7 @@ def egocentric_features(obs: np.ndarray, layout: ObservationLayout) -> np.ndarra
     # speed and flight path, the elapsed time, then what the mode and faults append (1-sigma, flags)
     parts = [own[..., O.start("speed") : O["cos_gamma"].stop], own[..., O["time"]], own[..., O["time"].stop :], pinned,
              rot(offset[..., None, :]).reshape(lead + (3,))]
-    if layout.obs_mode == "measurement":
+    if layout.obs_mode.observes_readings:
         scaled = np.concatenate([T.decode(tgt, name) for name in ("range", "azimuth", "elevation")], axis=-1)
         rel_target = seeker_h_inverse(scaled) / POSITION_SCALE * pinned
         target_vectors = rel_target[..., None, :]

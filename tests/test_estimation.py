@@ -22,6 +22,9 @@ from uav_pursuit_env.estimation import derivative
 from uav_pursuit_env.estimation import kinematics
 from uav_pursuit_env.estimation import models
 from uav_pursuit_env.estimation import ekf as est
+from uav_pursuit_env.estimation import fusion
+from uav_pursuit_env.estimation.kalman import kalman_update
+from uav_pursuit_env.estimation.linalg import symmetrize
 from uav_pursuit_env.sim.state import CHI, GAMMA, wrap_angle
 from uav_pursuit_env.sim.dynamics import Model, VehicleModel, target_model
 from uav_pursuit_env.sim.sensors import GPS_IMU_WHITE_VARIANCE, SEEKER_WHITE_VARIANCE, seeker_h
@@ -287,6 +290,41 @@ def test_joseph_update_stays_positive_definite_with_tiny_r():
     res = est.cd_ekf_update(np.zeros((200, n)), P, np.zeros((200, n)), np.zeros((200, n)), H, R)
     assert np.all(np.linalg.eigvalsh(res.covariance) > 0)
     np.testing.assert_array_equal(res.covariance, np.swapaxes(res.covariance, -1, -2))
+
+
+def test_the_ekf_and_the_intersection_are_the_one_kalman_update():
+    """cd_ekf_update and the intersection's reference are kalman_update bit for bit; its Joseph
+    form holds for any gain and its transition is I - K H."""
+    rng = np.random.default_rng(6)
+    B, n, m = 16, 9, 6
+    P = random_spd(rng, (B,), n, 10.0)
+    H = rng.normal(size=(B, m, n))
+    R = random_spd(rng, (B,), m, 0.1)
+    x, y = rng.normal(size=(B, n)), rng.normal(size=(B, m))
+    HP = H @ P
+    S = symmetrize(HP @ np.swapaxes(H, -1, -2) + R)
+    step = kalman_update(x, P, y, H, R, S, HP)
+    res = est.cd_ekf_update(x, P, y, np.zeros((B, m)), H, R)
+    np.testing.assert_array_equal(res.state, step.state)
+    np.testing.assert_array_equal(res.covariance, symmetrize(step.joseph))
+    np.testing.assert_array_equal(res.gain, step.gain)
+    np.testing.assert_array_equal(step.transition, np.eye(n) - step.gain @ H)
+    K = rng.normal(size=(B, n, m))  # any gain: the Joseph form is a covariance
+    A = np.eye(n) - K @ H
+    np.testing.assert_allclose(A @ P @ np.swapaxes(A, -1, -2) + K @ R @ np.swapaxes(K, -1, -2),
+                               symmetrize(step.joseph) + (K - step.gain) @ S @ np.swapaxes(K - step.gain, -1, -2),
+                               rtol=1e-9, atol=1e-9 * np.abs(P).max())
+
+    k = 6
+    z, Rz = rng.normal(size=(B, k)), random_spd(rng, (B,), k)
+    x_f, P_f, G = np.empty((B, n)), np.empty((B, n, n)), np.empty((B, n, n))
+    fusion.intersect_rows.reference(x, P, z, Rz, x_f, P_f, G)
+    w = fusion.intersection_weight(P, np.eye(k, n), Rz)[:, None, None]
+    Pa, Rb = P / w, Rz / np.maximum(1.0 - w, 1e-12)
+    fused = kalman_update(x, Pa, z - x[:, :k], np.eye(k, n), Rb, Pa[:, :k, :k] + Rb, Pa[:, :k, :])
+    np.testing.assert_array_equal(x_f, fused.state)
+    np.testing.assert_array_equal(P_f, symmetrize(fused.joseph))
+    np.testing.assert_array_equal(G, fused.transition)
 
 
 def test_azimuth_innovation_is_wrapped():

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from uav_pursuit_env import compiled
-from uav_pursuit_env.estimation import consistency, ekf, fusion, kinematics, linalg, models, track_kernels
+from uav_pursuit_env.estimation import consistency, ekf, fusion, kalman, kinematics, linalg, models, track_kernels
 from uav_pursuit_env.estimation.literal import ThesisTargetFilter
 from uav_pursuit_env.scenarios import ActionLimits, FaultConfig, LinkFaults, RewardConfig, SensorFaults, make_scenario
 from uav_pursuit_env.sim import actions, rewards, sensors
@@ -691,7 +691,7 @@ def test_joseph_matches_the_explicit_form_for_any_gain(n, m):
     R = np.diag(rng.uniform(0.5, 2.0, m))
     K = rng.normal(size=(n, m))  # not the optimal gain: the Joseph form holds for any K
     out = np.empty((n, n))
-    linalg.joseph_update(P, K, np.ascontiguousarray(K.T), H, H @ P, R, np.empty((n, n)), np.empty((n, m)), out)
+    kalman.joseph_update(P, K, np.ascontiguousarray(K.T), H, H @ P, R, np.empty((n, n)), np.empty((n, m)), out)
     G = np.eye(n) - K @ H
     expected = G @ P @ G.T + K @ R @ K.T
     np.testing.assert_allclose(out, 0.5 * (expected + expected.T), rtol=1e-12, atol=1e-12 * np.abs(expected).max())

@@ -21,6 +21,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from ..sim.dynamics import rk4_step
+from .linalg import symmetrize
 
 #: Terms of the series for ``Phi`` and ``Q_d`` after the identity / ``G Q G^T T``.
 SERIES_ORDER = 4
@@ -43,7 +44,7 @@ def series_discretisation(F: np.ndarray, gqg: np.ndarray, dt: float,
     M = np.broadcast_to(np.asarray(gqg, dtype=float), F.shape)
     half, phi = _transition(F, 0.5 * dt, order), _transition(F, dt, order)
     qd = dt / 6.0 * (M + 4.0 * half @ M @ np.swapaxes(half, -1, -2) + phi @ M @ np.swapaxes(phi, -1, -2))
-    return phi, 0.5 * (qd + np.swapaxes(qd, -1, -2))
+    return phi, symmetrize(qd)
 
 
 def van_loan(F: np.ndarray, gqg: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -59,7 +60,7 @@ def van_loan(F: np.ndarray, gqg: np.ndarray, dt: float) -> tuple[np.ndarray, np.
     E = expm(block * dt)
     phi = np.swapaxes(E[..., n:, n:], -1, -2)
     q = phi @ E[..., :n, n:]
-    return phi, 0.5 * (q + np.swapaxes(q, -1, -2))
+    return phi, symmetrize(q)
 
 
 def discrete_transition(state: np.ndarray, rhs: Callable[[np.ndarray], np.ndarray],
@@ -83,7 +84,7 @@ def discrete_predict(state: np.ndarray, covariance: np.ndarray, rhs: Callable[[n
     and ``P' = Phi P Phi^T + Q_d``. Returns ``(x', P', Phi)``."""
     x_new, phi, qd = discrete_transition(state, rhs, jacobian, noise, dt, substeps)
     P_new = phi @ np.asarray(covariance, dtype=float) @ np.swapaxes(phi, -1, -2) + qd
-    return x_new, 0.5 * (P_new + np.swapaxes(P_new, -1, -2)), phi
+    return x_new, symmetrize(P_new), phi
 
 
 def _square_root(P: np.ndarray) -> np.ndarray:
@@ -127,4 +128,4 @@ def unscented_transition(state: np.ndarray, covariance: np.ndarray, rhs: Callabl
     phi = np.swapaxes(np.linalg.solve(P, P_xy), -1, -2)
     _, qd = series_discretisation(jacobian(x), noise(x), dt)
     P_new = P_yy + qd
-    return mean, 0.5 * (P_new + np.swapaxes(P_new, -1, -2)), phi
+    return mean, symmetrize(P_new), phi

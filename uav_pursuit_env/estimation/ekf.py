@@ -3,7 +3,7 @@
 * Generic filter -- :func:`cd_ekf_predict` integrates the state and the Riccati equation
   ``dP/dt = F P + P F^T + G Q G^T`` (Eq. 3.19; ``Q`` is a continuous-time *density*,
   docs/dissertation.md#process-noise) together by RK4 between measurements; :func:`cd_ekf_update`
-  applies a Joseph-form update with ``K = P H^T (H P H^T + R)^-1`` (docs/dissertation.md#kalman-gain),
+  applies the Joseph-form update of :mod:`.kalman` with ``K = P H^T (H P H^T + R)^-1`` (docs/dissertation.md#kalman-gain),
   wraps angle innovations and angle states, and returns the innovation and its covariance for NIS
   checks and gating. :func:`alias_guard` keeps the flight-path angle on its principal branch
   (docs/dissertation.md#angle-aliasing).
@@ -30,7 +30,8 @@ from ..compiled import block, helper, inline, kernel
 from ..sim.dynamics import P_ACCELERATION, P_C1, P_C2, P_C3, VehicleModel, rk4_step
 from ..sim.sensors import SEEKER_ANGLES, seeker_h, seeker_jacobian
 from ..sim.state import CHI, CONTROL_PERIOD, GAMMA, STATE_DIM, wrap, wrap_angle
-from .linalg import cholesky, copy, fill, joseph_update, lu_solve, matmul
+from .kalman import joseph_update, kalman_update
+from .linalg import cholesky, copy, fill, lu_solve, matmul, symmetrize
 from .models import MeasurementModel, ProcessModel, UnknownInputTargetModel, VehicleProcessModel
 
 
@@ -43,10 +44,6 @@ def _check_state_covariance(state: np.ndarray, covariance: np.ndarray) -> tuple[
     if P.shape[-2:] != (n, n):
         raise ValueError(f"covariance must have shape (..., {n}, {n}) to match state, got {P.shape}")
     return x, P
-
-
-def _symmetrize(M: np.ndarray) -> np.ndarray:
-    return 0.5 * (M + np.swapaxes(M, -1, -2))
 
 
 class UpdateResult(NamedTuple):
@@ -120,7 +117,7 @@ def cd_ekf_predict(
         for _ in range(substeps):
             s = rk4_step(packed_rhs, s, h)
     x_new = s[..., :n].copy()
-    P_new = _symmetrize(s[..., n : n + nn].reshape(shape + (n, n)))
+    P_new = symmetrize(s[..., n : n + nn].reshape(shape + (n, n)))
     angles = list(angle_states)
     if angles:
         x_new[..., angles] = wrap_angle(x_new[..., angles])
@@ -169,12 +166,9 @@ def cd_ekf_update(
     if angles:
         y[..., angles] = wrap_angle(y[..., angles])
     HP = H @ P  # (..., m, n)
-    S = _symmetrize(HP @ np.swapaxes(H, -1, -2) + R)
-    K = np.swapaxes(np.linalg.solve(S, HP), -1, -2)  # P H^T S^-1 (P, S symmetric)
-    x_new = x + np.einsum("...ij,...j->...i", K, y)
-    I_KH = np.eye(n) - K @ H
-    P_new = I_KH @ P @ np.swapaxes(I_KH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
-    P_new = _symmetrize(P_new)
+    S = symmetrize(HP @ np.swapaxes(H, -1, -2) + R)
+    step = kalman_update(x, P, y, H, R, S, HP)
+    x_new, P_new, K = step.state, symmetrize(step.joseph), step.gain
     state_angles = list(angle_states)
     if state_angles:
         x_new[..., state_angles] = wrap_angle(x_new[..., state_angles])
@@ -579,7 +573,7 @@ def _ekf_update_reference(state: np.ndarray, covariance: np.ndarray, z: np.ndarr
     y[...] = z - z_pred
     y[:, list(angles)] = wrap_angle(y[:, list(angles)])
     HPHt = H @ covariance @ np.swapaxes(H, -1, -2)
-    S[...] = 0.5 * ((HPHt + R_eff) + np.swapaxes(HPHt + R_eff, -1, -2))
+    S[...] = symmetrize(HPHt + R_eff)
     singular = np.flatnonzero(valid & (np.linalg.det(S) == 0.0))
     if singular.size:
         return int(singular[0])

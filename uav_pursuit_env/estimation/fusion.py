@@ -18,9 +18,9 @@ information's volume, a concave function of ``w``). With ``lambda_i`` the eigenv
     log det(P_f^-1) = log det(P^-1) + (n - k) log w + sum_i log(w + (1 - w) lambda_i),
 
 so one ``k x k`` eigendecomposition turns the search into a scalar root of the derivative
-(bisection). The fused estimate is computed in the
-equivalent update form, a Kalman update with the covariances scaled to ``P_a / w`` and ``R / (1 - w)``,
-so no covariance is inverted. Information-weighted consensus would be less conservative, but
+(bisection). The fused estimate is computed in the equivalent update form, a Kalman update
+(:mod:`.kalman`) with the covariances scaled to ``P_a / w`` and ``R / (1 - w)``, so no covariance
+is inverted. Information-weighted consensus would be less conservative, but
 assumes every chaser runs the same synchronous iterations over a reliable graph; the env's links
 lose, delay and drop packets.
 """
@@ -34,7 +34,8 @@ from numba import prange
 from ..compiled import block, inline, kernel
 from ..scenarios.config import ESTIMATE_MESSAGE_DIM
 from ..sim.observations import ACCEL_SCALE, POSITION_SCALE, SPEED_SCALE
-from .linalg import cholesky, lu_solve, matmul
+from .kalman import kalman_update
+from .linalg import cholesky, lu_solve, matmul, symmetrize
 
 #: Bisection steps on the weight's optimality condition (each halves the interval: 1e-12 after 40).
 WEIGHT_ITERATIONS = 40
@@ -82,13 +83,9 @@ def _intersect_reference(state: np.ndarray, covariance: np.ndarray, estimate: np
     H = np.eye(k, n)
     w = intersection_weight(P, H, R)[..., None, None]
     Pa, Rb = P / w, R / np.maximum(1.0 - w, 1e-12)
-    S = Pa[..., :k, :k] + Rb
-    K = np.swapaxes(np.linalg.solve(S, Pa[..., :k, :]), -1, -2)  # Pa H^T S^-1
-    x_f[:] = x + np.einsum("...ij,...j->...i", K, z - x[..., :k])
-    G[:] = np.eye(n) - K @ H
-    # Joseph form: a covariance even when a weight near 0 or 1 scales one side by 1e3 or more
-    P_j = G @ Pa @ np.swapaxes(G, -1, -2) + K @ Rb @ np.swapaxes(K, -1, -2)
-    P_f[:] = 0.5 * (P_j + np.swapaxes(P_j, -1, -2))
+    # a Kalman update with P / w and R / (1 - w): H Pa H^T and H Pa by slicing
+    step = kalman_update(x, Pa, z - x[..., :k], H, Rb, Pa[..., :k, :k] + Rb, Pa[..., :k, :])
+    x_f[:], G[:], P_f[:] = step.state, step.transition, symmetrize(step.joseph)
 
 
 @inline
@@ -169,7 +166,7 @@ def intersect_rows(state: np.ndarray, covariance: np.ndarray, estimate: np.ndarr
                 for j in range(n):
                     G[m, i, j] = (1.0 if i == j else 0.0) - (X[j, i] if j < k else 0.0)
             matmul(G[m], Pa, GP)
-            for i in range(n):  # Joseph form, as the reference
+            for i in range(n):  # the Joseph form explicitly (kalman.py says why not joseph_update)
                 for j in range(i + 1):
                     a = 0.0
                     for q in range(n):

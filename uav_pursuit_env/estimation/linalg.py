@@ -1,6 +1,6 @@
-"""Small dense linear algebra for the compiled filter kernels: plain loops in a fixed operation
+"""Small dense linear algebra: for the compiled filter kernels, plain loops in a fixed operation
 order (numba's slice assignment and LAPACK calls cost tens of ns to microseconds per call on
-matrices of a few rows)."""
+matrices of a few rows); for every filter, :func:`symmetrize`."""
 
 from __future__ import annotations
 
@@ -10,6 +10,11 @@ import numpy as np
 from numba import njit
 
 from ..compiled import OPTIONS, helper, inline
+
+
+def symmetrize(M: np.ndarray) -> np.ndarray:
+    """``(M + M^T) / 2`` over the last two axes: a covariance that rounding left slightly asymmetric."""
+    return 0.5 * (M + np.swapaxes(M, -1, -2))
 
 
 @inline
@@ -141,34 +146,3 @@ def minus_product(A: np.ndarray, X: np.ndarray, Y: np.ndarray, out: np.ndarray) 
             c = X[i, q]
             for j in range(p):
                 out[i, j] -= c * Y[q, j]
-
-
-@njit(fastmath={"contract"}, **OPTIONS)
-def joseph_update(P: np.ndarray, K: np.ndarray, K_t: np.ndarray, H: np.ndarray, HP: np.ndarray, R: np.ndarray,
-                  GP: np.ndarray, W: np.ndarray, out: np.ndarray) -> None:
-    """The Joseph-form covariance update of :func:`~.ekf.cd_ekf_update`,
-    ``out = sym((I - K H) P (I - K H)^T + K R K^T)``, for any gain ``K`` ``(n, m)`` (not only the
-    optimal one), given ``K_t = K^T`` and ``HP = H P``.
-
-    Evaluated in the exactly equal factored form ``G P - (G P H^T - K R) K^T`` with ``G P = P - K (H P)``
-    (``R`` symmetric), which never forms ``I - K H`` and skips the zeros of ``H``: three products of
-    ``n x n x m`` or less instead of NumPy's four ``n x n x n`` ones. The result differs from NumPy's
-    only by rounding (within 1e-12, ``tests/test_kernels.py``)."""
-    n, m = K.shape
-    minus_product(P, K, HP, GP)
-    for i in range(n):
-        for q in range(m):
-            acc = 0.0
-            for j in range(n):
-                h = H[q, j]
-                if h != 0.0:
-                    acc += GP[i, j] * h
-            for l in range(m):
-                acc -= K[i, l] * R[l, q]
-            W[i, q] = acc
-    minus_product(GP, W, K_t, out)
-    for i in range(n):
-        for j in range(i + 1, n):
-            a = 0.5 * (out[i, j] + out[j, i])
-            out[i, j] = a
-            out[j, i] = a

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .linalg import symmetrize
+
 
 def _check(name: str, value: np.ndarray, shape: tuple[int | None, ...]) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
@@ -72,9 +74,9 @@ def posterior_crb(transitions: np.ndarray, process_noise: np.ndarray, informatio
         D12 = average(-(Ft @ Qinv))
         D22 = average(Qinv) + average(info[k + 1])
         J = D22 - np.swapaxes(D12, -1, -2) @ np.linalg.solve(J + D11, D12)
-        J = 0.5 * (J + np.swapaxes(J, -1, -2))
+        J = symmetrize(J)
         bounds[k + 1] = np.linalg.inv(J).mean(axis=0)
-    return 0.5 * (bounds + np.swapaxes(bounds, -1, -2))
+    return symmetrize(bounds)
 
 
 def position_root_trace(bounds: np.ndarray, position: slice = slice(0, 3)) -> np.ndarray:

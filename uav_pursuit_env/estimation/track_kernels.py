@@ -1,12 +1,11 @@
-"""The Cartesian target tracker's kernels (:mod:`.tracker`), each beside its NumPy reference.
+"""The Cartesian target tracker's propagation kernel (:mod:`.tracker`) beside its NumPy reference.
 
-* :data:`track_propagate` -- one control period of tracks (docs/dissertation.md#discrete-propagation):
-  the input restarted where the program redrew it, the unscented RK4 step of
-  :class:`~.models.ManeuveringTargetModel` (:func:`~.discrete.unscented_transition`), Simpson's
-  ``Q_d`` (:func:`~.discrete.series_discretisation`), the shaping states' exact step, and the
-  cross-covariance with the own filters ``C <- Phi C Phi_own^T``;
-* :data:`track_update` -- the converted seeker update with the own error as consider states
-  (docs/dissertation.md#converted-measurement, #consider-states), gated.
+:data:`track_propagate` is one control period of tracks (docs/dissertation.md#discrete-propagation):
+the input restarted where the program redrew it, the unscented RK4 step of
+:class:`~.models.ManeuveringTargetModel` (:func:`~.discrete.unscented_transition`), Simpson's
+``Q_d`` (:func:`~.discrete.series_discretisation`), the shaping states' exact step, and the
+cross-covariance with the own filters ``C <- Phi C Phi_own^T``. The tracker's seeker update is
+NumPy (:meth:`~.tracker.TargetTracker.update`).
 
 The model is passed packed (:func:`model_params`): ``[c1, q_v, q_gamma, q_chi, input density (3),
 input mean (3), tau (0: random walk)]``.
@@ -21,7 +20,7 @@ from numba import prange
 
 from ..compiled import block, helper, inline, kernel
 from .discrete import SERIES_ORDER, unscented_transition
-from .linalg import cholesky, lu_solve, product, product_transposed
+from .linalg import cholesky, lu_solve, product, product_transposed, symmetrize
 from .models import FRAME_HORIZONTAL_FLOOR, FRAME_SPEED_FLOOR, ManeuveringTargetModel
 
 #: Kinematic states ``[p, v, u]`` of a track (shaping states follow).
@@ -198,7 +197,7 @@ def _track_propagate_reference(state: np.ndarray, covariance: np.ndarray, active
         P_new[:, :K, K:] = np.swapaxes(P_new[:, K:, :K], -1, -2)
         P_new[:, K:, K:] += np.diag(shaping_q)
     state[rows] = x_new
-    covariance[rows] = 0.5 * (P_new + np.swapaxes(P_new, -1, -2))
+    covariance[rows] = symmetrize(P_new)
     if cross.shape[0] and own_phi.shape[0]:
         cross[rows] = phi @ cross[rows] @ np.swapaxes(own_phi[rows], -1, -2)
 

@@ -37,6 +37,8 @@ from ..sim.sensors import RANGE, seeker_h, seeker_h_inverse
 from ..sim.state import kinematic_jacobian, velocity
 from .discrete import discrete_transition
 from .fusion import intersect
+from .kalman import kalman_update
+from .linalg import symmetrize
 from .models import MT_INPUT, MT_POSITION, MT_VELOCITY, ManeuveringTargetModel
 from .track_kernels import model_params, track_propagate
 
@@ -71,10 +73,6 @@ def converted_measurement(seeker: np.ndarray, angle_range: np.ndarray | None = N
     J[..., 1, 0], J[..., 1, 1], J[..., 1, 2] = ce * sa, r * ce * ca, -r * se * sa
     J[..., 2, 0], J[..., 2, 2] = se, r * ce
     return seeker_h_inverse(z), J
-
-
-def _sym(M: np.ndarray) -> np.ndarray:
-    return 0.5 * (M + np.swapaxes(M, -1, -2))
 
 
 def _angle_moments(mean: np.ndarray, var: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -254,7 +252,7 @@ class TargetTracker:
         P[..., MT_INPUT, MT_INPUT] = self._input_var
         if self.colored:
             P[..., KINEMATIC_DIM:, KINEMATIC_DIM:] = np.diag(self._shaping_var)
-        self.state[mask], self.covariance[mask] = x[mask], _sym(P)[mask]
+        self.state[mask], self.covariance[mask] = x[mask], symmetrize(P)[mask]
         if C is not None:
             self.cross[mask] = C[mask]
         self.started |= mask
@@ -336,20 +334,16 @@ class TargetTracker:
             HCp = HC[..., :, :3] @ np.swapaxes(Hp, -1, -2)
             S = S - HCp - np.swapaxes(HCp, -1, -2) + Hp @ Po[..., :3, :3] @ np.swapaxes(Hp, -1, -2)
             M = M - Hp @ np.swapaxes(C[..., :, :3], -1, -2)
-        S = _sym(S)
+        S = symmetrize(S)
         score = np.einsum("...i,...i->...", y, np.linalg.solve(S, y[..., None])[..., 0])
-        K = np.swapaxes(np.linalg.solve(S, M), -1, -2)
-        x_new = x + np.einsum("...ij,...j->...i", K, y)
-        A = np.eye(self.dim) - K @ H
-        Kt = np.swapaxes(K, -1, -2)
-        P_new = A @ P @ np.swapaxes(A, -1, -2) + K @ Rm @ Kt
-        C_new = None
-        if C is not None:
+        step = kalman_update(x, P, y, H, Rm, S, M)
+        K, P_new, C_new = step.gain, step.joseph, None
+        if C is not None:  # the consider states' terms of the Joseph form
             KHp = K @ Hp
-            AC = A @ C[..., :, :3] @ np.swapaxes(KHp, -1, -2)
+            AC = step.transition @ C[..., :, :3] @ np.swapaxes(KHp, -1, -2)
             P_new = P_new + KHp @ Po[..., :3, :3] @ np.swapaxes(KHp, -1, -2) + AC + np.swapaxes(AC, -1, -2)
             C_new = C - K @ (HC - Hp @ Po[..., :3, :])
-        return x_new, _sym(P_new), C_new, score
+        return step.state, symmetrize(P_new), C_new, score
 
     def _converted_update(self, x, P, C, Po, z, sensor):
         relative = x[..., MT_POSITION] - sensor
@@ -408,7 +402,7 @@ class TargetTracker:
                 xr[redrawn], Pr[redrawn] = self.with_input_prior(xr[redrawn], Pr[redrawn])
                 x[rows], P[rows] = xr, Pr
             x_k, phi, q = discrete_transition(x[rows], model.rhs, model.jacobian, model.noise, dt)
-            x[rows], P[rows] = x_k, _sym(phi @ P[rows] @ np.swapaxes(phi, -1, -2) + q)
+            x[rows], P[rows] = x_k, symmetrize(phi @ P[rows] @ np.swapaxes(phi, -1, -2) + q)
         return x, P
 
     def with_input_prior(self, mean: np.ndarray, covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

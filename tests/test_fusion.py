@@ -10,6 +10,7 @@ from uav_pursuit_env.control.scripted import ScriptedPolicy
 from uav_pursuit_env.estimation import fusion
 from uav_pursuit_env.estimation.consistency import chi2_band
 from uav_pursuit_env.scenarios import EstimationConfig, FaultConfig, LinkFaults, make_scenario
+from uav_pursuit_env.sim import target_estimate
 from uav_pursuit_env.sim import topology as topo
 from uav_pursuit_env.world import PursuitWorld
 
@@ -72,10 +73,10 @@ def test_a_message_carries_an_estimate_exactly_and_drops_what_it_cannot():
     x = rng.normal(size=(4, 9)) * np.array([200.0] * 3 + [10.0] * 3 + [10.0, 1.0, 1.0])
     x[3, 0] = 2e4  # beyond the channel's range: saturates
     held = np.array([True, True, False, True])
-    msg = fusion.encode_estimate(x, P, held)
-    assert msg.shape == (4, fusion.ESTIMATE_MESSAGE_DIM) and np.all(np.abs(msg) <= 1.0)
+    msg = target_estimate.encode_estimate(x, P, held)
+    assert msg.shape == (4, target_estimate.ESTIMATE_MESSAGE_DIM) and np.all(np.abs(msg) <= 1.0)
     np.testing.assert_array_equal(msg[2], 0.0)
-    mean, cov, ok = fusion.decode_estimate(msg)
+    mean, cov, ok = target_estimate.decode_estimate(msg)
     np.testing.assert_array_equal(ok, [True, True, False, False])
     np.testing.assert_allclose(mean[:2], x[:2], rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(cov[:2], P[:2], rtol=1e-6, atol=1e-12)

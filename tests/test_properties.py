@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from uav_pursuit_env.scenarios.config import ESTIMATE_MESSAGE_DIM
+from uav_pursuit_env.sim.target_estimate import ESTIMATE_MESSAGE_DIM
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 

@@ -52,7 +52,6 @@ import numpy as np
 
 from ..checks import finite_positive
 from ..estimation.filter_bank import FAULT_OUTLIER_GATE, NavigationFilters
-from ..estimation.fusion import ESTIMATE_MESSAGE_DIM, decode_estimate, encode_estimate
 from ..scenarios import make_scenario
 from ..scenarios.config import TARGET_FILTERS, Scenario
 from ..sim.actions import COMMAND_DIM
@@ -62,6 +61,7 @@ from ..sim.formation import heading_offsets, offset_rate, turn_rate
 from ..sim.topology import TopologySchedule
 from ..sim.observations import ObservationLayout
 from ..sim.state import CHI, GAMMA, STATE_DIM, V, velocity
+from ..sim.target_estimate import ESTIMATE_MESSAGE_DIM, decode_estimate, encode_estimate
 from .backstepping import BacksteppingGains, backstepping_acceleration, backstepping_autopilot, zoh_bandwidth
 from .config import ControllerConfig, controller_for
 from .consensus import ConsensusGains, consensus_autopilot, consensus_target_estimate
@@ -224,7 +224,7 @@ class ScriptedPolicy:
         """Who knows the target and what the broadcast carries: with fusion (``estimation.fusion``,
         ``estimate`` mode, or ``measurement`` mode with the Cartesian filter) every agent holding a
         target estimate acts on it, and in ``measurement`` mode broadcasts it
-        (:func:`~uav_pursuit_env.estimation.fusion.encode_estimate`); otherwise the thesis's flow,
+        (:func:`~uav_pursuit_env.sim.target_estimate.encode_estimate`); otherwise the thesis's flow,
         with the target's velocity and acceleration spread by consensus (``[v_hat / 40, a_hat / 10]``)."""
         self.fuses = (self.cooperative and sc.obs_mode != "truth" and sc.estimation.fuses
                       and (sc.obs_mode == "estimate" or self.target_filter == "cartesian"))

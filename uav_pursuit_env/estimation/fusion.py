@@ -10,8 +10,9 @@ cross-correlation: with ``P_a >= cov(e_a)`` and ``R >= cov(e_b)``,
     P_f^-1 = w P_a^-1 + (1 - w) H^T R^-1 H,      x_f = P_f (w P_a^-1 x_a + (1 - w) H^T R^-1 z)
 
 bounds the fused error's covariance for every ``w`` in [0, 1]. ``H`` selects the components the
-neighbour sent (``[p, v, u]`` inside the env, ``[p, v]`` over a policy's message channel), so the
-rest of the state follows through its correlation with them. ``w`` maximises ``det(P_f^-1)`` (the
+neighbour sent (the leading ones: a track's ``[p, v, u]``,
+:mod:`~uav_pursuit_env.sim.target_estimate`), so the rest of the state (shaping states) follows
+through its correlation with them. ``w`` maximises ``det(P_f^-1)`` (the
 information's volume, a concave function of ``w``). With ``lambda_i`` the eigenvalues of
 ``R^-1 H P H^T`` (the neighbour's precision measured in the own covariance's units),
 
@@ -32,8 +33,6 @@ import numpy as np
 from numba import prange
 
 from ..compiled import block, inline, kernel
-from ..scenarios.config import ESTIMATE_MESSAGE_DIM
-from ..sim.observations import ACCEL_SCALE, POSITION_SCALE, SPEED_SCALE
 from .kalman import kalman_update
 from .linalg import cholesky, lu_solve, matmul, symmetrize
 
@@ -199,41 +198,3 @@ def intersect(state: np.ndarray, covariance: np.ndarray, estimate: np.ndarray,
                    np.ascontiguousarray(np.broadcast_to(R, batch + (k, k))).reshape(rows, k, k),
                    x_f.reshape(rows, n), P_f.reshape(rows, n, n), G.reshape(rows, n, n))
     return x_f, P_f, G
-
-
-#: A target estimate over a policy's message channel (``measurement`` mode), ESTIMATE_MESSAGE_DIM
-#: components: the track's ``[p, v, u]`` (9, scaled by :data:`MESSAGE_MEAN_SCALE`) and the Cholesky
-#: factor of its covariance (45, row by row, each row scaled by its state's unit,
-#: :data:`MESSAGE_SPREAD_SCALE`). Absolute, not relative to the sender: a neighbour slot's position
-#: is a later reading than the message's.
-MESSAGE_MEAN_SCALE = np.array([1e4] * 3 + [100.0] * 3 + [100.0, 10.0, 10.0])
-MESSAGE_SPREAD_SCALE = np.array([POSITION_SCALE] * 3 + [SPEED_SCALE] * 3 + [SPEED_SCALE, ACCEL_SCALE, ACCEL_SCALE])
-_LOWER = np.tril_indices(9)
-_FACTOR_DIAGONAL = np.flatnonzero(_LOWER[0] == _LOWER[1])
-
-
-def encode_estimate(mean: np.ndarray, covariance: np.ndarray, held: np.ndarray) -> np.ndarray:
-    """Messages ``(..., ESTIMATE_MESSAGE_DIM)`` of track estimates ``[p, v, u]`` ``(..., 9)`` with
-    covariances ``(..., 9, 9)``; all zeros where not ``held``."""
-    P = np.asarray(covariance, dtype=float)
-    # a hair of extra variance (conservative) so that rounding never denies a definite covariance its factor
-    P = 0.5 * (P + np.swapaxes(P, -1, -2)) + 1e-9 * np.mean(np.abs(np.diagonal(P, axis1=-2, axis2=-1)), axis=-1)[
-        ..., None, None] * np.eye(9)
-    held = held & (np.linalg.eigvalsh(P)[..., 0] > 0)
-    L = np.linalg.cholesky(np.where(held[..., None, None], P, np.eye(9))) / MESSAGE_SPREAD_SCALE[:, None]
-    out = np.concatenate((np.asarray(mean, dtype=float) / MESSAGE_MEAN_SCALE, L[..., _LOWER[0], _LOWER[1]]), axis=-1)
-    return np.where(held[..., None], np.clip(out, -1.0, 1.0), 0.0)
-
-
-def decode_estimate(message: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Inverse of :func:`encode_estimate`: means ``(..., 9)``, covariances ``(..., 9, 9)`` and which
-    messages hold an estimate (a positive-definite factor; a message that saturated the channel's
-    [-1, 1] range is dropped, its value no longer being what was sent)."""
-    msg = np.asarray(message, dtype=float)[..., :ESTIMATE_MESSAGE_DIM]
-    factor = msg[..., 9:]
-    held = np.all(np.abs(msg) < 1.0, axis=-1) & np.all(factor[..., _FACTOR_DIAGONAL] > 0, axis=-1)
-    L = np.zeros(msg.shape[:-1] + (9, 9))
-    L[..., _LOWER[0], _LOWER[1]] = factor
-    L = L * MESSAGE_SPREAD_SCALE[:, None]
-    cov = np.where(held[..., None, None], L @ np.swapaxes(L, -1, -2), np.eye(9))
-    return msg[..., :9] * MESSAGE_MEAN_SCALE, cov, held

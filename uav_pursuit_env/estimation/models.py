@@ -30,6 +30,7 @@ import numpy as np
 from ..sim.dynamics import Model, VehicleModel, target_model
 from ..sim.sensors import GPS_IMU_WHITE_VARIANCE, SEEKER_ANGLES, SEEKER_WHITE_VARIANCE, seeker_h, seeker_jacobian
 from ..sim.state import CHI, GAMMA, STATE_DIM
+from ..sim.target_estimate import TRACK_DIM, TRACK_INPUT, TRACK_POSITION, TRACK_VELOCITY
 
 #: Thesis process-noise density on (v_g, gamma, chi), Section 3.2: Q_r = diag(1, (0.57 pi/180)^2 x 2).
 THESIS_PROCESS_NOISE = (1.0, float(np.deg2rad(0.57)) ** 2, float(np.deg2rad(0.57)) ** 2)
@@ -268,13 +269,10 @@ def _skew(a: np.ndarray) -> np.ndarray:
     return out
 
 
-#: Indices of :class:`ManeuveringTargetModel`'s blocks: position, velocity, input.
-MT_POSITION, MT_VELOCITY, MT_INPUT = slice(0, 3), slice(3, 6), slice(6, 9)
-
-
 @dataclass(frozen=True)
 class ManeuveringTargetModel:
-    """Eq. 2.6's target in Cartesian velocity: 9 states ``[p (3), v (3), u = (v_c, a_h, a_v)]``.
+    """Eq. 2.6's target in Cartesian velocity: the track states ``[p (3), v (3), u = (v_c, a_h, a_v)]``
+    (:mod:`~uav_pursuit_env.sim.target_estimate`).
 
     The package's default target model (docs/dissertation.md#cartesian-target). The same physics as
     :class:`UnknownInputTargetModel` written without angles::
@@ -298,7 +296,7 @@ class ManeuveringTargetModel:
     input_time_constant: float | None = None
 
     kernel_form = None
-    dim = 9
+    dim = TRACK_DIM
     angle_states = ()
     alias_groups = ()
 
@@ -316,7 +314,7 @@ class ManeuveringTargetModel:
     def acceleration(self, state: np.ndarray) -> np.ndarray:
         """The inertial acceleration ``v'`` ``(..., 3)`` at ``state``."""
         x = np.asarray(state, dtype=float)
-        v, u = x[..., MT_VELOCITY], x[..., MT_INPUT]
+        v, u = x[..., TRACK_VELOCITY], x[..., TRACK_INPUT]
         _, _, t, n, e = flight_frame(v)
         return self.c1 * (u[..., 0:1] * t - v) + u[..., 1:2] * n + u[..., 2:3] * e
 
@@ -324,17 +322,17 @@ class ManeuveringTargetModel:
         """``[v, v', u']``; ``command`` is ignored (the input is part of the state)."""
         x = np.asarray(state, dtype=float)
         out = np.zeros(x.shape)
-        out[..., MT_POSITION] = x[..., MT_VELOCITY]
-        out[..., MT_VELOCITY] = self.acceleration(x)
+        out[..., TRACK_POSITION] = x[..., TRACK_VELOCITY]
+        out[..., TRACK_VELOCITY] = self.acceleration(x)
         if self.input_time_constant is not None:
-            out[..., MT_INPUT] = -(x[..., MT_INPUT] - np.asarray(self.input_mean)) / self.input_time_constant
+            out[..., TRACK_INPUT] = -(x[..., TRACK_INPUT] - np.asarray(self.input_mean)) / self.input_time_constant
         return out
 
     def jacobian(self, state: np.ndarray, command: np.ndarray | None = None) -> np.ndarray:
         """``[[0, I, 0], [0, dv'/dv, dv'/du], [0, 0, -I / tau]]`` (analytic, checked against finite
         differences in tests/test_tracker.py)."""
         x = np.asarray(state, dtype=float)
-        v, u = x[..., MT_VELOCITY], x[..., MT_INPUT]
+        v, u = x[..., TRACK_VELOCITY], x[..., TRACK_INPUT]
         V, rho, t, n, e = flight_frame(v)
         eye = np.eye(3)
         dt_dv = (eye - t[..., :, None] * t[..., None, :]) / V[..., None, None]
@@ -343,24 +341,24 @@ class ManeuveringTargetModel:
         dn_dv = (turn - n[..., :, None] * horizontal[..., None, :]) / rho[..., None, None]
         de_dv = _skew(t) @ dn_dv - _skew(n) @ dt_dv
         jac = np.zeros(x.shape + (self.dim,))
-        jac[..., MT_POSITION, MT_VELOCITY] = eye
-        jac[..., MT_VELOCITY, MT_VELOCITY] = (self.c1 * (u[..., 0, None, None] * dt_dv - eye)
+        jac[..., TRACK_POSITION, TRACK_VELOCITY] = eye
+        jac[..., TRACK_VELOCITY, TRACK_VELOCITY] = (self.c1 * (u[..., 0, None, None] * dt_dv - eye)
                                               + u[..., 1, None, None] * dn_dv + u[..., 2, None, None] * de_dv)
-        jac[..., MT_VELOCITY, MT_INPUT] = np.stack((self.c1 * t, n, e), axis=-1)
+        jac[..., TRACK_VELOCITY, TRACK_INPUT] = np.stack((self.c1 * t, n, e), axis=-1)
         if self.input_time_constant is not None:
-            jac[..., MT_INPUT, MT_INPUT] = -eye / self.input_time_constant
+            jac[..., TRACK_INPUT, TRACK_INPUT] = -eye / self.input_time_constant
         return jac
 
     def noise(self, state: np.ndarray) -> np.ndarray:
         """``G Q G^T`` ``(..., 9, 9)`` at ``state`` (the velocity block turns with the flight frame)."""
         x = np.asarray(state, dtype=float)
-        V, rho, t, n, e = flight_frame(x[..., MT_VELOCITY])
+        V, rho, t, n, e = flight_frame(x[..., TRACK_VELOCITY])
         q_v, q_gamma, q_chi = self.process_noise
         outer = lambda a, w: w[..., None, None] * a[..., :, None] * a[..., None, :]  # noqa: E731
         out = np.zeros(x.shape + (self.dim,))
-        out[..., MT_VELOCITY, MT_VELOCITY] = (outer(t, np.full(V.shape, q_v)) + outer(e, V**2 * q_gamma)
+        out[..., TRACK_VELOCITY, TRACK_VELOCITY] = (outer(t, np.full(V.shape, q_v)) + outer(e, V**2 * q_gamma)
                                               + outer(n, rho**2 * q_chi))
-        out[..., MT_INPUT, MT_INPUT] = np.diag(self.input_noise)
+        out[..., TRACK_INPUT, TRACK_INPUT] = np.diag(self.input_noise)
         return out
 
 

@@ -19,12 +19,13 @@ import numpy as np
 from numba import prange
 
 from ..compiled import block, helper, inline, kernel
+from ..sim.target_estimate import TRACK_DIM, TRACK_INPUT, TRACK_VELOCITY
 from .discrete import SERIES_ORDER, unscented_transition
 from .linalg import cholesky, lu_solve, product, product_transposed, symmetrize
 from .models import FRAME_HORIZONTAL_FLOOR, FRAME_SPEED_FLOOR, ManeuveringTargetModel
 
 #: Kinematic states ``[p, v, u]`` of a track (shaping states follow).
-K = 9
+K = TRACK_DIM
 #: Packed-parameter indices (:func:`model_params`).
 P_C1, P_Q, P_DENSITY, P_MEAN, P_TAU = 0, 1, 4, 7, 10
 
@@ -89,8 +90,8 @@ def _jacobian_noise(x: np.ndarray, p: np.ndarray, F: np.ndarray, Q: np.ndarray, 
         A[2, 2, j] = (t[0] * A[1, 1, j] - t[1] * A[1, 0, j]) - (n[0] * A[0, 1, j] - n[1] * A[0, 0, j])
     c1 = p[P_C1]
     e = (ex, ey, ez)
-    for i in range(9):
-        for j in range(9):
+    for i in range(K):
+        for j in range(K):
             F[i, j] = 0.0
             Q[i, j] = 0.0
     for i in range(3):
@@ -163,16 +164,16 @@ def _track_propagate_reference(state: np.ndarray, covariance: np.ndarray, active
     reset = redrawn[rows]
     if reset.any():
         mean = np.broadcast_to(prior_mean, (int(reset.sum()), 3)).copy()
-        speed = np.linalg.norm(x[reset][:, 3:6], axis=-1)
+        speed = np.linalg.norm(x[reset][:, TRACK_VELOCITY], axis=-1)
         mean[:, 0] = np.where(np.isnan(mean[:, 0]), speed, mean[:, 0])
         xr, Pr = x[reset], P[reset]
-        xr[:, 6:9] = mean
-        Pr[:, 6:9, :], Pr[:, :, 6:9] = 0.0, 0.0
-        Pr[:, 6:9, 6:9] = np.diag(prior_var)
+        xr[:, TRACK_INPUT] = mean
+        Pr[:, TRACK_INPUT, :], Pr[:, :, TRACK_INPUT] = 0.0, 0.0
+        Pr[:, TRACK_INPUT, TRACK_INPUT] = np.diag(prior_var)
         x[reset], P[reset] = xr, Pr
         if cross.shape[0]:
             C = cross[rows]
-            C[reset, 6:9, :] = 0.0
+            C[reset, TRACK_INPUT, :] = 0.0
             cross[rows] = C
     state[rows], covariance[rows] = x, P
     try:

@@ -35,11 +35,12 @@ from ..scenarios.config import Scenario
 from ..sim.dynamics import Model
 from ..sim.sensors import RANGE, seeker_h, seeker_h_inverse
 from ..sim.state import kinematic_jacobian, velocity
+from ..sim.target_estimate import TRACK_DIM, TRACK_INPUT, TRACK_POSITION, TRACK_VELOCITY
 from .discrete import discrete_transition
 from .fusion import intersect
 from .kalman import kalman_update
 from .linalg import symmetrize
-from .models import MT_INPUT, MT_POSITION, MT_VELOCITY, ManeuveringTargetModel
+from .models import ManeuveringTargetModel
 from .track_kernels import model_params, track_propagate
 
 #: Floors of the target model's process-noise densities on ``(v, gamma, chi)`` where the truth has
@@ -50,8 +51,6 @@ VELOCITY_PRIOR_STD = 8.0
 #: White part of colored seeker noise the filter assumes, relative to the colored variance: the
 #: truth's colored noise has none, but ``H_a = [H, J]`` needs ``R > 0`` (docs/dissertation.md#colored-noise).
 COLORED_WHITE_FLOOR = 1e-4
-#: Dimension of a track's kinematic state ``[p, v, u]``.
-KINEMATIC_DIM = 9
 #: An empty ``(0, 0, 0)`` array: no consider states for :func:`~.track_kernels.track_propagate`.
 _NONE3 = np.zeros((0, 0, 0))
 
@@ -135,7 +134,7 @@ class TargetTracker:
         else:
             self._shaping_phi = self._shaping_q = np.zeros(0)
             self._R = np.diag(noise.seeker_variance)
-        self.dim = n = KINEMATIC_DIM + (3 if self.colored else 0)
+        self.dim = n = TRACK_DIM + (3 if self.colored else 0)
         self.own_dim = own_dim
         self.state = np.zeros((B, N, n))
         self.covariance = np.broadcast_to(np.eye(n), (B, N, n, n)).copy()
@@ -162,8 +161,8 @@ class TargetTracker:
         started); ``t`` is not needed (the input is estimated)."""
         x = self.state
         on = self.started[..., None]
-        acc = self.model.acceleration(x[..., :KINEMATIC_DIM])
-        return (np.where(on, x[..., MT_POSITION], 0.0), np.where(on, x[..., MT_VELOCITY], 0.0),
+        acc = self.model.acceleration(x[..., :TRACK_DIM])
+        return (np.where(on, x[..., TRACK_POSITION], 0.0), np.where(on, x[..., TRACK_VELOCITY], 0.0),
                 np.where(on, acc, 0.0))
 
     @property
@@ -236,22 +235,22 @@ class TargetTracker:
             R = self._seeker_covariance(seeker, None)
             los, J = converted_measurement(seeker, np.sqrt(seeker[..., RANGE] ** 2 + R[..., 0, 0]))
             sensor = self.sensor_position(own_state[..., :3])
-            x[..., MT_POSITION] = sensor + los
-            P[..., MT_POSITION, MT_POSITION] = J @ R @ np.swapaxes(J, -1, -2)
+            x[..., TRACK_POSITION] = sensor + los
+            P[..., TRACK_POSITION, TRACK_POSITION] = J @ R @ np.swapaxes(J, -1, -2)
             if self.colored:  # the reading carries the colored noise: p = sensor + g(h + zeta)
                 shaping = np.diag(self._shaping_var)
-                P[..., MT_POSITION, MT_POSITION] += J @ shaping @ np.swapaxes(J, -1, -2)
-                P[..., MT_POSITION, KINEMATIC_DIM:] = -J @ shaping
-                P[..., KINEMATIC_DIM:, MT_POSITION] = np.swapaxes(P[..., MT_POSITION, KINEMATIC_DIM:], -1, -2)
+                P[..., TRACK_POSITION, TRACK_POSITION] += J @ shaping @ np.swapaxes(J, -1, -2)
+                P[..., TRACK_POSITION, TRACK_DIM:] = -J @ shaping
+                P[..., TRACK_DIM:, TRACK_POSITION] = np.swapaxes(P[..., TRACK_POSITION, TRACK_DIM:], -1, -2)
             if self.onboard:  # the position inherits the chaser's navigation error
-                P[..., MT_POSITION, MT_POSITION] += own_covariance[..., :3, :3]
-                C[..., MT_POSITION, :] = own_covariance[..., :3, :]
-            x[..., MT_VELOCITY] = own_velocity
-            P[..., MT_VELOCITY, MT_VELOCITY] = VELOCITY_PRIOR_STD**2 * np.eye(3)
-        x[..., MT_INPUT] = self._input_prior_mean(x[..., MT_VELOCITY], speed)
-        P[..., MT_INPUT, MT_INPUT] = self._input_var
+                P[..., TRACK_POSITION, TRACK_POSITION] += own_covariance[..., :3, :3]
+                C[..., TRACK_POSITION, :] = own_covariance[..., :3, :]
+            x[..., TRACK_VELOCITY] = own_velocity
+            P[..., TRACK_VELOCITY, TRACK_VELOCITY] = VELOCITY_PRIOR_STD**2 * np.eye(3)
+        x[..., TRACK_INPUT] = self._input_prior_mean(x[..., TRACK_VELOCITY], speed)
+        P[..., TRACK_INPUT, TRACK_INPUT] = self._input_var
         if self.colored:
-            P[..., KINEMATIC_DIM:, KINEMATIC_DIM:] = np.diag(self._shaping_var)
+            P[..., TRACK_DIM:, TRACK_DIM:] = np.diag(self._shaping_var)
         self.state[mask], self.covariance[mask] = x[mask], symmetrize(P)[mask]
         if C is not None:
             self.cross[mask] = C[mask]
@@ -346,16 +345,16 @@ class TargetTracker:
         return step.state, symmetrize(P_new), C_new, score
 
     def _converted_update(self, x, P, C, Po, z, sensor):
-        relative = x[..., MT_POSITION] - sensor
+        relative = x[..., TRACK_POSITION] - sensor
         R = self._seeker_covariance(z, np.linalg.norm(relative, axis=-1))
-        k = KINEMATIC_DIM
+        k = TRACK_DIM
         if self.colored:  # the reading is h + zeta exactly: linearise at the prediction
             _, J = converted_measurement(seeker_h(relative))
         else:
             J = self._conversion_jacobian(z, 0.5 * (R[..., 1, 1] + R[..., 2, 2]), R[..., 0, 0], relative,
                                           self._relative_covariance(P, C, Po))
         H = np.zeros(x.shape[:-1] + (3, self.dim))
-        H[..., :, MT_POSITION] = np.eye(3)
+        H[..., :, TRACK_POSITION] = np.eye(3)
         if self.colored:
             H[..., :, k:] = J
         y = seeker_h_inverse(z) - (relative + (np.einsum("...ij,...j->...i", J, x[..., k:]) if self.colored else 0.0))
@@ -372,24 +371,25 @@ class TargetTracker:
     # -- fusion ------------------------------------------------------------------------------
     @property
     def shared(self) -> tuple[np.ndarray, np.ndarray]:
-        """What a chaser sends its neighbours: ``[p, v, u]`` ``(B, N, 9)`` and its covariance."""
-        k = KINEMATIC_DIM
+        """What a chaser sends its neighbours: ``[p, v, u]`` ``(B, N, TRACK_DIM)`` and its covariance."""
+        k = TRACK_DIM
         return self.state[..., :k], self.covariance[..., :k, :k]
 
     def ahead(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The shared estimates ``[p, v, u]`` ``(B, N, 9)`` and covariances propagated over the period
-        starting at ``t`` ``(B,)``: what a message sent now will mean when the receiver reads it."""
+        """The shared estimates ``[p, v, u]`` ``(B, N, TRACK_DIM)`` and covariances propagated over the
+        period starting at ``t`` ``(B,)``: what a message sent now will mean when the receiver reads it."""
         mean, cov = self.shared
         B, N = self.batch_shape
-        x, P = self.extrapolate(mean.reshape(B * N, -1), cov.reshape(B * N, KINEMATIC_DIM, KINEMATIC_DIM),
+        x, P = self.extrapolate(mean.reshape(B * N, -1), cov.reshape(B * N, TRACK_DIM, TRACK_DIM),
                                 np.ones(B * N, dtype=np.int64), np.repeat(np.asarray(t, dtype=float), N) + self.scenario.dt)
         return x.reshape(mean.shape), P.reshape(cov.shape)
 
     def extrapolate(self, means: np.ndarray, covariances: np.ndarray, periods: np.ndarray,
                     now: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Shared estimates ``(M, 9)``, ``(M, 9, 9)`` produced ``periods`` ``(M,)`` control periods before
-        the times ``now`` ``(M,)``, propagated to ``now`` by the motion model -- their input estimate
-        restarted where the program redrew its input in between (``ManeuverStatistics.segment``)."""
+        """Shared estimates ``(M, TRACK_DIM)``, ``(M, TRACK_DIM, TRACK_DIM)`` produced ``periods`` ``(M,)``
+        control periods before the times ``now`` ``(M,)``, propagated to ``now`` by the motion model --
+        their input estimate restarted where the program redrew its input in between
+        (``ManeuverStatistics.segment``)."""
         x, P = np.array(means, dtype=float), np.array(covariances, dtype=float)
         model, dt = self.model, self.scenario.dt
         periods, now = np.asarray(periods), np.asarray(now, dtype=float)
@@ -406,12 +406,12 @@ class TargetTracker:
         return x, P
 
     def with_input_prior(self, mean: np.ndarray, covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``[p, v]`` estimates ``(M, 9)`` (``[:6]`` filled) completed with the input's prior: what a
+        """``[p, v]`` estimates ``(M, TRACK_DIM)`` (``[:6]`` filled) completed with the input's prior: what a
         track knows of a neighbour's estimate received without its input."""
         x, P = np.array(mean, dtype=float), np.array(covariance, dtype=float)
-        x[..., MT_INPUT] = self._input_prior_mean(x[..., MT_VELOCITY])
-        P[..., MT_INPUT, :], P[..., :, MT_INPUT] = 0.0, 0.0
-        P[..., MT_INPUT, MT_INPUT] = self._input_var
+        x[..., TRACK_INPUT] = self._input_prior_mean(x[..., TRACK_VELOCITY])
+        P[..., TRACK_INPUT, :], P[..., :, TRACK_INPUT] = 0.0, 0.0
+        P[..., TRACK_INPUT, TRACK_INPUT] = self._input_var
         return x, P
 
     def fuse(self, means: np.ndarray, covariances: np.ndarray, heard: np.ndarray) -> None:
@@ -441,11 +441,11 @@ class TargetTracker:
         x = np.zeros(self.batch_shape + (n,))
         P = np.zeros(self.batch_shape + (n, n))
         x[..., :k], P[..., :k, :k] = mean, cov
-        if k < KINEMATIC_DIM:
-            x[..., MT_INPUT] = self._input_prior_mean(mean[..., MT_VELOCITY])
-            P[..., MT_INPUT, MT_INPUT] = self._input_var
+        if k < TRACK_DIM:
+            x[..., TRACK_INPUT] = self._input_prior_mean(mean[..., TRACK_VELOCITY])
+            P[..., TRACK_INPUT, TRACK_INPUT] = self._input_var
         if self.colored:
-            P[..., KINEMATIC_DIM:, KINEMATIC_DIM:] = np.diag(self._shaping_var)
+            P[..., TRACK_DIM:, TRACK_DIM:] = np.diag(self._shaping_var)
         self.state[mask], self.covariance[mask] = x[mask], P[mask]
         if self.cross is not None:
             self.cross[mask] = 0.0

@@ -37,10 +37,6 @@ TARGET_FILTERS = ("cartesian", "literal")
 #: How chasers share target estimates: covariance intersection over the links, or the thesis's
 #: pinning-only flow (only pinned chasers hold an estimate).
 FUSION_RULES = ("covariance_intersection", "none")
-#: Broadcast components a policy sends a target estimate in (the layout is
-#: :func:`uav_pursuit_env.estimation.fusion.encode_estimate`'s): what fusion in ``measurement``
-#: mode needs of ``message_dim``.
-ESTIMATE_MESSAGE_DIM = 54
 #: Frames formation offsets are given in: the world's, or the target's heading (x forward along
 #: the target's horizontal velocity, y to its left, z up).
 FORMATION_FRAMES = ("world", "heading")

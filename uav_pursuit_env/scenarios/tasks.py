@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..sim import topology as topo
+from ..sim.target_estimate import ESTIMATE_MESSAGE_DIM
 from ..sim.targets import RandomTarget
-from .config import ESTIMATE_MESSAGE_DIM, InitialConditions, Scenario
+from .config import InitialConditions, Scenario
 
 
 def ring_offsets(n: int, radius: float, altitude: float = 0.0) -> tuple[tuple[float, float, float], ...]:

@@ -27,8 +27,9 @@ import numpy as np
 from ..sim import topology as topo
 from ..sim.dynamics import Model, VehicleModel, target_model
 from ..sim.sensors import GPS_IMU_COLORED_VARIANCE, SEEKER_COLORED_VARIANCE, NoiseConfig
+from ..sim.target_estimate import ESTIMATE_MESSAGE_DIM
 from ..sim.targets import THESIS_INPUT, AutopilotHold, circle, helix, straight
-from .config import ESTIMATE_MESSAGE_DIM, InitialConditions, Scenario
+from .config import InitialConditions, Scenario
 
 
 def _deg(*values: float) -> tuple[float, ...]:

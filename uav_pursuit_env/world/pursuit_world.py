@@ -27,7 +27,6 @@ import numpy as np
 
 from ..estimation.consistency import nees, standard_deviations
 from ..estimation.filter_bank import FAULT_OUTLIER_GATE, NavigationFilters
-from ..estimation.tracker import KINEMATIC_DIM as SHARED_DIM
 from ..scenarios.config import Scenario
 from ..sim.actions import COMMAND_DIM, check_actions, clip_actions, commands
 from ..sim.dynamics import NO_NOISE, NO_NORMALS, Model, VehicleModel, vehicle_step
@@ -49,6 +48,7 @@ from ..sim.rewards import rewards
 from ..sim.sensor_faults import SensorFaultProcess
 from ..sim.sensors import SensorSuite
 from ..sim.state import CHI, GAMMA, STATE_DIM, acceleration, velocity, wrap_angle
+from ..sim.target_estimate import ESTIMATE_PACKET_DIM, TRACK_DIM, pack_estimates, unpack_estimates
 from ..sim.topology import TopologySchedule
 
 #: Stand-in for the seeker readings passed to :data:`~uav_pursuit_env.sim.observations.observe` outside measurement mode.
@@ -158,7 +158,7 @@ class PursuitWorld:
         link_faults, sensor_faults = sc.link_faults, sc.sensor_faults
         #: estimate mode with fusion: chasers share their target estimates (estimation.fusion)
         self.fusing = sc.obs_mode == "estimate" and sc.estimation.fuses and N > 1
-        self._estimate_packet = (1 + SHARED_DIM + SHARED_DIM**2) if self.fusing else 0
+        self._estimate_packet = ESTIMATE_PACKET_DIM if self.fusing else 0
         self.links = (LinkChannel(link_faults, B, N, STATE_DIM + sc.message_dim + self._estimate_packet, sc.dt)
                       if link_faults is not None and N > 1 else None)
         self.sensor_faults = (SensorFaultProcess(sensor_faults, B, N, seeker, sc.dt)
@@ -369,8 +369,7 @@ class PursuitWorld:
         parts = [nav[..., :3], velocity(nav), self.messages[idx]]
         if self.fusing:
             mean, cov = self.filters.target.shared
-            parts += [self.filters.target_started[idx][..., None].astype(float), mean[idx],
-                      cov[idx].reshape(len(idx), self.n, -1)]
+            parts.append(pack_estimates(self.filters.target_started[idx], mean[idx], cov[idx]))
         packets = np.concatenate(parts, axis=-1)
         steps = self.steps[idx]
         stamps = np.broadcast_to(steps[:, None], (len(idx), self.n))
@@ -392,17 +391,15 @@ class PursuitWorld:
             if heard.any():
                 f.fuse(mean[:, others], cov[:, others], heard)
             return
-        start = STATE_DIM + self.scenario.message_dim
-        held = self.links.held[..., start:]
+        sent, sent_means, sent_covs = unpack_estimates(self.links.held[..., STATE_DIM + self.scenario.message_dim :])
         delivered = np.take_along_axis(self.links.delivered, np.broadcast_to(others, (B,) + others.shape), axis=2)
-        heard = delivered & (held[..., 0] > 0.5) & live[:, None, None]
+        heard = delivered & sent & live[:, None, None]
         if not heard.any():
             return
-        k = SHARED_DIM
+        k = TRACK_DIM
         ages = self.steps[:, None, None] - self.links.held_stamp
         now = np.broadcast_to(self.time[:, None, None], heard.shape)[heard]
-        mean, cov = f.target.extrapolate(held[heard][:, 1 : 1 + k], held[heard][:, 1 + k :].reshape(-1, k, k),
-                                         ages[heard], now)
+        mean, cov = f.target.extrapolate(sent_means[heard], sent_covs[heard], ages[heard], now)
         means, covs = np.zeros(heard.shape + (k,)), np.broadcast_to(np.eye(k), heard.shape + (k, k)).copy()
         means[heard], covs[heard] = mean, cov
         f.fuse(means, covs, heard)

@@ -25,6 +25,12 @@ from uav_pursuit_env.estimation import ekf as est
 from uav_pursuit_env.estimation import fusion
 from uav_pursuit_env.estimation.kalman import kalman_update
 from uav_pursuit_env.estimation.linalg import symmetrize
+from uav_pursuit_env.estimation.filter_bank import NavigationFilters
+from uav_pursuit_env.estimation.literal import ThesisTargetFilter
+from uav_pursuit_env.estimation.target_filters import TARGET_FILTERS, target_filter_kind
+from uav_pursuit_env.estimation.tracker import TargetTracker
+from uav_pursuit_env.scenarios import EstimationConfig, make_scenario
+from uav_pursuit_env.scenarios.config import TARGET_FILTER_NAMES
 from uav_pursuit_env.sim.state import CHI, GAMMA, wrap_angle
 from uav_pursuit_env.sim.dynamics import Model, VehicleModel, target_model
 from uav_pursuit_env.sim.sensors import GPS_IMU_WHITE_VARIANCE, SEEKER_WHITE_VARIANCE, seeker_h
@@ -885,3 +891,31 @@ def test_relative_course_command_needs_its_own_jacobian():
     assert wrong < 0.5 and wrong_mean[-1] > 2 * 6
     with pytest.raises(ValueError, match="relative_course"):
         models.VehicleProcessModel(vehicle=target_model(), relative_course=True)
+
+
+# ------------------------------------------------------------------------------------------
+# the target filters' registry
+# ------------------------------------------------------------------------------------------
+def test_every_target_filter_name_is_a_registered_filter_the_bank_builds():
+    assert set(TARGET_FILTERS) == set(TARGET_FILTER_NAMES)
+    sc = make_scenario("cooperative", obs_mode="estimate")
+    classes = {"cartesian": TargetTracker, "literal": ThesisTargetFilter}
+    for name, kind in TARGET_FILTERS.items():
+        bank = NavigationFilters(sc, (2, sc.n_chasers), target_filter=name)
+        assert type(bank.target) is classes[name] and bank.target.started.shape == (2, sc.n_chasers)
+        # the scenario's rule and the registry agree on which filters fuse
+        if kind.fuses:
+            EstimationConfig(target_filter=name)
+        else:
+            with pytest.raises(ValueError, match="estimation.fusion needs"):
+                EstimationConfig(target_filter=name)
+            with pytest.raises(ValueError, match="fusion needs a target filter that fuses"):
+                bank.fuse(np.zeros((2, 3, 2, 9)), np.broadcast_to(np.eye(9), (2, 3, 2, 9, 9)), np.ones((2, 3, 2), bool))
+
+
+def test_a_target_filter_is_checked_once_by_name_and_option():
+    with pytest.raises(ValueError, match=r"target_filter must be one of \('cartesian', 'literal'\), got 'ukf'"):
+        target_filter_kind("ukf")
+    with pytest.raises(ValueError, match="known_target_input .* target_filter='cartesian' cannot use it"):
+        target_filter_kind("cartesian", known_target_input=True)
+    assert target_filter_kind("literal", known_target_input=True) is TARGET_FILTERS["literal"]

@@ -52,8 +52,9 @@ import numpy as np
 
 from ..checks import finite_positive
 from ..estimation.filter_bank import FAULT_OUTLIER_GATE, NavigationFilters
+from ..estimation.target_filters import target_filter_kind
 from ..scenarios import make_scenario
-from ..scenarios.config import TARGET_FILTERS, Scenario
+from ..scenarios.config import Scenario
 from ..sim.actions import COMMAND_DIM
 from ..sim.agents import agent_names
 from ..sim.dynamics import Model
@@ -210,10 +211,7 @@ class ScriptedPolicy:
             raise TypeError(f"known_target_input must be a bool, got {type(known_target_input).__name__}")
         self.known_target_input = known_target_input
         self.target_filter = sc.estimation.target_filter if target_filter is None else target_filter
-        if self.target_filter not in TARGET_FILTERS:
-            raise ValueError(f"target_filter must be None or one of {TARGET_FILTERS}, got {target_filter!r}")
-        if known_target_input and self.target_filter != "literal":
-            raise ValueError("known_target_input is the literal filter's assumption (Eq. 3.16): pass target_filter='literal'")
+        target_filter_kind(self.target_filter, known_target_input)
         self._configure_information(sc, ctrl)
         self.target_prior = _check_prior("target_prior", target_prior, (STATE_DIM, STATE_DIM + 3))
         self.own_prior = _check_prior("own_prior", own_prior, (STATE_DIM,))

@@ -8,9 +8,10 @@ the readings it observes), so both estimate the same way (Sections 3.2-3.4, 4.3)
 * own state -- :class:`~uav_pursuit_env.estimation.models.VehicleProcessModel` of the chaser (Eq. 2.1
   with its own command) and GPS+IMU ``H = I6`` (Eq. 2.10); with colored GPS noise the state is
   augmented with six shaping-filter states (Section 3.3, 12 states);
-* target -- ``target_filter="cartesian"`` (default): :class:`~.tracker.TargetTracker`, Eq. 2.6 in
-  Cartesian velocity with converted seeker measurements and the own navigation error as consider
-  states; ``"literal"``: the dissertation's EKF, :class:`~.literal.ThesisTargetFilter`;
+* target -- the filter of :data:`~.target_filters.TARGET_FILTERS` named ``target_filter``:
+  ``"cartesian"`` (default), :class:`~.tracker.TargetTracker`, Eq. 2.6 in Cartesian velocity with
+  converted seeker measurements and the own navigation error as consider states; ``"literal"``,
+  the dissertation's EKF, :class:`~.literal.ThesisTargetFilter`;
 * fusion -- :meth:`NavigationFilters.fuse` merges the target estimates a chaser hears from its
   neighbours by covariance intersection (:mod:`.fusion`), so unpinned chasers hold one too.
 
@@ -38,12 +39,12 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats
 
-from ..scenarios.config import TARGET_FILTERS, Scenario
+from ..scenarios.config import Scenario
 from ..sim.dynamics import Model
 from ..sim.state import CHI, GAMMA, STATE_DIM, V, velocity, wrap_angle
 from . import models as est
 from .ekf import ContinuousDiscreteEKF, UpdateResult, unhealthy
-from .literal import ThesisTargetFilter
+from .target_filters import target_filter_kind
 from .tracker import TargetTracker, cartesian_prior
 
 #: Default continuous-time process-noise densities of the own filters on (v, gamma, chi) where the
@@ -81,10 +82,12 @@ class NavigationFilters:
     batch_shape:
         ``(B, N)``.
     target_filter:
-        ``"cartesian"`` (default, :class:`~.tracker.TargetTracker`) or ``"literal"`` (the
-        dissertation's EKF, :class:`~.literal.ThesisTargetFilter`).
+        A name of :data:`~.target_filters.TARGET_FILTERS`: ``"cartesian"`` (default,
+        :class:`~.tracker.TargetTracker`) or ``"literal"`` (the dissertation's EKF,
+        :class:`~.literal.ThesisTargetFilter`).
     known_target_input:
-        ``"literal"`` only: use the target's input program (the thesis's assumption, Eq. 3.16).
+        A filter that can (``"literal"``) uses the target's input program (the thesis's
+        assumption, Eq. 3.16).
     outlier_gate:
         ``None`` (no gating) or the chi-square probability of the seeker-innovation gate, e.g.
         0.999 (see the module docstring).
@@ -114,11 +117,7 @@ class NavigationFilters:
         if len(shape) != 2 or not all(isinstance(k, (int, np.integer)) and not isinstance(k, bool) and k >= 1
                                       for k in shape) or shape[1] != scenario.n_chasers:
             raise ValueError(f"batch_shape must be (B, {scenario.n_chasers}) with B >= 1, got {batch_shape!r}")
-        if target_filter not in TARGET_FILTERS:
-            raise ValueError(f"target_filter must be one of {TARGET_FILTERS}, got {target_filter!r}")
-        if known_target_input and target_filter != "literal":
-            raise ValueError("known_target_input is the dissertation's assumption (Eq. 3.16): it needs "
-                             "target_filter='literal'")
+        kind = target_filter_kind(target_filter, known_target_input)
         if outlier_gate is not None and not (isinstance(outlier_gate, (float, int)) and not isinstance(outlier_gate, bool)
                                              and 0.0 < outlier_gate < 1.0):
             raise ValueError(f"outlier_gate must be None or a probability in (0, 1), got {outlier_gate!r}")
@@ -138,8 +137,8 @@ class NavigationFilters:
         self._own_imu = ContinuousDiscreteEKF(own_process, est.ComponentSubset(own_measure, IMU_COMPONENTS),
                                               self.own.state, self.own.covariance, substeps=own_substeps)
         self.target_filter = target_filter
-        self.target = (TargetTracker(sc, self.batch_shape, own_process.dim) if target_filter == "cartesian"
-                       else ThesisTargetFilter(sc, self.batch_shape, known_target_input))
+        self.target = kind.build(sc, self.batch_shape, own_process.dim, known_target_input)
+        self._fuses = kind.fuses
         self._consider = bool(getattr(self.target, "cross", None) is not None)
         self.outlier_gate = outlier_gate
         self._gate = None if outlier_gate is None else float(stats.chi2.ppf(outlier_gate, 3))
@@ -301,9 +300,9 @@ class NavigationFilters:
         """Covariance-intersect the neighbours' target estimates ``[p, v]`` ``(B, N, K, 6)`` (covariances
         ``(B, N, K, 6, 6)``) where ``heard`` ``(B, N, K)`` into each chaser's (:mod:`.fusion`); a chaser
         without an estimate takes the first it hears."""
-        if not isinstance(self.target, TargetTracker):
-            raise ValueError("fusion needs target_filter='cartesian' (the literal filter follows the thesis: "
-                             "pinned chasers only)")
+        if not self._fuses:
+            raise ValueError(f"fusion needs a target filter that fuses, not target_filter={self.target_filter!r} "
+                             "(the literal filter follows the thesis: pinned chasers only)")
         self.target.fuse(means, covariances, heard)
         if self.repair:
             self._restart_targets(self.target.started & unhealthy(self.target.state, self.target.covariance))

@@ -46,8 +46,6 @@ class ThesisTargetFilter:
     densities ``input_noise``.
     """
 
-    needs_own_transition = False
-
     def __init__(self, scenario: Scenario, batch_shape: tuple[int, int], known_target_input: bool = False,
                  input_noise: tuple[float, float, float] = DEFAULT_INPUT_NOISE) -> None:
         self.scenario = sc = scenario

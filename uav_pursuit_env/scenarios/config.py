@@ -32,8 +32,9 @@ from ..sim.targets import TARGET_PROGRAMS, THESIS_INPUT, TargetProgram, as_progr
 
 OBS_MODES = ("truth", "measurement", "estimate")
 SEEKER_MODES = ("onboard", "ground")
-#: Target filters: the package's (docs/dissertation.md#cartesian-target) and the dissertation's.
-TARGET_FILTERS = ("cartesian", "literal")
+#: Names of the target filters (the filters: :data:`uav_pursuit_env.estimation.target_filters.TARGET_FILTERS`):
+#: the package's (docs/dissertation.md#cartesian-target) and the dissertation's.
+TARGET_FILTER_NAMES = ("cartesian", "literal")
 #: How chasers share target estimates: covariance intersection over the links, or the thesis's
 #: pinning-only flow (only pinned chasers hold an estimate).
 FUSION_RULES = ("covariance_intersection", "none")
@@ -114,6 +115,14 @@ class FaultConfig:
             raise TypeError(f"faults.sensors must be a SensorFaults or None, got {type(self.sensors).__name__}")
 
 
+def check_target_filter(name: str, argument: str) -> str:
+    """``name`` if it names a target filter (:data:`TARGET_FILTER_NAMES`), else a ``ValueError``
+    naming ``argument``."""
+    if not isinstance(name, str) or name not in TARGET_FILTER_NAMES:
+        raise ValueError(f"{argument} must be one of {TARGET_FILTER_NAMES}, got {name!r}")
+    return name
+
+
 @dataclass(frozen=True)
 class EstimationConfig:
     """How the filters of ``estimate`` mode (and, by default, the scripted policy's in
@@ -130,8 +139,7 @@ class EstimationConfig:
     fusion: str = "covariance_intersection"
 
     def __post_init__(self) -> None:
-        if self.target_filter not in TARGET_FILTERS:
-            raise ValueError(f"estimation.target_filter must be one of {TARGET_FILTERS}, got {self.target_filter!r}")
+        check_target_filter(self.target_filter, "estimation.target_filter")
         if self.fusion not in FUSION_RULES:
             raise ValueError(f"estimation.fusion must be one of {FUSION_RULES}, got {self.fusion!r}")
         if self.fusion != "none" and self.target_filter == "literal":

@@ -48,8 +48,8 @@ def test_no_message_width_or_slice_outside_the_layout():
     files = [p for p in PACKAGE.rglob("*.py") if p != DEFINING]
     files += list((ROOT / "baselines").rglob("*.py")) + [ROOT / "train.py"]
     hits = [h for p in files if p.exists() for h in literal_formats(p)]
-    assert not hits, "estimate-message widths or slices written as numbers (read them from sim/target_estimate.py):\n" + \
-        "\n".join(hits)
+    assert not hits, ("estimate-message widths or slices written as numbers (read them from "
+                      "sim/target_estimate.py):\n" + "\n".join(hits))
 
 
 def test_the_format_check_finds_literals(tmp_path):

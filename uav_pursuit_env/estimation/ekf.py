@@ -4,8 +4,8 @@
   ``dP/dt = F P + P F^T + G Q G^T`` (Eq. 3.19; ``Q`` is a continuous-time *density*,
   docs/dissertation.md#process-noise) together by RK4 between measurements; :func:`cd_ekf_update`
   applies the Joseph-form update of :mod:`.kalman` with ``K = P H^T (H P H^T + R)^-1``
-  (docs/dissertation.md#kalman-gain), wraps angle innovations and angle states, and returns the innovation and its covariance for NIS
-  checks and gating. :func:`alias_guard` keeps the flight-path angle on its principal branch
+  (docs/dissertation.md#kalman-gain), wraps angle innovations and angle states, and returns the
+  innovation and its covariance for NIS checks and gating. :func:`alias_guard` keeps the flight-path angle on its principal branch
   (docs/dissertation.md#angle-aliasing).
 * :class:`ContinuousDiscreteEKF` holds a batch of estimates and ties a process model to a
   measurement model (:mod:`.models`). For the models the compiled kernels implement (the vehicle

@@ -10,20 +10,20 @@ cross-correlation: with ``P_a >= cov(e_a)`` and ``R >= cov(e_b)``,
     P_f^-1 = w P_a^-1 + (1 - w) H^T R^-1 H,      x_f = P_f (w P_a^-1 x_a + (1 - w) H^T R^-1 z)
 
 bounds the fused error's covariance for every ``w`` in [0, 1]. ``H`` selects the components the
-neighbour sent (the leading ones: a track's ``[p, v, u]``,
-:mod:`~uav_pursuit_env.sim.target_estimate`), so the rest of the state (shaping states) follows
-through its correlation with them. ``w`` maximises ``det(P_f^-1)`` (the
-information's volume, a concave function of ``w``). With ``lambda_i`` the eigenvalues of
-``R^-1 H P H^T`` (the neighbour's precision measured in the own covariance's units),
+neighbour sent (the leading ones: a track's ``[p, v, u]``, :mod:`~uav_pursuit_env.sim.target_estimate`),
+so the rest of the state (shaping states) follows through its correlation with them. ``w``
+maximises ``det(P_f^-1)`` (the information's volume, a concave function of ``w``). With
+``lambda_i`` the eigenvalues of ``R^-1 H P H^T`` (the neighbour's precision measured in the own
+covariance's units),
 
     log det(P_f^-1) = log det(P^-1) + (n - k) log w + sum_i log(w + (1 - w) lambda_i),
 
 so one ``k x k`` eigendecomposition turns the search into a scalar root of the derivative
 (bisection). The fused estimate is computed in the equivalent update form, a Kalman update
 (:mod:`.kalman`) with the covariances scaled to ``P_a / w`` and ``R / (1 - w)``, so no covariance
-is inverted. Information-weighted consensus would be less conservative, but
-assumes every chaser runs the same synchronous iterations over a reliable graph; the env's links
-lose, delay and drop packets.
+is inverted. Information-weighted consensus would be less conservative, but assumes every chaser
+runs the same synchronous iterations over a reliable graph; the env's links lose, delay and drop
+packets.
 """
 
 from __future__ import annotations

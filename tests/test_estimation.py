@@ -22,6 +22,15 @@ from uav_pursuit_env.estimation import derivative
 from uav_pursuit_env.estimation import kinematics
 from uav_pursuit_env.estimation import models
 from uav_pursuit_env.estimation import ekf as est
+from uav_pursuit_env.estimation import fusion
+from uav_pursuit_env.estimation.kalman import kalman_update
+from uav_pursuit_env.estimation.linalg import symmetrize
+from uav_pursuit_env.estimation.filter_bank import NavigationFilters
+from uav_pursuit_env.estimation.literal import ThesisTargetFilter
+from uav_pursuit_env.estimation.target_filters import TARGET_FILTERS, target_filter_kind
+from uav_pursuit_env.estimation.tracker import TargetTracker
+from uav_pursuit_env.scenarios import EstimationConfig, make_scenario
+from uav_pursuit_env.scenarios.config import TARGET_FILTER_NAMES
 from uav_pursuit_env.sim.state import CHI, GAMMA, wrap_angle
 from uav_pursuit_env.sim.dynamics import Model, VehicleModel, target_model
 from uav_pursuit_env.sim.sensors import GPS_IMU_WHITE_VARIANCE, SEEKER_WHITE_VARIANCE, seeker_h
@@ -287,6 +296,41 @@ def test_joseph_update_stays_positive_definite_with_tiny_r():
     res = est.cd_ekf_update(np.zeros((200, n)), P, np.zeros((200, n)), np.zeros((200, n)), H, R)
     assert np.all(np.linalg.eigvalsh(res.covariance) > 0)
     np.testing.assert_array_equal(res.covariance, np.swapaxes(res.covariance, -1, -2))
+
+
+def test_the_ekf_and_the_intersection_are_the_one_kalman_update():
+    """cd_ekf_update and the intersection's reference are kalman_update bit for bit; its Joseph
+    form holds for any gain and its transition is I - K H."""
+    rng = np.random.default_rng(6)
+    B, n, m = 16, 9, 6
+    P = random_spd(rng, (B,), n, 10.0)
+    H = rng.normal(size=(B, m, n))
+    R = random_spd(rng, (B,), m, 0.1)
+    x, y = rng.normal(size=(B, n)), rng.normal(size=(B, m))
+    HP = H @ P
+    S = symmetrize(HP @ np.swapaxes(H, -1, -2) + R)
+    step = kalman_update(x, P, y, H, R, S, HP)
+    res = est.cd_ekf_update(x, P, y, np.zeros((B, m)), H, R)
+    np.testing.assert_array_equal(res.state, step.state)
+    np.testing.assert_array_equal(res.covariance, symmetrize(step.joseph))
+    np.testing.assert_array_equal(res.gain, step.gain)
+    np.testing.assert_array_equal(step.transition, np.eye(n) - step.gain @ H)
+    K = rng.normal(size=(B, n, m))  # any gain: the Joseph form is a covariance
+    A = np.eye(n) - K @ H
+    np.testing.assert_allclose(A @ P @ np.swapaxes(A, -1, -2) + K @ R @ np.swapaxes(K, -1, -2),
+                               symmetrize(step.joseph) + (K - step.gain) @ S @ np.swapaxes(K - step.gain, -1, -2),
+                               rtol=1e-9, atol=1e-9 * np.abs(P).max())
+
+    k = 6
+    z, Rz = rng.normal(size=(B, k)), random_spd(rng, (B,), k)
+    x_f, P_f, G = np.empty((B, n)), np.empty((B, n, n)), np.empty((B, n, n))
+    fusion.intersect_rows.reference(x, P, z, Rz, x_f, P_f, G)
+    w = fusion.intersection_weight(P, np.eye(k, n), Rz)[:, None, None]
+    Pa, Rb = P / w, Rz / np.maximum(1.0 - w, 1e-12)
+    fused = kalman_update(x, Pa, z - x[:, :k], np.eye(k, n), Rb, Pa[:, :k, :k] + Rb, Pa[:, :k, :])
+    np.testing.assert_array_equal(x_f, fused.state)
+    np.testing.assert_array_equal(P_f, symmetrize(fused.joseph))
+    np.testing.assert_array_equal(G, fused.transition)
 
 
 def test_azimuth_innovation_is_wrapped():
@@ -847,3 +891,31 @@ def test_relative_course_command_needs_its_own_jacobian():
     assert wrong < 0.5 and wrong_mean[-1] > 2 * 6
     with pytest.raises(ValueError, match="relative_course"):
         models.VehicleProcessModel(vehicle=target_model(), relative_course=True)
+
+
+# ------------------------------------------------------------------------------------------
+# the target filters' registry
+# ------------------------------------------------------------------------------------------
+def test_every_target_filter_name_is_a_registered_filter_the_bank_builds():
+    assert set(TARGET_FILTERS) == set(TARGET_FILTER_NAMES)
+    sc = make_scenario("cooperative", obs_mode="estimate")
+    classes = {"cartesian": TargetTracker, "literal": ThesisTargetFilter}
+    for name, kind in TARGET_FILTERS.items():
+        bank = NavigationFilters(sc, (2, sc.n_chasers), target_filter=name)
+        assert type(bank.target) is classes[name] and bank.target.started.shape == (2, sc.n_chasers)
+        # the scenario's rule and the registry agree on which filters fuse
+        if kind.fuses:
+            EstimationConfig(target_filter=name)
+        else:
+            with pytest.raises(ValueError, match="estimation.fusion needs"):
+                EstimationConfig(target_filter=name)
+            with pytest.raises(ValueError, match="fusion needs a target filter that fuses"):
+                bank.fuse(np.zeros((2, 3, 2, 9)), np.broadcast_to(np.eye(9), (2, 3, 2, 9, 9)), np.ones((2, 3, 2), bool))
+
+
+def test_a_target_filter_is_checked_once_by_name_and_option():
+    with pytest.raises(ValueError, match=r"target_filter must be one of \('cartesian', 'literal'\), got 'ukf'"):
+        target_filter_kind("ukf")
+    with pytest.raises(ValueError, match="known_target_input .* target_filter='cartesian' cannot use it"):
+        target_filter_kind("cartesian", known_target_input=True)
+    assert target_filter_kind("literal", known_target_input=True) is TARGET_FILTERS["literal"]

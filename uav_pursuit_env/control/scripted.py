@@ -52,9 +52,9 @@ import numpy as np
 
 from ..checks import finite_positive
 from ..estimation.filter_bank import FAULT_OUTLIER_GATE, NavigationFilters
-from ..estimation.fusion import ESTIMATE_MESSAGE_DIM, decode_estimate, encode_estimate
+from ..estimation.target_filters import target_filter_kind
 from ..scenarios import make_scenario
-from ..scenarios.config import TARGET_FILTERS, Scenario
+from ..scenarios.config import Scenario
 from ..sim.actions import COMMAND_DIM
 from ..sim.agents import agent_names
 from ..sim.dynamics import Model
@@ -62,6 +62,7 @@ from ..sim.formation import FormationFrame, heading_offsets, offset_rate, turn_r
 from ..sim.topology import TopologySchedule
 from ..sim.observations import ObservationLayout
 from ..sim.state import CHI, GAMMA, STATE_DIM, V, velocity
+from ..sim.target_estimate import ESTIMATE_MESSAGE_DIM, decode_estimate, encode_estimate
 from .backstepping import BacksteppingGains, backstepping_acceleration, backstepping_autopilot, zoh_bandwidth
 from .config import ControllerConfig, controller_for
 from .consensus import ConsensusGains, consensus_autopilot, consensus_target_estimate
@@ -210,10 +211,7 @@ class ScriptedPolicy:
             raise TypeError(f"known_target_input must be a bool, got {type(known_target_input).__name__}")
         self.known_target_input = known_target_input
         self.target_filter = sc.estimation.target_filter if target_filter is None else target_filter
-        if self.target_filter not in TARGET_FILTERS:
-            raise ValueError(f"target_filter must be None or one of {TARGET_FILTERS}, got {target_filter!r}")
-        if known_target_input and self.target_filter != "literal":
-            raise ValueError("known_target_input is the literal filter's assumption (Eq. 3.16): pass target_filter='literal'")
+        target_filter_kind(self.target_filter, known_target_input)
         self._configure_information(sc, ctrl)
         self.target_prior = _check_prior("target_prior", target_prior, (STATE_DIM, STATE_DIM + 3))
         self.own_prior = _check_prior("own_prior", own_prior, (STATE_DIM,))
@@ -224,7 +222,7 @@ class ScriptedPolicy:
         """Who knows the target and what the broadcast carries: with fusion (``estimation.fusion``,
         ``estimate`` mode, or ``measurement`` mode with the Cartesian filter) every agent holding a
         target estimate acts on it, and in ``measurement`` mode broadcasts it
-        (:func:`~uav_pursuit_env.estimation.fusion.encode_estimate`); otherwise the thesis's flow,
+        (:func:`~uav_pursuit_env.sim.target_estimate.encode_estimate`); otherwise the thesis's flow,
         with the target's velocity and acceleration spread by consensus (``[v_hat / 40, a_hat / 10]``)."""
         self.fuses = (self.cooperative and sc.obs_mode.takes_readings and sc.estimation.fuses
                       and (sc.obs_mode.runs_filters or self.target_filter == "cartesian"))

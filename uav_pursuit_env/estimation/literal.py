@@ -20,7 +20,7 @@ import numpy as np
 
 from ..scenarios.config import Scenario
 from ..sim.dynamics import Model, target_model
-from ..sim.sensors import seeker_h_inverse
+from ..sim.sensors import NoiseKind, SeekerMode, seeker_h_inverse
 from ..sim.state import CHI, STATE_DIM, V, kinematic_jacobian, velocity
 from ..sim.targets import InputProgram
 from . import models as est
@@ -46,8 +46,6 @@ class ThesisTargetFilter:
     densities ``input_noise``.
     """
 
-    needs_own_transition = False
-
     def __init__(self, scenario: Scenario, batch_shape: tuple[int, int], known_target_input: bool = False,
                  input_noise: tuple[float, float, float] = DEFAULT_INPUT_NOISE) -> None:
         self.scenario = sc = scenario
@@ -58,7 +56,7 @@ class ThesisTargetFilter:
                                          np.broadcast_to(np.eye(process.dim), (B, N, process.dim, process.dim)))
         self.started = np.zeros((B, N), dtype=bool)
         self._prior_var = np.array(TARGET_PRIOR_STD) ** 2
-        self._shaping_prior = np.array(sc.noise.seeker_variance) if sc.noise.seeker == "colored" else np.zeros(0)
+        self._shaping_prior = np.array(sc.noise.seeker_variance) if sc.noise.seeker is NoiseKind.COLORED else np.zeros(0)
 
     def _models(self, input_noise: tuple[float, float, float]) -> tuple[est.ProcessModel, est.MeasurementModel]:
         sc, noise = self.scenario, self.scenario.noise
@@ -74,13 +72,13 @@ class ThesisTargetFilter:
             vehicle = sc.target if sc.target.model is Model.ACCELERATION else target_model()
             process = est.UnknownInputTargetModel(vehicle=vehicle, process_noise=q, input_noise=input_noise)
         self.vehicle = process.vehicle
-        site = sc.seeker_site if sc.seeker == "ground" else (0.0, 0.0, 0.0)
+        site = sc.seeker_site if sc.seeker is SeekerMode.GROUND else (0.0, 0.0, 0.0)
         seeker_var = np.array(noise.seeker_variance)
         measure: est.MeasurementModel = est.SeekerMeasurementModel(seeker_var, site=site)
-        if noise.seeker == "colored":
+        if noise.seeker is NoiseKind.COLORED:
             process = est.ColoredNoiseAugmentedModel(process, noise.seeker_bandwidth, noise.seeker_variance)
             measure = est.ColoredMeasurementModel(est.SeekerMeasurementModel(0.75 * seeker_var, site=site))
-        self._range_noise = sc.make_seeker().noise if noise.seeker == "range" else None
+        self._range_noise = sc.make_seeker().noise if noise.seeker is NoiseKind.RANGE else None
         return process, measure
 
     # -- views -------------------------------------------------------------------------------
@@ -161,7 +159,7 @@ class ThesisTargetFilter:
             P[..., :k, :k] = cov
         else:
             sc = self.scenario
-            sensor = own_state[..., :3] if sc.seeker == "onboard" else np.asarray(sc.seeker_site)
+            sensor = own_state[..., :3] if sc.seeker is SeekerMode.ONBOARD else np.asarray(sc.seeker_site)
             x[..., :3] = sensor + seeker_h_inverse(seeker)
             x[..., V] = own_state[..., V]
             x[..., CHI] = own_state[..., CHI]
@@ -170,7 +168,7 @@ class ThesisTargetFilter:
             var = sc.noise.seeker_variance
             r = np.maximum(seeker[..., 0], 1.0)
             pos_var = var[0] + r**2 * max(var[1], var[2])
-            if sc.seeker == "onboard":
+            if sc.seeker is SeekerMode.ONBOARD:
                 pos_var = pos_var + np.trace(own_covariance[..., :3, :3], axis1=-2, axis2=-1)
             for j in range(3):
                 P[..., j, j] = pos_var
@@ -204,7 +202,7 @@ class ThesisTargetFilter:
         if not running.any():
             return score, np.zeros(self.batch_shape, dtype=bool)
         context = {}
-        if self.scenario.seeker == "onboard":
+        if self.scenario.seeker is SeekerMode.ONBOARD:
             context["sensor_position"] = own_state[..., :3]
             context["sensor_covariance"] = own_covariance[..., :3, :3]
         if self._range_noise is not None:

@@ -1,12 +1,11 @@
-"""The Cartesian target tracker's kernels (:mod:`.tracker`), each beside its NumPy reference.
+"""The Cartesian target tracker's propagation kernel (:mod:`.tracker`) beside its NumPy reference.
 
-* :data:`track_propagate` -- one control period of tracks (docs/dissertation.md#discrete-propagation):
-  the input restarted where the program redrew it, the unscented RK4 step of
-  :class:`~.models.ManeuveringTargetModel` (:func:`~.discrete.unscented_transition`), Simpson's
-  ``Q_d`` (:func:`~.discrete.series_discretisation`), the shaping states' exact step, and the
-  cross-covariance with the own filters ``C <- Phi C Phi_own^T``;
-* :data:`track_update` -- the converted seeker update with the own error as consider states
-  (docs/dissertation.md#converted-measurement, #consider-states), gated.
+:data:`track_propagate` is one control period of tracks (docs/dissertation.md#discrete-propagation):
+the input restarted where the program redrew it, the unscented RK4 step of
+:class:`~.models.ManeuveringTargetModel` (:func:`~.discrete.unscented_transition`), Simpson's
+``Q_d`` (:func:`~.discrete.series_discretisation`), the shaping states' exact step, and the
+cross-covariance with the own filters ``C <- Phi C Phi_own^T``. The tracker's seeker update is
+NumPy (:meth:`~.tracker.TargetTracker.update`).
 
 The model is passed packed (:func:`model_params`): ``[c1, q_v, q_gamma, q_chi, input density (3),
 input mean (3), tau (0: random walk)]``.
@@ -20,12 +19,13 @@ import numpy as np
 from numba import prange
 
 from ..compiled import block, helper, inline, kernel
+from ..sim.target_estimate import TRACK_DIM, TRACK_INPUT, TRACK_VELOCITY
 from .discrete import SERIES_ORDER, unscented_transition
-from .linalg import cholesky, lu_solve, product, product_transposed
+from .linalg import cholesky, lu_solve, product, product_transposed, symmetrize
 from .models import FRAME_HORIZONTAL_FLOOR, FRAME_SPEED_FLOOR, ManeuveringTargetModel
 
 #: Kinematic states ``[p, v, u]`` of a track (shaping states follow).
-K = 9
+K = TRACK_DIM
 #: Packed-parameter indices (:func:`model_params`).
 P_C1, P_Q, P_DENSITY, P_MEAN, P_TAU = 0, 1, 4, 7, 10
 
@@ -90,8 +90,8 @@ def _jacobian_noise(x: np.ndarray, p: np.ndarray, F: np.ndarray, Q: np.ndarray, 
         A[2, 2, j] = (t[0] * A[1, 1, j] - t[1] * A[1, 0, j]) - (n[0] * A[0, 1, j] - n[1] * A[0, 0, j])
     c1 = p[P_C1]
     e = (ex, ey, ez)
-    for i in range(9):
-        for j in range(9):
+    for i in range(K):
+        for j in range(K):
             F[i, j] = 0.0
             Q[i, j] = 0.0
     for i in range(3):
@@ -164,16 +164,16 @@ def _track_propagate_reference(state: np.ndarray, covariance: np.ndarray, active
     reset = redrawn[rows]
     if reset.any():
         mean = np.broadcast_to(prior_mean, (int(reset.sum()), 3)).copy()
-        speed = np.linalg.norm(x[reset][:, 3:6], axis=-1)
+        speed = np.linalg.norm(x[reset][:, TRACK_VELOCITY], axis=-1)
         mean[:, 0] = np.where(np.isnan(mean[:, 0]), speed, mean[:, 0])
         xr, Pr = x[reset], P[reset]
-        xr[:, 6:9] = mean
-        Pr[:, 6:9, :], Pr[:, :, 6:9] = 0.0, 0.0
-        Pr[:, 6:9, 6:9] = np.diag(prior_var)
+        xr[:, TRACK_INPUT] = mean
+        Pr[:, TRACK_INPUT, :], Pr[:, :, TRACK_INPUT] = 0.0, 0.0
+        Pr[:, TRACK_INPUT, TRACK_INPUT] = np.diag(prior_var)
         x[reset], P[reset] = xr, Pr
         if cross.shape[0]:
             C = cross[rows]
-            C[reset, 6:9, :] = 0.0
+            C[reset, TRACK_INPUT, :] = 0.0
             cross[rows] = C
     state[rows], covariance[rows] = x, P
     try:
@@ -198,7 +198,7 @@ def _track_propagate_reference(state: np.ndarray, covariance: np.ndarray, active
         P_new[:, :K, K:] = np.swapaxes(P_new[:, K:, :K], -1, -2)
         P_new[:, K:, K:] += np.diag(shaping_q)
     state[rows] = x_new
-    covariance[rows] = 0.5 * (P_new + np.swapaxes(P_new, -1, -2))
+    covariance[rows] = symmetrize(P_new)
     if cross.shape[0] and own_phi.shape[0]:
         cross[rows] = phi @ cross[rows] @ np.swapaxes(own_phi[rows], -1, -2)
 

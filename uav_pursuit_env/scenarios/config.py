@@ -34,15 +34,12 @@ from ..sim.targets import TARGET_PROGRAMS, THESIS_INPUT, TargetProgram, as_progr
 
 #: The observation modes' values (command-line choices): :class:`~uav_pursuit_env.sim.observations.ObsMode`.
 OBS_MODES = tuple(mode.value for mode in ObsMode)
-#: Target filters: the package's (docs/dissertation.md#cartesian-target) and the dissertation's.
-TARGET_FILTERS = ("cartesian", "literal")
+#: Names of the target filters (the filters: :data:`uav_pursuit_env.estimation.target_filters.TARGET_FILTERS`):
+#: the package's (docs/dissertation.md#cartesian-target) and the dissertation's.
+TARGET_FILTER_NAMES = ("cartesian", "literal")
 #: How chasers share target estimates: covariance intersection over the links, or the thesis's
 #: pinning-only flow (only pinned chasers hold an estimate).
 FUSION_RULES = ("covariance_intersection", "none")
-#: Broadcast components a policy sends a target estimate in (the layout is
-#: :func:`uav_pursuit_env.estimation.fusion.encode_estimate`'s): what fusion in ``measurement``
-#: mode needs of ``message_dim``.
-ESTIMATE_MESSAGE_DIM = 54
 
 #: Bounds beyond physical sense, refused at construction (a finite value past them cannot work:
 #: episode arrays too large to allocate, overflowing rewards, an unstable integration).
@@ -117,6 +114,14 @@ class FaultConfig:
             raise TypeError(f"faults.sensors must be a SensorFaults or None, got {type(self.sensors).__name__}")
 
 
+def check_target_filter(name: str, argument: str) -> str:
+    """``name`` if it names a target filter (:data:`TARGET_FILTER_NAMES`), else a ``ValueError``
+    naming ``argument``."""
+    if not isinstance(name, str) or name not in TARGET_FILTER_NAMES:
+        raise ValueError(f"{argument} must be one of {TARGET_FILTER_NAMES}, got {name!r}")
+    return name
+
+
 @dataclass(frozen=True)
 class EstimationConfig:
     """How the filters of ``estimate`` mode (and, by default, the scripted policy's in
@@ -133,8 +138,7 @@ class EstimationConfig:
     fusion: str = "covariance_intersection"
 
     def __post_init__(self) -> None:
-        if self.target_filter not in TARGET_FILTERS:
-            raise ValueError(f"estimation.target_filter must be one of {TARGET_FILTERS}, got {self.target_filter!r}")
+        check_target_filter(self.target_filter, "estimation.target_filter")
         if self.fusion not in FUSION_RULES:
             raise ValueError(f"estimation.fusion must be one of {FUSION_RULES}, got {self.fusion!r}")
         if self.fusion != "none" and self.target_filter == "literal":

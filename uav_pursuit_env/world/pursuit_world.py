@@ -28,7 +28,6 @@ import numpy as np
 from ..checks import positive_int
 from ..estimation.consistency import nees, standard_deviations
 from ..estimation.filter_bank import FAULT_OUTLIER_GATE, NavigationFilters
-from ..estimation.tracker import KINEMATIC_DIM as SHARED_DIM
 from ..scenarios.config import Scenario
 from ..sim.actions import COMMAND_DIM, check_actions, clip_actions, commands
 from ..sim.dynamics import NO_NOISE, NO_NORMALS, Model, VehicleModel, vehicle_step
@@ -39,11 +38,19 @@ from ..sim.rewards import rewards
 from ..sim.sensor_faults import SensorFaultProcess
 from ..sim.sensors import SensorSuite
 from ..sim.state import CHI, GAMMA, STATE_DIM, acceleration, velocity, wrap_angle
+from ..sim.target_estimate import ESTIMATE_PACKET_DIM, TRACK_DIM, pack_estimates, unpack_estimates
 from ..sim.topology import TopologySchedule
 
 #: Stand-in for the seeker readings passed to :data:`~uav_pursuit_env.sim.observations.observe` outside measurement mode.
 _NO_READINGS = np.zeros((0, 0, 3))
 _NO_TARGET, _NO_COMMAND = np.zeros((0, STATE_DIM)), np.zeros((0, 3))
+
+
+#: A chaser's link packet (link faults): its position and inertial velocity, then its message
+#: (``message_dim`` components), then, fusing, its target estimate
+#: (:data:`~uav_pursuit_env.sim.target_estimate.ESTIMATE_PACKET_DIM`).
+PACKET_POSITION, PACKET_VELOCITY = slice(0, 3), slice(3, 6)
+PACKET_MESSAGE_START = PACKET_VELOCITY.stop
 
 
 def _decay_rates(vehicle: VehicleModel, relative_course: bool) -> np.ndarray:
@@ -146,8 +153,8 @@ class PursuitWorld:
         link_faults, sensor_faults = sc.link_faults, sc.sensor_faults
         #: estimate mode with fusion: chasers share their target estimates (estimation.fusion)
         self.fusing = sc.obs_mode.runs_filters and sc.estimation.fuses and N > 1
-        self._estimate_packet = (1 + SHARED_DIM + SHARED_DIM**2) if self.fusing else 0
-        self.links = (LinkChannel(link_faults, B, N, STATE_DIM + sc.message_dim + self._estimate_packet, sc.dt)
+        self._estimate_packet = ESTIMATE_PACKET_DIM if self.fusing else 0
+        self.links = (LinkChannel(link_faults, B, N, PACKET_MESSAGE_START + sc.message_dim + self._estimate_packet, sc.dt)
                       if link_faults is not None and N > 1 else None)
         self.sensor_faults = (SensorFaultProcess(sensor_faults, B, N, seeker, sc.dt)
                               if sensor_faults is not None else None)
@@ -357,8 +364,7 @@ class PursuitWorld:
         parts = [nav[..., :3], velocity(nav), self.messages[idx]]
         if self.fusing:
             mean, cov = self.filters.target.shared
-            parts += [self.filters.target_started[idx][..., None].astype(float), mean[idx],
-                      cov[idx].reshape(len(idx), self.n, -1)]
+            parts.append(pack_estimates(self.filters.target_started[idx], mean[idx], cov[idx]))
         packets = np.concatenate(parts, axis=-1)
         steps = self.steps[idx]
         stamps = np.broadcast_to(steps[:, None], (len(idx), self.n))
@@ -380,17 +386,15 @@ class PursuitWorld:
             if heard.any():
                 f.fuse(mean[:, others], cov[:, others], heard)
             return
-        start = STATE_DIM + self.scenario.message_dim
-        held = self.links.held[..., start:]
+        sent, sent_means, sent_covs = unpack_estimates(self.links.held[..., PACKET_MESSAGE_START + self.scenario.message_dim :])
         delivered = np.take_along_axis(self.links.delivered, np.broadcast_to(others, (B,) + others.shape), axis=2)
-        heard = delivered & (held[..., 0] > 0.5) & live[:, None, None]
+        heard = delivered & sent & live[:, None, None]
         if not heard.any():
             return
-        k = SHARED_DIM
+        k = TRACK_DIM
         ages = self.steps[:, None, None] - self.links.held_stamp
         now = np.broadcast_to(self.time[:, None, None], heard.shape)[heard]
-        mean, cov = f.target.extrapolate(held[heard][:, 1 : 1 + k], held[heard][:, 1 + k :].reshape(-1, k, k),
-                                         ages[heard], now)
+        mean, cov = f.target.extrapolate(sent_means[heard], sent_covs[heard], ages[heard], now)
         means, covs = np.zeros(heard.shape + (k,)), np.broadcast_to(np.eye(k), heard.shape + (k, k)).copy()
         means[heard], covs[heard] = mean, cov
         f.fuse(means, covs, heard)
@@ -523,11 +527,11 @@ class PursuitWorld:
         linked = self.links.held_mask(self.steps)
         pos, vel = nav[..., :3], velocity(nav)
         nb[..., S["mask"]] = linked[..., None]
-        nb[..., S["rel_position"]] = S.encode(held[..., :3] - pos[:, :, None, :], "rel_position")
-        nb[..., S["rel_velocity"]] = S.encode(held[..., 3:6] - vel[:, :, None, :], "rel_velocity")
+        nb[..., S["rel_position"]] = S.encode(held[..., PACKET_POSITION] - pos[:, :, None, :], "rel_position")
+        nb[..., S["rel_velocity"]] = S.encode(held[..., PACKET_VELOCITY] - vel[:, :, None, :], "rel_velocity")
         nb[..., S["rel_offset"]] = self._rel_offsets
         if self.scenario.message_dim:
-            nb[..., S["message"]] = held[..., STATE_DIM : STATE_DIM + self.scenario.message_dim]
+            nb[..., S["message"]] = held[..., PACKET_MESSAGE_START : PACKET_MESSAGE_START + self.scenario.message_dim]
         nb[..., S["age"]] = S.encode(self.links.ages(self.steps), "age")[..., None]
         nb *= linked[..., None]
 

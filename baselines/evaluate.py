@@ -5,33 +5,17 @@
     python -m baselines.evaluate --policy scripted random runs/ppo/final_model.zip runs/mappo/final_model.pt \\
         --scenario cooperative --obs-mode estimate --episodes 20 [--plot d.png] [--video out.gif]
 
-Every policy flies the same batch of episodes: one :class:`~uav_pursuit_env.world.PursuitWorld`
-of ``episodes`` episodes seeded with ``seed`` (default :data:`TEST_SEED`, never used by training),
-so initial states, target maneuvers and -- while no episode ends early -- sensor noise are
-identical for all policies. The evaluation set is fixed by ``(seed, episodes)``. Per episode (means
-over the chasers):
+Every policy flies the same batch of episodes seeded with ``seed`` (default
+:data:`~baselines.episodes.TEST_SEED`, never used by training); :mod:`baselines.episodes` runs
+them and defines the metrics. The evaluation set is fixed by ``(seed, episodes)``. The table gives
+mean +- std over the episodes.
 
-``return``
-    the episode's summed reward per agent (what PPO maximises);
-``mean_distance``, ``last_quarter_distance``, ``final_distance``
-    distance to the formation slot (m): over the whole episode, over its last quarter (the tracking
-    quality once the approach is over -- return is dominated by the approach), at its last step;
-``capture``
-    fraction of agent-steps within ``capture_radius`` of the slot;
-``effort``
-    mean squared norm of the applied normalised command ``a[:3]``;
-``collisions``, ``crashes``
-    whether the episode ended in a chaser-chaser collision / a ground impact (0 or 1);
-``length``
-    steps flown.
-
-The table gives mean +- std over the episodes. Policies are anything with ``act_batch(obs (B, N,
-D)) -> actions (B, N, A)`` and ``reset()``: :class:`~uav_pursuit_env.control.scripted.ScriptedPolicy`,
-:class:`RandomPolicy`, :class:`baselines.sb3.SB3Policy`, :class:`baselines.torchrl_mappo.TorchRLPolicy`,
-:class:`baselines.rllib.RLlibPolicy`. A saved model (an SB3 ``.zip``, a MAPPO/IPPO ``.pt`` of
-``train.py --algo mappo``/``ippo``, or an RLlib checkpoint directory of ``train.py --backend rllib``)
-brings its own env settings (its episode length); its observation layout must match the evaluated
-scenario.
+Policies are anything with ``act_batch(obs (B, N, D)) -> actions (B, N, A)`` and ``reset()``: by
+name, ``scripted`` (:class:`~uav_pursuit_env.control.scripted.ScriptedPolicy`) and ``random``
+(:class:`RandomPolicy`), or a model saved by a learner -- an SB3 ``.zip``, a MAPPO/IPPO ``.pt``,
+an RLlib checkpoint directory, whatever a learner of :mod:`baselines.learners` reads. A saved
+model brings its own env settings (its episode length); its observation layout must match the
+evaluated scenario.
 
 Monte Carlo over many episodes: ``--chunk-size K`` splits each policy's episodes into batches of
 ``K`` (chunk ``k`` seeded ``seed + k``), run as independent tasks on ``--backend local`` (``--jobs``
@@ -43,34 +27,26 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from uav_pursuit_env.checks import output_file
-from uav_pursuit_env.experiments.backends import BACKENDS, init_ray, run_tasks
-from uav_pursuit_env.scenarios import OBS_MODES
-from uav_pursuit_env.sim.observations import ObservationLayout
+from uav_pursuit_env.checks import output_file, positive_int
 from uav_pursuit_env.control.scripted import ScriptedPolicy
+from uav_pursuit_env.experiments.backends import BACKENDS, init_ray, run_tasks
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS, Scenario, make_scenario
 from uav_pursuit_env.sim.actions import COMMAND_DIM
-from uav_pursuit_env.world import PursuitWorld
 from uav_pursuit_env.sim.agents import agent_names
+from uav_pursuit_env.sim.observations import ObsMode
 
+from . import learners
+from .episodes import CAPTURE_RADIUS, TEST_SEED, Evaluation, evaluate
 from .policy import BatchPolicy
 from .rundir import atomic_path, atomic_write
-
-#: Seed of the final evaluation episodes (training uses small seeds; callbacks use VALIDATION_SEED).
-TEST_SEED = 10_000
-#: Seed of the episodes the training callback evaluates on (model selection), distinct from TEST_SEED.
-VALIDATION_SEED = 20_000
-CAPTURE_RADIUS = 2.0
 
 #: (key, column header, format); the order of the table's columns.
 METRICS: tuple[tuple[str, str, str], ...] = (
@@ -86,12 +62,6 @@ METRICS: tuple[tuple[str, str, str], ...] = (
 )
 #: Metrics where larger is better (the others: smaller is better).
 HIGHER_IS_BETTER = frozenset({"return", "capture", "length"})
-
-
-def _positive_int(value: Any, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
 
 
 class RandomPolicy(BatchPolicy):
@@ -116,95 +86,6 @@ class RandomPolicy(BatchPolicy):
         if obs.ndim != 3 or obs.shape[1] != self.n:
             raise ValueError(f"obs must have shape (B, {self.n}, D), got {obs.shape}")
         return self.rng.uniform(-1.0, 1.0, (obs.shape[0], self.n, self.action_dim)).astype(np.float32)
-
-
-@dataclass
-class Evaluation:
-    """One policy's results: per-episode ``metrics`` (each ``(episodes,)``) and the distance-to-slot
-    curve ``distance`` ``(episodes, max_steps)`` (mean over chasers; NaN after an episode ended)."""
-
-    name: str
-    metrics: dict[str, np.ndarray]
-    distance: np.ndarray
-    settings: dict[str, Any] = field(default_factory=dict)
-
-    def summary(self) -> dict[str, tuple[float, float]]:
-        """``{metric: (mean, std)}`` over the episodes."""
-        return {k: (float(np.mean(v)), float(np.std(v))) for k, v in self.metrics.items()}
-
-    @classmethod
-    def concatenate(cls, parts: Sequence[Evaluation], name: str) -> Evaluation:
-        """One evaluation of the episodes of ``parts`` (chunks of the same policy and scenario), in order."""
-        settings = dict(parts[0].settings)
-        settings.update(episodes=sum(p.settings["episodes"] for p in parts),
-                        chunks=[(p.settings["seed"], p.settings["episodes"]) for p in parts])
-        metrics = {k: np.concatenate([p.metrics[k] for p in parts]) for k in parts[0].metrics}
-        return cls(name, metrics, np.concatenate([p.distance for p in parts]), settings)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "settings": self.settings,
-                "summary": {k: {"mean": m, "std": s} for k, (m, s) in self.summary().items()},
-                "episodes": {k: v.tolist() for k, v in self.metrics.items()}}
-
-
-def evaluate(policy: Any, scenario: str | Scenario = DEFAULT_SCENARIO, episodes: int = 20, seed: int = TEST_SEED,
-             capture_radius: float = CAPTURE_RADIUS, name: str | None = None, **overrides: Any) -> Evaluation:
-    """Run ``policy`` on ``episodes`` episodes of ``scenario`` (plus ``overrides``) seeded with ``seed``.
-
-    See the module docstring for the metrics. ``policy`` needs ``act_batch`` (and optionally ``reset``).
-    """
-    episodes = _positive_int(episodes, "episodes")
-    if not (isinstance(capture_radius, (int, float)) and math.isfinite(capture_radius) and capture_radius > 0):
-        raise ValueError(f"capture_radius must be a positive number of metres, got {capture_radius!r}")
-    if not callable(getattr(policy, "act_batch", None)):
-        raise TypeError(f"policy must have act_batch(obs (B, N, D)) -> actions (B, N, A), got {type(policy).__name__}")
-    sc = make_scenario(scenario, **overrides)
-    world = PursuitWorld(sc, batch_size=episodes)
-    world.seed(seed)
-    if callable(getattr(policy, "reset", None)):
-        policy.reset()
-    obs = world.reset()
-    B, N, T = episodes, sc.n_chasers, sc.max_steps
-    returns = np.zeros(B)
-    distance = np.full((B, T), np.nan)
-    inside = np.zeros(B)
-    effort = np.zeros(B)
-    collided = np.zeros(B, dtype=bool)
-    crashed = np.zeros(B, dtype=bool)
-    for t in range(T):
-        live = ~world.done
-        if not live.any():
-            break
-        actions = np.asarray(policy.act_batch(obs), dtype=np.float64)
-        if actions.shape != (B, N, world.action_dim) or not np.all(np.isfinite(actions)):
-            raise ValueError(f"policy returned actions of shape {actions.shape} (finite: {np.all(np.isfinite(actions))}); "
-                             f"expected finite actions of shape {(B, N, world.action_dim)}")
-        obs, rewards, _, _, info = world.step(actions)
-        returns[live] += rewards[live].mean(axis=1)
-        d = info.distance_to_slot[live]
-        distance[live, t] = d.mean(axis=1)
-        inside[live] += (d < capture_radius).mean(axis=1)
-        effort[live] += info.effort[live].mean(axis=1)
-        collided[live] |= info.collided[live].any(axis=1)
-        crashed[live] |= info.crashed[live].any(axis=1)
-    length = world.steps.astype(float)
-    last_quarter = np.array([np.mean(distance[b, int(length[b]) - max(1, int(length[b]) // 4): int(length[b])])
-                             for b in range(B)])
-    metrics = {
-        "return": returns,
-        "mean_distance": np.nanmean(distance, axis=1),
-        "last_quarter_distance": last_quarter,
-        "final_distance": distance[np.arange(B), length.astype(int) - 1],
-        "capture": inside / length,
-        "effort": effort / length,
-        "collisions": collided.astype(float),
-        "crashes": crashed.astype(float),
-        "length": length,
-    }
-    settings = {"scenario": sc.name, "obs_mode": sc.obs_mode,
-                "residual": getattr(policy, "residual_scale", None) is not None, "episodes": episodes,
-                "seed": seed, "capture_radius": capture_radius, "max_steps": T}
-    return Evaluation(name or type(policy).__name__, metrics, distance, settings)
 
 
 def ranking(evaluations: Sequence[Evaluation], metric: str = "return") -> list[str]:
@@ -243,49 +124,12 @@ def load(spec: str, scenario: str = DEFAULT_SCENARIO, seed: int = 0, device: str
         return "scripted", ScriptedPolicy(sc), dict(overrides)
     if spec == "random":
         return "random", RandomPolicy(sc, seed), dict(overrides)
-    if is_rllib_checkpoint(spec):
-        from .rllib import RLlibPolicy
-
-        policy = RLlibPolicy.from_checkpoint(spec)
-        trained = policy.scenario
-        if ObservationLayout.for_scenario(trained) != ObservationLayout.for_scenario(sc):
-            raise ValueError(f"RLlib checkpoint {spec!r} was trained on {trained.name!r} with observation layout "
-                             f"{ObservationLayout.for_scenario(trained)}, which differs from the evaluated "
-                             f"scenario's {ObservationLayout.for_scenario(sc)}")
-        return "RLlib PPO", policy, {**overrides, **policy.overrides}
-    if spec.endswith(".pt"):
-        from .torchrl_mappo import load_policy
-    elif spec.endswith(".zip"):
-        from .sb3 import load_policy
-    else:
-        raise ValueError(f"policy must be 'scripted', 'random', the path of a saved SB3 model (.zip), of a TorchRL "
-                         f"MAPPO/IPPO checkpoint (.pt) or of an RLlib checkpoint directory, got {spec!r}")
-    policy = load_policy(spec, scenario=sc, device=device)
-    env_overrides = {**overrides, **policy.config.overrides}
-    return policy.name, policy, env_overrides
-
-
-def saved_config(path: str | Path) -> Any:
-    """The :class:`baselines.sb3.PolicyConfig` a saved model carries: an SB3 ``.zip``
-    (:func:`baselines.sb3.read_config`) or a TorchRL ``.pt`` (:func:`baselines.torchrl_mappo.read_checkpoint`)."""
-    suffix = Path(path).suffix
-    if suffix == ".pt":
-        from .torchrl_mappo import read_checkpoint
-
-        return read_checkpoint(path)[1]
-    if suffix == ".zip":
-        from .sb3 import read_config
-
-        return read_config(path)
-    raise ValueError(f"{str(path)!r} is not a saved model: an SB3 model ends with .zip, a TorchRL MAPPO/IPPO "
-                     f"checkpoint with .pt")
-
-
-def is_rllib_checkpoint(spec: str | Path) -> bool:
-    """Whether ``spec`` is a checkpoint directory written by :func:`baselines.rllib.train_rllib`."""
-    from .rllib import CONFIG_FILE
-
-    return (Path(spec) / CONFIG_FILE).is_file()
+    try:
+        learner = learners.reader(spec)
+    except ValueError as exc:
+        raise ValueError(f"policy must be 'scripted', 'random' or a saved model: {exc}") from None
+    policy = learner.load_policy(Path(spec), scenario=sc, device=device)
+    return policy.name, policy, {**overrides, **policy.overrides}
 
 
 def _evaluate_chunk(spec: str, scenario: str, episodes: int, seed: int, capture_radius: float, device: str,
@@ -299,8 +143,8 @@ def _evaluate_chunk(spec: str, scenario: str, episodes: int, seed: int, capture_
 
 def chunks(episodes: int, chunk_size: int | None) -> list[int]:
     """Episode counts of the batches ``episodes`` is split into (all in one when ``chunk_size`` is None)."""
-    episodes = _positive_int(episodes, "episodes")
-    size = episodes if chunk_size is None else _positive_int(chunk_size, "chunk_size")
+    episodes = positive_int("episodes", episodes)
+    size = episodes if chunk_size is None else positive_int("chunk_size", chunk_size)
     return [min(size, episodes - start) for start in range(0, episodes, size)]
 
 
@@ -434,10 +278,11 @@ def record_video(policy: Any, path: str | Path, scenario: str | Scenario = DEFAU
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m baselines.evaluate", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policy", nargs="+", action="extend", metavar="{scripted,random,PATH.zip,PATH.pt,RLLIB_CHECKPOINT_DIR}",
-                   help="policies to compare, in table order; repeatable (default: scripted random)")
+    p.add_argument("--policy", nargs="+", action="extend", metavar="{scripted,random,SAVED_MODEL}",
+                   help="policies to compare, in table order, by name or as a saved model (a learner's .zip, .pt "
+                        "or RLlib checkpoint directory); repeatable (default: scripted random)")
     p.add_argument("--scenario", default=DEFAULT_SCENARIO, choices=sorted(PRESETS))
-    p.add_argument("--obs-mode", choices=OBS_MODES, default=None,
+    p.add_argument("--obs-mode", choices=[mode.value for mode in ObsMode], default=None,
                    help="observation mode (default: a saved model's, else the scenario's)")
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--seed", type=int, default=TEST_SEED, help=f"seed of the evaluation episodes (default {TEST_SEED})")
@@ -462,13 +307,11 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _default_obs_mode(policies: Sequence[str]) -> str | None:
+    """The observation mode of the first saved model among ``policies`` (None: there is none)."""
     for spec in policies:
-        if spec.endswith((".zip", ".pt")):
-            return saved_config(spec).layout["obs_mode"]
-        if is_rllib_checkpoint(spec):
-            from .rllib import read_env_config
-
-            return make_scenario(**read_env_config(spec)).obs_mode
+        if spec not in ("scripted", "random"):
+            scenario = learners.reader(spec).inspect(Path(spec)).scenario
+            return ObsMode(scenario.obs_mode).value
     return None
 
 
@@ -496,8 +339,8 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
     try:
         if args.address is not None and args.backend != "ray":
             raise ValueError("--address needs --backend ray")
-        jobs = _positive_int(args.jobs if args.jobs is not None else (os.cpu_count() or 1) if args.backend == "ray" else 1,
-                             "--jobs")
+        jobs = positive_int("--jobs", args.jobs if args.jobs is not None else (os.cpu_count() or 1) if args.backend == "ray"
+                            else 1)
         chunks(args.episodes, args.chunk_size)
         check_outputs(args)
         obs_mode = args.obs_mode or _default_obs_mode(args.policy)
@@ -509,7 +352,7 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
                                 args.chunk_size, args.backend, jobs, args.address, args.device, **overrides)
     table = format_table(evaluations)
     settings = evaluations[0].settings
-    print(f"scenario {settings['scenario']!r}, obs_mode {settings['obs_mode']!r}, {args.episodes} episodes, "
+    print(f"scenario {settings['scenario']!r}, obs_mode {str(settings['obs_mode'])!r}, {args.episodes} episodes, "
           f"seed {args.seed}, chunk size {args.chunk_size or args.episodes}, capture radius {args.capture_radius} m")
     print(table)
     if args.markdown:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime
+import fnmatch
 import json
 import os
 import shutil
@@ -38,10 +39,11 @@ from typing import Any
 from uav_pursuit_env.checks import output_dir
 
 MANIFEST = "run.json"
-#: Everything a train.py run may write into its logdir (SB3, RLlib and TorchRL backends).
-OUTPUTS = frozenset({MANIFEST, "final_model.zip", "best_model.zip", "final_model.pt", "best_model.pt",
-                     "evaluations.json", "learning_curve.png",
-                     "results.json", "results.md", "history.json", "checkpoints", "checkpoint", "tb"})
+#: Everything a train.py run may write into its logdir, whichever learner trains it (names or patterns).
+OUTPUTS = (MANIFEST, "final_model.*", "best_model.*", "evaluations.json", "learning_curve.png", "results.json",
+           "results.md", "history.json", "checkpoints", "checkpoint", "tb")
+#: Checkpoints a run saves by default (at every quarter of it).
+CHECKPOINTS = 4
 #: Prefix of the temporary files of :func:`atomic_path` (a killed process may leave one behind).
 TEMP_PREFIX = ".tmp-"
 STATUSES = ("running", "completed", "interrupted", "failed", "aborted")
@@ -141,9 +143,10 @@ class Plan:
         return f"[train] new run in {self.logdir}"
 
 
-def plan(logdir: Path, overwrite: bool = False, resume: bool = False) -> Plan:
+def plan(logdir: Path, overwrite: bool = False, resume: bool = False, final_model: str | None = None) -> Plan:
     """Check ``logdir`` for a run and decide what opening it does (see the module docstring);
-    ``ValueError`` for a directory that may not be used. Creates, changes and removes nothing."""
+    ``ValueError`` for a directory that may not be used. Creates, changes and removes nothing.
+    ``final_model`` names the model file of the run being resumed (in the advice for a finished one)."""
     logdir = Path(logdir)
     if overwrite and resume:
         raise ValueError("--overwrite and --resume exclude each other: replace the run or continue it")
@@ -155,7 +158,7 @@ def plan(logdir: Path, overwrite: bool = False, resume: bool = False) -> Plan:
         if manifest is None:
             raise ValueError(f"--resume: logdir {str(logdir)!r} holds no train.py run (no {MANIFEST}); "
                              f"to continue from a model file, pass --resume MODEL.zip with a new --logdir")
-        _check_resumable(logdir, manifest)
+        _check_resumable(logdir, manifest, final_model)
         output_dir("logdir", logdir)
         return Plan(logdir, "resume", manifest)
     if not entries:
@@ -164,7 +167,8 @@ def plan(logdir: Path, overwrite: bool = False, resume: bool = False) -> Plan:
     if not overwrite:
         raise ValueError(f"{_describe(logdir, manifest)}; pass --resume to continue it, --overwrite to replace it, "
                          f"or another --logdir")
-    foreign = [name for name in entries if name not in OUTPUTS and not name.startswith(TEMP_PREFIX)]
+    foreign = [name for name in entries if not any(fnmatch.fnmatchcase(name, pattern) for pattern in OUTPUTS)
+               and not name.startswith(TEMP_PREFIX)]
     if foreign:
         raise ValueError(f"--overwrite: logdir {str(logdir)!r} holds files train.py did not write {foreign}; "
                          f"it replaces runs only -- remove them or pass another --logdir")
@@ -185,17 +189,11 @@ def _alive(session: dict[str, Any]) -> bool:
     return True
 
 
-def _check_resumable(logdir: Path, manifest: dict[str, Any]) -> None:
-    if manifest.get("backend", "sb3") != "sb3":
-        hint = ""
-        if manifest["backend"] == "torchrl":
-            hint = (f"; start a new run from one of its models instead: --resume {str(logdir / 'final_model.pt')!r} "
-                    f"(or a checkpoint) --logdir NEW_DIR with the run's own arguments (run.json: command)")
-        raise ValueError(f"--resume: the run in {str(logdir)!r} is a {manifest['backend']} run; only SB3 runs continue "
-                         f"in place (its checkpoints are in {str(logdir / 'checkpoints')!r}){hint}")
+def _check_resumable(logdir: Path, manifest: dict[str, Any], final_model: str | None) -> None:
     if manifest["status"] == "completed":
+        model = str(logdir / final_model) if final_model else "MODEL"
         raise ValueError(f"--resume: the run in {str(logdir)!r} is complete; to train its model further, start a "
-                         f"new run from it: --resume {str(logdir / 'final_model.zip')!r} --logdir NEW_DIR")
+                         f"new run from it: --resume {model!r} --logdir NEW_DIR")
     sessions = manifest.get("sessions") or [{}]
     if manifest["status"] == "running" and _alive(sessions[-1]):
         raise ValueError(f"--resume: the run in {str(logdir)!r} is running now (pid {sessions[-1]['pid']})")

@@ -27,7 +27,7 @@ from uav_pursuit_env.scenarios import FaultConfig, LinkFaults, make_scenario
 from uav_pursuit_env.world import PursuitWorld
 
 SETTLE = 5.0  # s
-SEED = 10_000  # the evaluation table's (baselines.evaluate.TEST_SEED)
+SEED = 10_000  # the evaluation table's (baselines.episodes.TEST_SEED)
 
 
 def measure(episodes: int, loss: float) -> dict:

@@ -17,9 +17,12 @@ if str(ROOT) not in sys.path:  # train.py and baselines/ live at the repository 
 import train
 import uav_pursuit_env
 from uav_pursuit_env.envs.wrappers import ResidualController
-from baselines import sb3
-from baselines.evaluate import TEST_SEED, RandomPolicy, evaluate, format_table, ranking
+from baselines import rundir
+from baselines.episodes import TEST_SEED, evaluate
+from baselines.evaluate import RandomPolicy, format_table, ranking
 from baselines.evaluate import main as evaluate_main
+from baselines.features import egocentric_features
+from baselines.learners import sb3
 from uav_pursuit_env.sim.state import CHI
 from uav_pursuit_env.control.scripted import ScriptedPolicy
 from uav_pursuit_env.scenarios import make_scenario
@@ -46,7 +49,7 @@ def observations(scenario, episodes=3, steps=20, seed=3):
 
 
 def tiny_model(algo="ppo", overrides=TINY, timesteps=600):
-    config = sb3.PolicyConfig.create(algo, "cooperative", overrides, SMALL_HP[algo])
+    config = sb3.make_config(algo, "cooperative", overrides, SMALL_HP[algo])
     venv = sb3.normalize(sb3.make_vec_env("cooperative", 2, 0, **overrides), 0.99)
     model = sb3.build_model(algo, venv, SMALL_HP[algo], seed=0)
     model.learn(timesteps)
@@ -68,7 +71,7 @@ def test_train_py_trains_saves_reloads_and_evaluates(tmp_path):
                           "--logdir", str(logdir), *FAST])
     final = logdir / "final_model.zip"
     assert final.is_file() and (logdir / "best_model.zip").is_file()
-    assert len(list((logdir / "checkpoints").glob("model_*_steps.zip"))) == train.CHECKPOINTS
+    assert len(list((logdir / "checkpoints").glob("model_*_steps.zip"))) == rundir.CHECKPOINTS
     assert list((logdir / "tb").rglob("events.out.tfevents.*"))
     for name in ("results.json", "results.md", "learning_curve.png", "evaluations.json"):
         assert (logdir / name).is_file(), name
@@ -164,7 +167,7 @@ def test_egocentric_features_hold_the_true_slot_error_in_the_heading_frame():
     world = PursuitWorld(sc, 4)
     world.seed(8)
     obs = world.reset()
-    feats = sb3.egocentric_features(obs, world.layout)
+    feats = egocentric_features(obs, world.layout)
     error = world.slots()[:, 0] - world.chasers[:, 0, :3]  # agent 0 is the pinned one
     chi = world.chasers[:, 0, CHI]
     body = np.stack((np.cos(chi) * error[:, 0] + np.sin(chi) * error[:, 1],
@@ -190,7 +193,7 @@ def _ppo_beats_random(timesteps, seeds, max_steps, episodes):
     hp.update(n_steps=256, batch_size=1536)
     returns = []
     for seed in seeds:
-        config = sb3.PolicyConfig.create("ppo", "cooperative", overrides, hp)
+        config = sb3.make_config("ppo", "cooperative", overrides, hp)
         venv = sb3.make_vec_env("cooperative", 8, seed, **overrides)
         venv = sb3.normalize(sb3.PotentialShaping(venv, hp["gamma"]), hp["gamma"])
         model = sb3.build_model("ppo", venv, hp, seed=seed)
@@ -231,8 +234,8 @@ def test_ppo_learning_check_across_seeds():
     (["--backend", "tune"], "--backend must be one of ['rllib', 'sb3', 'torchrl'], got 'tune'"),
     (["--backend", "torchrl", "--algo", "ppo"], "--backend torchrl does not train --algo ppo"),
     (["--backend", "sb3", "--algo", "mappo"], "--backend sb3 does not train --algo mappo: mappo and ippo train on"),
-    (["--address", "auto"], "--address needs --backend rllib"),
-    (["--backend", "rllib", "--algo", "sac"], "--backend rllib trains PPO only, got --algo 'sac'"),
+    (["--address", "auto"], "--address only applies to --backend rllib"),
+    (["--backend", "rllib", "--algo", "sac"], "--backend rllib does not train --algo sac"),
     (["--backend", "rllib", "--vec", "supersuit", "--shaping", "none"], "--vec, --shaping only apply to --backend sb3"),
     (["--backend", "rllib", "--device", "cuda"], "--backend rllib trains on the CPU here"),
     (["--backend", "rllib", "--hp", "n_steps=64"], "--hp ['n_steps'] are not RLlib PPO settings here"),
@@ -277,7 +280,7 @@ def test_files_that_are_not_saved_policies_are_refused(tmp_path):
         sb3.read_config(tmp_path / "junk.zip")
     model, _, _ = tiny_model(timesteps=64)
     model.save(tmp_path / "plain.zip")  # saved by SB3 alone: no config
-    with pytest.raises(ValueError, match="was not saved by baselines.sb3.save_policy"):
+    with pytest.raises(ValueError, match="was not saved by baselines.learners.sb3.save_policy"):
         sb3.read_config(tmp_path / "plain.zip")
 
 

@@ -11,8 +11,9 @@ pytestmark = pytest.mark.usefixtures("training_threads")  # conftest: their resu
 
 import train
 import uav_pursuit_env
-from baselines.evaluate import TEST_SEED, evaluate_many, load
-from baselines.rllib import RLlibPolicy
+from baselines.episodes import TEST_SEED
+from baselines.evaluate import evaluate_many, load
+from baselines.learners.rllib import RLlibPolicy
 
 ENV = {"obs_mode": "measurement", "max_steps": 100}
 

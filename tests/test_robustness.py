@@ -33,7 +33,8 @@ import gymnasium
 import train
 import uav_pursuit_env
 from baselines import evaluate as evaluate_mod
-from baselines import rundir, sb3
+from baselines import options, rundir
+from baselines.learners import sb3
 from uav_pursuit_env.envs.gym_env import PursuitEnv
 from uav_pursuit_env.experiments import reproduce as rp
 from uav_pursuit_env.scenarios import make_scenario
@@ -364,7 +365,7 @@ def test_timesteps_that_cannot_finish_are_refused(tmp_path, capsys, args, messag
 
 
 def test_timesteps_take_scientific_notation():
-    assert train.count("3e6") == 3_000_000 and train.count("7680") == 7680
+    assert options.count("3e6") == 3_000_000 and options.count("7680") == 7680
 
 
 # ---------------------------------------------------------------------------------------------
@@ -403,5 +404,5 @@ def test_cuda_without_cuda_is_refused(tmp_path, capsys, monkeypatch):
     assert "--device must be one of cpu, cuda, cuda:N, mps or auto" in usage_error(
         capsys, ["--device", "meta", "--logdir", str(logdir)])
     assert not logdir.exists()
-    args = train.build_parser().parse_args(["--device", "auto", "--timesteps", "2000", "--logdir", str(logdir), *SMALL])
-    assert train.resolve(args)["config"].train["device"] == "cpu"  # auto: what it resolves to is recorded
+    _, prepared, _, _ = train.prepare(["--device", "auto", "--timesteps", "2000", "--logdir", str(logdir), *SMALL])
+    assert prepared.job.config.train["device"] == "cpu"  # auto: what it resolves to is recorded

@@ -221,11 +221,11 @@ TINY_HP = {"rollout_steps": 64, "minibatch_frames": 64, "epochs": 2}
 
 
 def tiny_run(algo, logdir, **kwargs):
-    from baselines import torchrl_mappo
+    from baselines.learners import torchrl as torchrl_learner
 
     args = {"overrides": TINY, "timesteps": 3000, "n_envs": 4, "seed": 0, "logdir": logdir,
             "hyperparameters": TINY_HP, "progress": False, "val_episodes": 2, **kwargs}
-    return torchrl_mappo.train(algo, "cooperative", **args)
+    return torchrl_learner.train(algo, "cooperative", **args)
 
 
 @pytest.fixture(scope="module")
@@ -235,29 +235,30 @@ def tiny_runs(tmp_path_factory):
 
 @pytest.mark.parametrize("algo, other", [("mappo", "ippo"), ("ippo", "mappo")])
 def test_a_tiny_run_trains_saves_reloads_and_is_refused_as_the_other_algorithm(tiny_runs, algo, other):
-    from baselines import torchrl_mappo
-    from baselines.evaluate import TEST_SEED, evaluate
+    from baselines import rundir
+    from baselines.episodes import TEST_SEED, evaluate
+    from baselines.learners import torchrl as torchrl_learner
 
     result = tiny_runs[algo]
     final = Path(result["checkpoint"])
     logdir = final.parent
     assert result["timesteps"] >= 3000 and final.is_file() and (logdir / "best_model.pt").is_file()
-    assert len(list((logdir / "checkpoints").glob("model_*_steps.pt"))) == torchrl_mappo.CHECKPOINTS
+    assert len(list((logdir / "checkpoints").glob("model_*_steps.pt"))) == rundir.CHECKPOINTS
     assert list((logdir / "tb").rglob("events.out.tfevents.*")) and (logdir / "evaluations.json").is_file()
-    _, config = torchrl_mappo.read_checkpoint(final)
+    _, config = torchrl_learner.read_checkpoint(final)
     assert config.algo == algo and config.overrides == TINY and config.hyperparameters["rollout_steps"] == 64
     assert config.layout["observation_dim"] == uav_pursuit_env.parallel_env("cooperative", **TINY).layout.size
-    assert len(config.obs_norm["features"]["mean"]) == torchrl_mappo.EgocentricFeatures(config).size
+    assert len(config.obs_norm["features"]["mean"]) == torchrl_learner.EgocentricFeatures(config).size
     assert (config.obs_norm["state"] is not None) == (algo == "mappo")
-    loaded = torchrl_mappo.load_policy(final, algo=algo, scenario=config.make_scenario())
+    loaded = torchrl_learner.load_policy(final, algo=algo, scenario=config.make_scenario())
     obs = PursuitWorld(config.make_scenario(), 5).reset()
     assert np.array_equal(loaded.act_batch(obs), result["policy"].act_batch(obs))
     table = evaluate(loaded, "cooperative", 2, TEST_SEED, **TINY).summary()
     assert table == evaluate(result["policy"], "cooperative", 2, TEST_SEED, **TINY).summary()
     with pytest.raises(ValueError, match=f"is a {algo} checkpoint, not {other}"):
-        torchrl_mappo.load_policy(final, algo=other)
+        torchrl_learner.load_policy(final, algo=other)
     with pytest.raises(ValueError, match="another observation layout"):
-        torchrl_mappo.load_policy(final, scenario=make_scenario("cooperative", obs_mode="estimate"))
+        torchrl_learner.load_policy(final, scenario=make_scenario("cooperative", obs_mode="estimate"))
 
 
 def test_the_same_seed_trains_the_same_policy(tiny_runs, tmp_path):
@@ -279,50 +280,50 @@ def test_the_same_seed_trains_the_same_policy(tiny_runs, tmp_path):
     ({"scenario": "nowhere"}, ValueError, "scenario must be one of"),
 ])
 def test_bad_arguments_fail_before_training(tmp_path, kwargs, error, message):
-    from baselines import torchrl_mappo
+    from baselines.learners import torchrl as torchrl_learner
 
     args = {"algo": "mappo", "scenario": "cooperative", "logdir": tmp_path / "run", "progress": False, **kwargs}
     with pytest.raises(error, match=message):
-        torchrl_mappo.train(**args)
+        torchrl_learner.train(**args)
     assert not (tmp_path / "run").exists()
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="needs a machine without CUDA")
 def test_an_unavailable_device_fails_before_training(tmp_path):
-    from baselines import torchrl_mappo
+    from baselines.learners import torchrl as torchrl_learner
 
     with pytest.raises(ValueError, match="device 'cuda' is not available"):
-        torchrl_mappo.train("ippo", device="cuda", logdir=tmp_path / "run", progress=False)
+        torchrl_learner.train("ippo", device="cuda", logdir=tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()
 
 
 def test_a_checkpoint_of_another_algorithm_or_kind_is_refused_before_training(tiny_runs, tmp_path):
-    from baselines import torchrl_mappo
+    from baselines.learners import torchrl as torchrl_learner
 
     mappo = tiny_runs["mappo"]["checkpoint"]
     with pytest.raises(ValueError, match="is a mappo checkpoint, not ippo"):
-        torchrl_mappo.train("ippo", overrides=TINY, resume=mappo, logdir=tmp_path / "run", progress=False)
+        torchrl_learner.train("ippo", overrides=TINY, resume=mappo, logdir=tmp_path / "run", progress=False)
     with pytest.raises(ValueError, match=r"does not fit the networks of these hyperparameters \(net_arch \[32\]"):
-        torchrl_mappo.train("mappo", overrides=TINY, resume=mappo, logdir=tmp_path / "run", progress=False,
+        torchrl_learner.train("mappo", overrides=TINY, resume=mappo, logdir=tmp_path / "run", progress=False,
                             hyperparameters={"net_arch": [32]})
     assert not (tmp_path / "run").exists()
     sb3_like = tmp_path / "model.zip"
     sb3_like.write_bytes(b"PK\x05\x06" + bytes(18))  # an empty zip archive
     with pytest.raises(ValueError, match="not a TorchRL MAPPO/IPPO checkpoint"):
-        torchrl_mappo.load_policy(sb3_like)
+        torchrl_learner.load_policy(sb3_like)
 
 
 def test_mappo_refuses_an_env_without_a_state():
-    from baselines import torchrl_mappo
+    from baselines.learners import torchrl as torchrl_learner
 
     env = PursuitTorchRLEnv("cooperative", 2, state=False)
     with pytest.raises(ValueError, match="needs the env's global state"):
-        torchrl_mappo.check_state_available("mappo", env)
-    torchrl_mappo.check_state_available("ippo", env)
+        torchrl_learner.check_state_available("mappo", env)
+    torchrl_learner.check_state_available("ippo", env)
 
 
 def test_running_norm_merges_batches_into_the_overall_statistics():
-    from baselines.torchrl_mappo import RunningNorm
+    from baselines.learners.torchrl import RunningNorm
 
     x = torch.randn(1000, 4, dtype=torch.float64) * torch.tensor([1.0, 2.0, 3.0, 4.0]) + 5.0
     norm = RunningNorm(4)
@@ -356,8 +357,9 @@ def train_py_runs(tmp_path_factory):
 def test_train_py_trains_mappo_and_ippo_into_a_run_directory(train_py_runs, algo, capsys):
     import json
 
-    from baselines import torchrl_mappo
+    from baselines import rundir
     from baselines.evaluate import main as evaluate_main
+    from baselines.learners import torchrl as torchrl_learner
 
     logdir, results = train_py_runs[algo]
     manifest = json.loads((logdir / "run.json").read_text())
@@ -369,11 +371,11 @@ def test_train_py_trains_mappo_and_ippo_into_a_run_directory(train_py_runs, algo
     for name in ("final_model.pt", "best_model.pt", "evaluations.json", "learning_curve.png", "results.json",
                  "results.md"):
         assert (logdir / name).is_file(), name
-    assert len(list((logdir / "checkpoints").glob("model_*_steps.pt"))) == torchrl_mappo.CHECKPOINTS
+    assert len(list((logdir / "checkpoints").glob("model_*_steps.pt"))) == rundir.CHECKPOINTS
     assert list((logdir / "tb").rglob("events.out.tfevents.*"))
     recorded = {p["name"]: p["summary"] for p in json.loads((logdir / "results.json").read_text())["policies"]}
     assert list(recorded) == ["random", "scripted", algo.upper()] and "return_gap_fraction" in results
-    _, config = torchrl_mappo.read_checkpoint(logdir / "final_model.pt", algo)
+    _, config = torchrl_learner.read_checkpoint(logdir / "final_model.pt", algo)
     assert config.overrides == TINY and config.train["timesteps"] == 3072
     # the evaluate CLI loads the .pt with the env settings it was trained with and flies the same
     # held-out episodes as the run's own final evaluation
@@ -400,10 +402,10 @@ def sb3_like_model(path: Path) -> Path:
     """A zip holding an SB3 model's config entry (a ppo model as far as train.py's checks read it)."""
     import zipfile
 
-    from baselines import sb3
+    from baselines.learners import sb3
 
     with zipfile.ZipFile(path, "w") as archive:
-        archive.writestr(sb3.CONFIG_ENTRY, sb3.PolicyConfig.create("ppo", "cooperative", TINY).to_json())
+        archive.writestr(sb3.CONFIG_ENTRY, sb3.make_config("ppo", "cooperative", TINY).to_json())
     return path
 
 
@@ -419,7 +421,7 @@ def bad_train_py_cases(runs, tmp_path):
         (["--resume", str(sb3_like_model(tmp_path / "ppo.zip"))],
          "is a Stable-Baselines3 model (.zip) of ppo, but --algo is 'mappo'"),
         (["--resume", str(tmp_path / "missing.pt")], "does not exist"),
-        (["--residual"], "--residual is an SB3 option; --algo mappo learns the command itself"),
+        (["--residual"], "--residual does not apply to --algo mappo"),
         (["--shaping", "none", "--eval-freq", "768"], "--shaping, --eval-freq do not apply to --algo mappo"),
         (["--timesteps", "2e10"], "--timesteps must be at most"),
     ] + ([] if torch.cuda.is_available() else [(["--device", "cuda"], "CUDA is not available on this machine")])
@@ -457,7 +459,8 @@ def test_ctrl_c_stops_a_mappo_run_after_the_iteration_and_saves_it(tmp_path):
     import signal
     import time
 
-    from baselines import rundir, torchrl_mappo
+    from baselines import rundir
+    from baselines.learners import torchrl as torchrl_learner
 
     logdir = tmp_path / "run"
     env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1"}
@@ -476,7 +479,8 @@ def test_ctrl_c_stops_a_mappo_run_after_the_iteration_and_saves_it(tmp_path):
     manifest = json.loads((logdir / "run.json").read_text())
     done = manifest["timesteps"]["done"]
     assert manifest["status"] == "interrupted" and 768 <= done < 76800 and done % 768 == 0
-    payload, _ = torchrl_mappo.read_checkpoint(logdir / "final_model.pt", "mappo")
+    payload, _ = torchrl_learner.read_checkpoint(logdir / "final_model.pt", "mappo")
     assert payload["timesteps"] == done  # whole iterations: what the networks were trained on
     assert f"--resume {logdir / 'final_model.pt'} --logdir NEW_DIR --timesteps {76800 - done}" in out
     assert (logdir / "learning_curve.png").is_file() and not (logdir / "results.json").exists()
+

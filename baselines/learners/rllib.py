@@ -1,4 +1,5 @@
-"""RLlib PPO with one policy shared by every chaser, on the PettingZoo env, locally or on a Ray cluster.
+"""RLlib PPO with one policy shared by every chaser, on the PettingZoo env, locally or on a Ray cluster
+(``train.py --backend rllib``).
 
 ``python train.py --backend rllib`` uses :func:`train_rllib`. The env reaches RLlib through its own
 PettingZoo wrapper (``ray.rllib.env.wrappers.pettingzoo_env.ParallelPettingZooEnv``); every agent
@@ -9,29 +10,47 @@ Ray actors: ``address=None`` starts a local Ray instance, ``address="auto"`` joi
 :class:`RLlibPolicy` exposes a trained module with the ``act(observations) -> actions`` signature of
 the scripted policy (deterministic: the mean of the Gaussian), so ``baselines.evaluate`` tables
 it side by side with the others.
+
+In ``train.py`` (:func:`prepare`, :func:`learn`), ``--timesteps`` counts agent timesteps (RLlib
+samples env steps, each of N agent steps), ``--num-env-runners`` sampling actors spread over the
+Ray cluster (``--address``; a local instance otherwise) and ``--checkpoint-freq`` (default: a
+quarter of the run) put checkpoints into ``<logdir>/checkpoints``, the final one into
+``<logdir>/checkpoint``; the run ends with the same evaluation table as the others. Such a run
+neither continues in place nor starts from a model, and Ctrl-C interrupts it at once.
 """
 
 from __future__ import annotations
 
+import inspect
 import json
+import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import uav_pursuit_env
+from uav_pursuit_env.checks import positive_int
 from uav_pursuit_env.envs.wrappers import ResidualController, ResidualParallelEnv
-from uav_pursuit_env.scenarios import make_scenario
+from uav_pursuit_env.scenarios import Scenario, make_scenario
 from uav_pursuit_env.sim.actions import COMMAND_DIM
 from uav_pursuit_env.sim.agents import agent_names
+from uav_pursuit_env.sim.observations import ObservationLayout
 
-from .policy import one_torch_thread
-from .rundir import write_json
+from .. import rundir
+from ..options import count, option, timesteps as checked_timesteps
+from ..policy import one_torch_thread
+from ..residual import ResidualOptions
+from ..rundir import write_json
+from . import Learner, Prepared, Request, SavedModel, Session, Trained
 
 MODULE_ID = "shared"
 ENV_NAME = "uav_pursuit_env"
 CONFIG_FILE = "uav_pursuit_rllib.json"
+#: Agent timesteps of a run (PPO sampling the ParallelEnv, one episode per env runner).
+DEFAULT_TIMESTEPS = 150_000
 
 
 def _ppo_config():
@@ -118,7 +137,7 @@ def train_rllib(scenario: str = "cooperative", overrides: dict[str, Any] | None 
     logdir = Path(logdir)
     logdir.mkdir(parents=True, exist_ok=True)
     # ship this repo-only package to the workers (uav_pursuit_env itself is pip-installed there)
-    init_ray(address, num_cpus=num_cpus, py_modules=[Path(__file__).resolve().parent])
+    init_ray(address, num_cpus=num_cpus, py_modules=[Path(__file__).resolve().parents[1]])
     register_env(ENV_NAME, make_env)
     algo = build_config(env_config, num_env_runners=num_env_runners, seed=seed, **ppo).build_algo()
     start = time.perf_counter()
@@ -150,7 +169,10 @@ def train_rllib(scenario: str = "cooperative", overrides: dict[str, Any] | None 
 
 class RLlibPolicy:
     """A trained shared RLlib module as ``act(observations) -> actions`` (the mean action), or
-    ``act_batch(obs (B, N, D)) -> (B, N, A)`` over many episodes at once."""
+    ``act_batch(obs (B, N, D)) -> (B, N, A)`` over many episodes at once; ``overrides`` are the
+    scenario overrides it was trained with."""
+
+    name = "RLlib PPO"
 
     def __init__(self, module, scenario, overrides: dict[str, Any], residual_scale: float | None = None) -> None:
         self.module = module
@@ -195,3 +217,106 @@ class RLlibPolicy:
         agents = [a for a in self.agents if a in observations]
         actions = self.act_batch(np.stack([observations[a] for a in agents])[None])[0]
         return {a: actions[i] for i, a in enumerate(agents)}
+
+
+def load_policy(path: str | Path, scenario: Scenario | None = None, device: str = "cpu") -> RLlibPolicy:
+    """The :class:`RLlibPolicy` of a :func:`train_rllib` checkpoint directory (on the CPU); with
+    ``scenario``, a checkpoint trained for another observation layout is refused."""
+    policy = RLlibPolicy.from_checkpoint(path)
+    if scenario is not None:
+        trained, wanted = ObservationLayout.for_scenario(policy.scenario), ObservationLayout.for_scenario(scenario)
+        if trained != wanted:
+            raise ValueError(f"RLlib checkpoint {str(path)!r} was trained on {policy.scenario.name!r} with observation "
+                             f"layout {trained}, which differs from the evaluated scenario's {wanted}")
+    return policy
+
+
+def _inspect(path: Path) -> SavedModel:
+    overrides = read_env_config(path)
+    overrides.pop("residual_scale", None)
+    return SavedModel("ppo", make_scenario(overrides.pop("scenario"), **overrides))
+
+
+# ---------------------------------------------------------------------------------------------
+# a train.py run
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RLlibOptions(ResidualOptions):
+    """The options of ``train.py --backend rllib`` besides the common ones."""
+
+    checkpoint_freq: int | None = option(None, f"timesteps between checkpoints (default: 1/{rundir.CHECKPOINTS} of "
+                                               f"the run)", type=count)
+    address: str | None = option(None, "rllib: join this Ray cluster ('auto' after `ray start --head`, or "
+                                       "ray://host:10001); default: start a local instance")
+    num_env_runners: int = option(2, "rllib: sampling actors (Ray workers) (default: 2)", type=int)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        positive_int("--num-env-runners", self.num_env_runners)
+        if self.checkpoint_freq is not None:
+            checked_timesteps("--checkpoint-freq", self.checkpoint_freq)
+
+
+@dataclass(frozen=True)
+class RLlibJob:
+    """A prepared RLlib run: the keywords of :func:`train_rllib`, the chasers per episode, the
+    torch threads of the driver and the policy's label."""
+
+    settings: dict[str, Any]
+    n_chasers: int
+    threads: int
+    label: str
+
+
+def prepare(request: Request, options: RLlibOptions) -> Prepared:
+    """Check every argument of an RLlib run (its PPO settings too, before Ray starts); nothing is written."""
+    if request.device != "cpu":
+        raise ValueError(f"--backend rllib trains on the CPU here, got --device {request.device!r}")
+    ppo = dict(request.hyperparameters)
+    allowed = [p for p in inspect.signature(build_config).parameters if p not in ("env_config", "num_env_runners", "seed")]
+    unknown = sorted(set(ppo) - set(allowed))
+    if unknown:
+        raise ValueError(f"--hp {unknown} are not RLlib PPO settings here; expected some of {allowed}")
+    residual_scale = options.scale
+    try:
+        build_config({"scenario": request.scenario, "residual_scale": residual_scale, **request.overrides},
+                     options.num_env_runners, request.seed, **ppo)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"--hp: {exc}") from None
+    n_chasers = make_scenario(request.scenario, **request.overrides).n_chasers
+    # RLlib counts env steps; every chaser takes one agent step in each
+    total = checked_timesteps("--timesteps", DEFAULT_TIMESTEPS if request.timesteps is None else request.timesteps)
+    checkpoint_freq = options.checkpoint_freq or max(1, total // rundir.CHECKPOINTS)
+    env_steps, checkpoint_freq = -(-total // n_chasers), -(-checkpoint_freq // n_chasers)
+    residual = "-residual" if options.residual else ""
+    logdir, plan = request.plan(f"rllib-ppo{residual}-{request.scenario}-{request.overrides['obs_mode']}-s{request.seed}")
+    settings = {"scenario": request.scenario, "overrides": request.overrides, "residual_scale": residual_scale,
+                "timesteps": env_steps, "logdir": logdir, "seed": request.seed, "num_env_runners": options.num_env_runners,
+                "address": options.address, "num_cpus": None if options.address is not None else os.cpu_count(),
+                "checkpoint_freq": checkpoint_freq, **ppo}
+    label = f"RLlib PPO{' residual' if options.residual else ''}"
+    target = env_steps * n_chasers
+    return Prepared(plan, label, request.scenario, request.overrides, settings, request.seed, {}, target, 0, target,
+                    RLlibJob(settings, n_chasers, request.threads, label))
+
+
+def learn(job: RLlibJob, session: Session) -> Trained:
+    """Train a prepared run (:func:`train_rllib`) into ``session``'s run directory."""
+    import torch
+
+    torch.set_num_threads(job.threads)
+    tr, t0 = job.settings, time.time()
+    print(f"[train] {job.label} on {tr['scenario']!r} ({tr['overrides']}), {tr['timesteps']:,} env steps, "
+          f"{tr['num_env_runners']} env runners ({'Ray at ' + tr['address'] if tr['address'] else 'local Ray'}), "
+          f"logdir {tr['logdir']}", flush=True)
+    summary = train_rllib(progress=session.progress_bar, **tr)
+    steps, n = summary["history"][-1]["env_steps"], job.n_chasers
+    session.run.progress(steps * n)
+    line = f"{steps:,} env steps ({steps * n:,} agent timesteps), {tr['num_env_runners']} env runners, seed {tr['seed']}"
+    return Trained(summary["checkpoint"], steps * n, line, time.time() - t0,
+                   {"rllib": {k: v for k, v in summary.items() if k != "env_config"}, "timesteps": steps * n})
+
+
+PPO = Learner("ppo", "rllib", "RLlib", RLlibOptions, prepare, learn, load_policy,
+              lambda path: (path / CONFIG_FILE).is_file(), _inspect, "RLlib checkpoint directory",
+              stops_on_request=False)

@@ -1,9 +1,10 @@
-"""MAPPO and IPPO on TorchRL, on the batched TorchRL-native env (:mod:`uav_pursuit_env.envs.torchrl`).
+"""MAPPO and IPPO on TorchRL (``train.py --algo mappo|ippo``, ``--backend torchrl``), on the
+batched TorchRL-native env (:mod:`uav_pursuit_env.envs.torchrl`).
 
 Both share one actor over the chasers (parameter sharing: a
 :class:`~torchrl.modules.MultiAgentMLP` with ``share_params=True`` and a state-independent
 log-std, squashed by a :class:`~torchrl.modules.TanhNormal` into the action box). The actor's
-input is :func:`baselines.sb3.egocentric_features` of the env's float observations (an env
+input is :func:`baselines.features.egocentric_features` of the env's float observations (an env
 transform, :class:`EgocentricFeatures`, writes them to ``("chasers", "features")``), normalised
 by running statistics (:class:`RunningNorm`, part of the network and saved with it). The critics:
 
@@ -15,20 +16,25 @@ by running statistics (:class:`RunningNorm`, part of the network and saved with 
 Training is TorchRL's: a :class:`~torchrl.collectors.Collector` over the env (auto-reset through
 the ``"_reset"`` masks), :class:`~torchrl.objectives.value.GAE` on the per-agent rewards and done
 flags, :class:`~torchrl.objectives.ClipPPOLoss`, minibatches from a replay buffer sampled without
-replacement. As in the SB3 path (:mod:`baselines.sb3`), the learner's reward is the env's plus
-training-only potential-based shaping ``Phi = -scale log(1 + d)`` of the true distance to slot
-(read from the env's per-agent ``distance_to_slot``, which leaves the optimal policies unchanged),
-divided by a running standard deviation of the discounted return; every reported return is the
-env's own.
+replacement. As in the SB3 learner (:mod:`baselines.learners.sb3`), the learner's reward is the
+env's plus training-only potential-based shaping (:mod:`baselines.shaping`, of the env's
+per-agent ``distance_to_slot``), divided by a running standard deviation of the discounted
+return; every reported return is the env's own. Its hyperparameters (``--hp``, e.g. ``--hp
+shaping=none``) are :func:`default_hyperparameters`'.
 
-A checkpoint (``.pt``) holds the networks and a :class:`baselines.sb3.PolicyConfig` (algorithm,
-scenario and overrides, hyperparameters, observation layout, the normalisation statistics, training
-settings): :func:`load_policy` rebuilds the deterministic policy (:class:`TorchRLPolicy`, with
-``act_batch`` and ``reset`` for :mod:`baselines.evaluate`) and refuses a checkpoint of another
-algorithm or observation layout. :func:`train` checks every argument before anything runs
-(:func:`resolve` creates nothing; :func:`train_run` creates the logdir and trains). ``python train.py
---algo mappo`` (or ``ippo``) drives the same two steps inside its run directories (manifest, Ctrl-C,
-the final evaluation table).
+A checkpoint (``.pt``) holds the networks and a :class:`baselines.policy_config.PolicyConfig`
+(algorithm, scenario and overrides, hyperparameters, observation layout, the normalisation
+statistics, training settings) and the optimiser state: :func:`load_policy` rebuilds the
+deterministic policy (:class:`TorchRLPolicy`) and refuses a checkpoint of another algorithm or
+observation layout. :func:`train` checks every argument before anything runs (:func:`resolve`
+creates nothing; :func:`train_run` creates the logdir and trains).
+
+In ``train.py`` (:func:`prepare`, :func:`learn`), ``--timesteps`` is rounded up to whole
+iterations (``n_envs x rollout_steps x chasers`` agent timesteps); validations and checkpoints
+fall at 1/10 and 1/4 of the run; Ctrl-C stops after the current iteration and saves
+``final_model.pt``. Such a run does not continue in place (a bare ``--resume`` is refused);
+``--resume MODEL.pt`` starts a new run from the model's networks, normalisers and optimiser (the
+learning-rate schedule and the reward scale start afresh).
 """
 
 from __future__ import annotations
@@ -61,36 +67,36 @@ try:
     from torchrl.modules import MLP, MultiAgentMLP, ProbabilisticActor, TanhNormal
     from torchrl.objectives import ClipPPOLoss, ValueEstimators
 except ImportError as _error:  # the optional "torchrl" extra
-    raise ImportError("baselines.torchrl_mappo needs TorchRL: pip install 'uav-pursuit-env[torchrl]'") from _error
+    raise ImportError("baselines.learners.torchrl needs TorchRL: pip install 'uav-pursuit-env[torchrl]'") from _error
 
 import uav_pursuit_env
-from baselines import sb3
-from baselines.evaluate import VALIDATION_SEED, evaluate
-from baselines.policy import BatchPolicy, one_torch_thread
-from baselines.rundir import atomic_path, write_json
 from uav_pursuit_env.checks import output_dir, positive_int
 from uav_pursuit_env.envs.torchrl import GROUP, PursuitTorchRLEnv, check_device
-from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS
+from uav_pursuit_env.scenarios import DEFAULT_SCENARIO
 from uav_pursuit_env.sim.agents import agent_names
+from uav_pursuit_env.sim.observations import ObsMode
+
+from .. import rundir
+from ..checks import choice
+from ..devices import torch_device
+from ..normalisation import CLIP, EPSILON, Statistics
+from ..options import option, timesteps as checked_timesteps, whole_rollouts
+from ..policy import BatchPolicy, one_torch_thread
+from ..policy_config import PolicyConfig, check_layout
+from ..shaping import SHAPINGS, potential, shaped_reward
+from ..validation import VALIDATIONS, Validation
+from . import Learner, Prepared, Request, SavedModel, Session, Trained
 
 ALGORITHMS = ("mappo", "ippo")
-#: Agent timesteps (each chaser's step counts once) of a default run (``train.py --algo mappo``).
-#: Measured on 2 idle cores, one torch thread: an iteration of 32 x 256 env frames (24,576 agent
-#: steps) takes about 5.4 s (collection 3.0 s, ten epochs 2.4 s) and a validation of 8 episodes
-#: 3.3 s, so 2.5M agent steps (102 iterations) train in about 10 minutes with the 10 validations,
-#: and the final evaluation (20 episodes of each of 3 policies, about 15 s) ends within 15 minutes
-#: with a third of margin for a slower machine. The default run took 11.1 minutes on 2 cores shared
-#: with another job (README).
+#: Agent timesteps (each chaser's step counts once) of a default run (``train.py --algo mappo``):
+#: 102 iterations of 32 x 256 env frames; its run time is measured in the README.
 DEFAULT_TIMESTEPS = 2_500_000
 #: Episodes stepped together: 96 agents per env step amortise the per-step cost of TorchRL's collector.
 DEFAULT_N_ENVS = 32
 #: The evaluation table's observation mode (as train.py's default): the policy sees the env-run EKFs.
-DEFAULT_OVERRIDES = {"obs_mode": "estimate"}
+DEFAULT_OVERRIDES = {"obs_mode": ObsMode.ESTIMATE.value}
 CHECKPOINT_FORMAT = 1
 CHECKPOINT_KIND = "uav_pursuit_env/torchrl-ppo"
-EVALUATIONS = 10  # validation points on the learning curve
-CHECKPOINTS = 4
-SHAPINGS = ("log", "none")
 LR_SCHEDULES = ("constant", "linear")
 FEATURES_KEY = (GROUP, "features")
 TRAIN_REWARD_KEY = (GROUP, "train_reward")
@@ -109,7 +115,7 @@ def default_hyperparameters(algo: str = "mappo") -> dict[str, Any]:
     ``entropy_coeff`` (0: no entropy term), ``critic_coeff`` of the squared value error and
     ``max_grad_norm``; hidden layers ``net_arch`` of actor and critic (tanh); the initial
     exploration ``log_std_init`` (flight path, course, messages) and ``speed_log_std`` (speed,
-    wide: see :func:`baselines.sb3.default_hyperparameters`); training-only reward ``shaping``
+    wide: see :func:`baselines.learners.sb3.default_hyperparameters`); training-only reward ``shaping``
     (``"log"`` or ``"none"``) with ``shaping_scale``; ``normalize_reward`` (divide by the running
     std of the discounted return) and ``clip_obs`` (of the normalised inputs).
 
@@ -118,11 +124,11 @@ def default_hyperparameters(algo: str = "mappo") -> dict[str, Any]:
     and shaping), with the learning rate decaying linearly: the clipped fraction climbs to 0.3
     under a constant rate late in a run, and a quieter policy tracks its slot more closely.
     """
-    sb3.check_choice(algo, ALGORITHMS, "algo")
+    choice("algo", algo, ALGORITHMS)
     return {"rollout_steps": 256, "epochs": 10, "minibatch_frames": 512, "lr": 5e-4, "lr_schedule": "linear",
             "gamma": 0.99, "gae_lambda": 0.95, "clip_epsilon": 0.2, "entropy_coeff": 0.0, "critic_coeff": 0.5,
             "max_grad_norm": 0.5, "net_arch": [128, 128], "log_std_init": -1.5, "speed_log_std": -0.5,
-            "shaping": "log", "shaping_scale": 1.0, "normalize_reward": True, "clip_obs": 10.0}
+            "shaping": "log", "shaping_scale": 1.0, "normalize_reward": True, "clip_obs": CLIP}
 
 
 def _number(hp: Mapping[str, Any], key: str, low: float, high: float = math.inf, *, closed_low: bool = False,
@@ -162,8 +168,8 @@ def check_hyperparameters(algo: str, overrides: Mapping[str, Any] | None) -> dic
                                                              for n in arch)):
         raise ValueError(f"hyperparameter net_arch must be a non-empty list of positive layer widths, got {arch!r}")
     hp["net_arch"] = list(arch)
-    sb3.check_choice(hp["shaping"], SHAPINGS, "hyperparameter shaping")
-    sb3.check_choice(hp["lr_schedule"], LR_SCHEDULES, "hyperparameter lr_schedule")
+    choice("hyperparameter shaping", hp["shaping"], SHAPINGS)
+    choice("hyperparameter lr_schedule", hp["lr_schedule"], LR_SCHEDULES)
     if not isinstance(hp["normalize_reward"], bool):
         raise TypeError(f"hyperparameter normalize_reward must be True or False, got {hp['normalize_reward']!r}")
     return hp
@@ -176,22 +182,17 @@ def _versions() -> dict[str, str]:
 
 def make_config(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides: Mapping[str, Any] | None = None,
                 hyperparameters: Mapping[str, Any] | None = None,
-                train: Mapping[str, Any] | None = None) -> sb3.PolicyConfig:
-    """A checked :class:`baselines.sb3.PolicyConfig` for ``algo`` (``"mappo"`` or ``"ippo"``).
+                train: Mapping[str, Any] | None = None) -> PolicyConfig:
+    """A checked :class:`~baselines.policy_config.PolicyConfig` for ``algo`` (``"mappo"`` or ``"ippo"``).
 
-    ``scenario`` is a preset name; ``overrides`` may set :data:`baselines.sb3.OVERRIDABLE` fields
-    (default :data:`DEFAULT_OVERRIDES`); MAPPO needs a scenario whose world hands out a global
-    state (:func:`check_state_available`).
+    ``scenario`` is a preset name; ``overrides`` may set
+    :data:`baselines.policy_config.OVERRIDABLE` fields (default :data:`DEFAULT_OVERRIDES`); MAPPO
+    needs a scenario whose world hands out a global state (:func:`check_state_available`).
     """
-    sb3.check_choice(algo, ALGORITHMS, "algo")
-    sb3.check_choice(scenario, PRESETS, "scenario")
-    overrides = dict(DEFAULT_OVERRIDES if overrides is None else overrides)
-    unknown = sorted(set(overrides) - set(sb3.OVERRIDABLE))
-    if unknown:
-        raise ValueError(f"overrides may only set {list(sb3.OVERRIDABLE)}, got {unknown}")
-    sc = uav_pursuit_env.make_scenario(scenario, **overrides)
-    hp = check_hyperparameters(algo, hyperparameters)
-    return sb3.PolicyConfig(algo, scenario, overrides, sb3.layout_of(sc), hp, dict(train or {}), None, _versions())
+    choice("algo", algo, ALGORITHMS)
+    overrides = DEFAULT_OVERRIDES if overrides is None else overrides
+    config = PolicyConfig.create(algo, scenario, overrides, train=train, versions=_versions())
+    return dataclasses.replace(config, hyperparameters=check_hyperparameters(algo, hyperparameters))
 
 
 def check_state_available(algo: str, env: Any) -> None:
@@ -211,7 +212,7 @@ class RunningNorm(nn.Module):
     never in ``forward``, so that a batch is scored with the statistics it was collected with.
     """
 
-    def __init__(self, size: int, clip: float = 10.0, epsilon: float = 1e-8) -> None:
+    def __init__(self, size: int, clip: float = CLIP, epsilon: float = EPSILON) -> None:
         super().__init__()
         self.register_buffer("mean", torch.zeros(size, dtype=torch.float64))
         self.register_buffer("var", torch.ones(size, dtype=torch.float64))
@@ -237,15 +238,15 @@ class RunningNorm(nn.Module):
         return ((x - self.mean.to(x.dtype)) / scale).clamp(-self.clip, self.clip)
 
     def statistics(self) -> dict[str, Any]:
-        return {"mean": self.mean.tolist(), "var": self.var.tolist(), "count": float(self.count),
-                "epsilon": self.epsilon, "clip": self.clip}
+        """The statistics as a saved model keeps them (:class:`baselines.normalisation.Statistics`)."""
+        return Statistics(self.mean.cpu().numpy(), self.var.cpu().numpy(), float(self.count), self.epsilon, self.clip).to_dict()
 
 
 class EgocentricFeatures(Transform):
-    """Writes ``config.network_input`` (:func:`baselines.sb3.egocentric_features`) of the float
+    """Writes ``config.network_input`` (:func:`baselines.features.egocentric_features`) of the float
     observations ``("chasers", "observation")`` to ``("chasers", "features")`` at reset and step."""
 
-    def __init__(self, config: sb3.PolicyConfig) -> None:
+    def __init__(self, config: PolicyConfig) -> None:
         super().__init__(in_keys=[(GROUP, "observation")], out_keys=[FEATURES_KEY])
         self.config = config
         self.size = int(config.network_input(np.zeros((1, config.layout["observation_dim"]))).shape[-1])
@@ -325,7 +326,7 @@ class Modules:
         return {"features": self.actor_net[0].statistics(), "state": state}
 
 
-def build_modules(config: sb3.PolicyConfig, n_features: int, state_dim: int | None) -> Modules:
+def build_modules(config: PolicyConfig, n_features: int, state_dim: int | None) -> Modules:
     """Actor and critic for ``config`` (``state_dim``: the env's state width, None if it has none)."""
     hp, n = config.hyperparameters, int(config.layout["n_chasers"])
     action_dim = int(config.layout["action_dim"])
@@ -359,7 +360,7 @@ def build_modules(config: sb3.PolicyConfig, n_features: int, state_dim: int | No
     return Modules(actor_net, actor, critic_net, critic, config.algo)
 
 
-def make_env(config: sb3.PolicyConfig, n_envs: int, seed: int | None = None, device: Any = "cpu") -> TransformedEnv:
+def make_env(config: PolicyConfig, n_envs: int, seed: int | None = None, device: Any = "cpu") -> TransformedEnv:
     """The training env: :class:`PursuitTorchRLEnv` (with the global state for MAPPO) plus
     :class:`EgocentricFeatures`."""
     env = PursuitTorchRLEnv(config.scenario, n_envs, device=device, seed=seed, state=config.algo == "mappo",
@@ -376,12 +377,14 @@ class TorchRLPolicy(BatchPolicy):
     (deterministic: the squashed mean), ``act(observations dict)``, ``reset()`` (stateless).
 
     Observations go through the training path: cast to float32 as the env hands them out, then
-    ``config.network_input`` (egocentric features) and the actor's own normalisation.
+    ``config.network_input`` (egocentric features) and the actor's own normalisation. ``overrides``
+    are the scenario overrides it was trained with.
     """
 
-    def __init__(self, actor: ProbabilisticActor, config: sb3.PolicyConfig, name: str | None = None) -> None:
+    def __init__(self, actor: ProbabilisticActor, config: PolicyConfig, name: str | None = None) -> None:
         self.actor = actor
         self.config = config
+        self.overrides = dict(config.overrides)
         self.name = name or config.algo.upper()
         self.residual_scale = None
         self.n = int(config.layout["n_chasers"])
@@ -406,7 +409,7 @@ class TorchRLPolicy(BatchPolicy):
         return action.cpu().numpy().astype(np.float32)
 
 
-def save_checkpoint(path: str | Path, modules: Modules, config: sb3.PolicyConfig,
+def save_checkpoint(path: str | Path, modules: Modules, config: PolicyConfig,
                     optimizer: torch.optim.Optimizer | None = None, timesteps: int = 0) -> Path:
     """Write the networks, the config (with the normalisation statistics) and the optimiser state."""
     path = Path(path)
@@ -418,12 +421,12 @@ def save_checkpoint(path: str | Path, modules: Modules, config: sb3.PolicyConfig
                "timesteps": int(timesteps), "actor": modules.actor_net.state_dict(),
                "critic": modules.critic_net.state_dict(),
                "optimizer": optimizer.state_dict() if optimizer is not None else None}
-    with atomic_path(path) as temp:  # a reader never sees half a checkpoint
+    with rundir.atomic_path(path) as temp:  # a reader never sees half a checkpoint
         torch.save(payload, temp)
     return path
 
 
-def read_checkpoint(path: str | Path, algo: str | None = None) -> tuple[dict[str, Any], sb3.PolicyConfig]:
+def read_checkpoint(path: str | Path, algo: str | None = None) -> tuple[dict[str, Any], PolicyConfig]:
     """``(payload, config)`` of a checkpoint written by :func:`save_checkpoint`; with ``algo``, a
     checkpoint of another algorithm is refused."""
     path = Path(path)
@@ -432,22 +435,22 @@ def read_checkpoint(path: str | Path, algo: str | None = None) -> tuple[dict[str
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many kinds (pickle, zip, EOF) for a file that is not a checkpoint
-        raise ValueError(f"{str(path)!r} is not a TorchRL MAPPO/IPPO checkpoint (baselines.torchrl_mappo); "
-                         f"an SB3 model (.zip) loads with baselines.sb3.load_policy ({type(exc).__name__})") from None
+        raise ValueError(f"{str(path)!r} is not a TorchRL MAPPO/IPPO checkpoint (baselines.learners.torchrl); "
+                         f"an SB3 model (.zip) loads with baselines.learners.sb3.load_policy ({type(exc).__name__})") from None
     if not isinstance(payload, dict) or payload.get("kind") != CHECKPOINT_KIND:
-        raise ValueError(f"{str(path)!r} is not a TorchRL MAPPO/IPPO checkpoint (baselines.torchrl_mappo)")
+        raise ValueError(f"{str(path)!r} is not a TorchRL MAPPO/IPPO checkpoint (baselines.learners.torchrl)")
     if payload.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{str(path)!r}: unsupported checkpoint format {payload.get('format')!r} "
                          f"(expected {CHECKPOINT_FORMAT})")
-    config = sb3.PolicyConfig.from_json(payload["config"], str(path))
-    sb3.check_choice(config.algo, ALGORITHMS, f"{path}: algo")
-    if algo is not None and config.algo != sb3.check_choice(algo, ALGORITHMS, "algo"):
+    config = PolicyConfig.from_json(payload["config"], str(path))
+    choice(f"{path}: algo", config.algo, ALGORITHMS)
+    if algo is not None and config.algo != choice("algo", algo, ALGORITHMS):
         raise ValueError(f"{str(path)!r} is a {config.algo} checkpoint, not {algo}: its critic is "
                          f"{'centralised (state)' if config.algo == 'mappo' else 'decentralised (features)'}")
     return payload, config
 
 
-def restore_modules(payload: Mapping[str, Any], config: sb3.PolicyConfig) -> Modules:
+def restore_modules(payload: Mapping[str, Any], config: PolicyConfig) -> Modules:
     """The networks of a checkpoint's ``payload`` (read by :func:`read_checkpoint`)."""
     n_features = EgocentricFeatures(config).size
     state_dim = None
@@ -465,7 +468,7 @@ def load_policy(path: str | Path, algo: str | None = None, scenario: Any = None,
     device = check_device(device)
     payload, config = read_checkpoint(path, algo)
     if scenario is not None:
-        sb3.check_layout(config, uav_pursuit_env.make_scenario(scenario) if isinstance(scenario, str) else scenario,
+        check_layout(config, uav_pursuit_env.make_scenario(scenario) if isinstance(scenario, str) else scenario,
                          f"checkpoint {str(path)!r}")
     modules = restore_modules(payload, config)
     modules.actor.to(device)
@@ -477,9 +480,8 @@ def load_policy(path: str | Path, algo: str | None = None, scenario: Any = None,
 # ---------------------------------------------------------------------------------------------
 class TrainingReward:
     """The learner's reward ``("next", "chasers", "train_reward")`` of a collected batch ``[B, T]``:
-    the env's per-agent reward plus the potential-based shaping ``gamma Phi(s') - Phi(s)``,
-    ``Phi = -scale log(1 + d / 1 m)`` of the true distance to slot (``Phi(s') = 0`` where the
-    episode terminated; a truncation keeps it, as GAE bootstraps there), then divided by the
+    the env's per-agent reward plus the potential-based shaping of :mod:`baselines.shaping`
+    (a truncation keeps ``Phi(s')``, as GAE bootstraps there), then divided by the
     running standard deviation of each agent's discounted return (clipped to +-10)."""
 
     def __init__(self, hyperparameters: Mapping[str, Any], n_envs: int, n_agents: int) -> None:
@@ -490,18 +492,15 @@ class TrainingReward:
         self.returns = torch.zeros(n_envs, n_agents, 1, dtype=torch.float64)
         self.rms = RunningNorm(1)
 
-    def potential(self, distance: torch.Tensor) -> torch.Tensor:
-        return -self.scale * torch.log1p(distance)
-
     @torch.no_grad()
     def __call__(self, data: TensorDictBase) -> torch.Tensor:
         reward = data.get(("next", GROUP, "reward")).to(torch.float64)
         if self.shaping:
             info, nxt = data.get((GROUP, "info")), data.get(("next", GROUP))
             terminated = nxt.get("terminated")
-            phi = self.potential(info.get("distance_to_slot").to(torch.float64))
-            phi_next = self.potential(nxt.get(("info", "distance_to_slot")).to(torch.float64))
-            reward = reward + self.gamma * torch.where(terminated, 0.0, phi_next) - phi
+            phi = potential(info.get("distance_to_slot").to(torch.float64), self.scale)
+            phi_next = potential(nxt.get(("info", "distance_to_slot")).to(torch.float64), self.scale)
+            reward = shaped_reward(reward, phi, phi_next, terminated, self.gamma)
         if self.normalize:
             done = data.get(("next", GROUP, "done"))
             discounted = torch.empty_like(reward)
@@ -537,7 +536,7 @@ class EpisodeReturns:
 class TrainingRun:
     """What :func:`train` runs, every part checked (see :func:`resolve`)."""
 
-    config: sb3.PolicyConfig
+    config: PolicyConfig
     logdir: Path
     device: torch.device
     timesteps: int
@@ -573,7 +572,7 @@ def resolve(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides: Ma
         resume = Path(resume)
         source = f"resume checkpoint {str(resume)!r}"
         payload, saved = read_checkpoint(resume, algo)
-        sb3.check_layout(saved, config.make_scenario(), source)
+        check_layout(saved, config.make_scenario(), source)
         try:
             restore_modules(payload, config)
         except (RuntimeError, KeyError) as exc:  # load_state_dict on networks of another shape
@@ -582,7 +581,7 @@ def resolve(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides: Ma
                              f"{hp['net_arch']}; it was trained with {saved.hyperparameters.get('net_arch')}): "
                              f"{first}") from None
         start = int(payload.get("timesteps", 0))
-    name = f"{algo}-{scenario}-{config.make_scenario().obs_mode}-s{seed}"
+    name = f"{algo}-{scenario}-{ObsMode(config.make_scenario().obs_mode).value}-s{seed}"
     logdir = Path(logdir) if logdir is not None else Path("runs") / name
     output_dir("logdir", logdir)
     train_settings = {"timesteps": timesteps, "n_envs": n_envs, "seed": int(seed), "device": str(device),
@@ -632,36 +631,27 @@ def _update(loss: ClipPPOLoss, optimizer: torch.optim.Optimizer, buffer: ReplayB
 
 
 class _Monitor:
-    """Validation on fixed seeds (TensorBoard, ``evaluations.json``, the best model) and checkpoints."""
+    """Validation on fixed seeds (:class:`baselines.validation.Validation`: ``evaluations.json``, the
+    best model; TensorBoard) and checkpoints, at 1/10 and 1/4 of the run."""
 
     def __init__(self, run: TrainingRun, modules: Modules, writer: Any, label: str, t0: float,
                  on_checkpoint: Callable[[int], None] | None = None) -> None:
-        self.run, self.modules, self.writer, self.t0 = run, modules, writer, t0
+        self.run, self.modules, self.writer = run, modules, writer
         self.on_checkpoint = on_checkpoint
-        self.history: dict[str, Any] = {"label": label, "timesteps": [], "wall_clock": []}
-        self.best = -math.inf
-        self.eval_freq = max(1, run.timesteps // EVALUATIONS)
-        self.checkpoint_freq = max(1, run.timesteps // CHECKPOINTS)
+        self.validation = Validation(run.logdir, label, run.config.scenario, run.config.overrides, run.val_episodes, t0)
+        self.eval_freq = max(1, run.timesteps // VALIDATIONS)
+        self.checkpoint_freq = max(1, run.timesteps // rundir.CHECKPOINTS)
 
     def due(self, before: int, now: int, every: int) -> bool:
         return now // every > before // every
 
     def validate(self, timesteps: int, optimizer: torch.optim.Optimizer) -> dict[str, tuple[float, float]]:
         run = self.run
-        policy = TorchRLPolicy(self.modules.actor, run.config)
-        summary = evaluate(policy, run.config.scenario, run.val_episodes, VALIDATION_SEED,
-                           **run.config.overrides).summary()
-        self.history["timesteps"].append(int(timesteps))
-        self.history["wall_clock"].append(round(time.time() - self.t0, 1))
-        for key, (mean, std) in summary.items():
-            self.history.setdefault(key, {"mean": [], "std": []})
-            self.history[key]["mean"].append(mean)
-            self.history[key]["std"].append(std)
+        best = run.logdir / "best_model.pt"
+        summary = self.validation(TorchRLPolicy(self.modules.actor, run.config), timesteps,
+                                  lambda: save_checkpoint(best, self.modules, run.config, optimizer, timesteps))
+        for key, (mean, _) in summary.items():
             self.writer.add_scalar(f"eval/{key}", mean, timesteps)
-        write_json(run.logdir / "evaluations.json", self.history)
-        if summary["return"][0] > self.best:
-            self.best = summary["return"][0]
-            save_checkpoint(run.logdir / "best_model.pt", self.modules, run.config, optimizer, timesteps)
         return summary
 
     def after(self, before: int, now: int, optimizer: torch.optim.Optimizer) -> None:
@@ -731,9 +721,72 @@ def train(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides: Mapp
     return train_run(run, progress)
 
 
-def iteration_timesteps(config: sb3.PolicyConfig, n_envs: int) -> int:
+def iteration_timesteps(config: PolicyConfig, n_envs: int) -> int:
     """Agent timesteps of one training iteration: ``n_envs x rollout_steps`` env frames of N agents."""
     return int(n_envs) * int(config.hyperparameters["rollout_steps"]) * int(config.layout["n_chasers"])
+
+
+@dataclass
+class _Training:
+    """The parts of one training session, built in a fixed order (the torch seed is drawn from in it)."""
+
+    env: TransformedEnv
+    modules: Modules
+    optimizer: torch.optim.Optimizer
+    done: int
+    loss: ClipPPOLoss
+    collector: Collector
+    buffer: ReplayBuffer
+    rewards: TrainingReward
+    returns: EpisodeReturns
+    frames_per_batch: int
+    iterations: int
+
+
+def _setup(run: TrainingRun) -> _Training:
+    hp, n = run.config.hyperparameters, int(run.config.layout["n_chasers"])
+    env, modules, optimizer, done = _start(run)
+    frames_per_batch = run.n_envs * hp["rollout_steps"]
+    iterations = math.ceil(run.timesteps / iteration_timesteps(run.config, run.n_envs))
+    loss = _ppo_loss(modules, hp)
+    collector = Collector(env, modules.actor, frames_per_batch=frames_per_batch,
+                          total_frames=iterations * frames_per_batch, device=run.device, storing_device=run.device,
+                          auto_register_policy_transforms=False)
+    buffer = ReplayBuffer(storage=LazyTensorStorage(frames_per_batch, device=run.device),
+                          sampler=SamplerWithoutReplacement(), batch_size=hp["minibatch_frames"])
+    return _Training(env, modules, optimizer, done, loss, collector, buffer, TrainingReward(hp, run.n_envs, n),
+                     EpisodeReturns(run.n_envs, n), frames_per_batch, iterations)
+
+
+def _iterate(run: TrainingRun, parts: _Training, monitor: _Monitor, writer: Any, bar: Any,
+             stop: Callable[[], bool] | None) -> tuple[int, bool]:
+    """Collect and update until the frames are done or ``stop()``; the agent timesteps trained and
+    whether ``stop`` ended it."""
+    hp, n = run.config.hyperparameters, int(run.config.layout["n_chasers"])
+    optimizer, agent_steps = parts.optimizer, parts.frames_per_batch * n
+    steps = parts.done
+    monitor.validate(steps, optimizer)
+    for k, data in enumerate(parts.collector):
+        t_iter = time.time()
+        if hp["lr_schedule"] == "linear":
+            for group in optimizer.param_groups:
+                group["lr"] = hp["lr"] * (1.0 - k / parts.iterations)
+        parts.rewards(data)
+        finished = parts.returns(data)
+        logs = _update(parts.loss, optimizer, parts.buffer, data, hp)
+        parts.modules.update_normalisers(data)
+        parts.collector.update_policy_weights_()
+        before, steps = steps, steps + agent_steps
+        _log_iteration(writer, steps, logs, finished, parts.modules, agent_steps / max(time.time() - t_iter, 1e-9))
+        bar.update(agent_steps)
+        if finished:
+            bar.set_postfix(episode_return=f"{np.mean(finished):.1f}", refresh=False)
+        monitor.after(before, steps, optimizer)
+        if stop is not None and stop():
+            return steps, True
+    if monitor.validation.last != steps:
+        monitor.validate(steps, optimizer)
+    return steps, False
 
 
 def train_run(run: TrainingRun, progress: bool = True, *, stop: Callable[[], bool] | None = None,
@@ -749,55 +802,90 @@ def train_run(run: TrainingRun, progress: bool = True, *, stop: Callable[[], boo
 
     threads = torch.get_num_threads()
     torch.set_num_threads(run.threads)
-    hp, n = run.config.hyperparameters, int(run.config.layout["n_chasers"])
     t0 = time.time()
     run.logdir.mkdir(parents=True, exist_ok=True)
-    env, modules, optimizer, done = _start(run)
-    frames_per_batch = run.n_envs * hp["rollout_steps"]
-    iterations = math.ceil(run.timesteps / iteration_timesteps(run.config, run.n_envs))
-    loss = _ppo_loss(modules, hp)
-    collector = Collector(env, modules.actor, frames_per_batch=frames_per_batch,
-                          total_frames=iterations * frames_per_batch, device=run.device, storing_device=run.device,
-                          auto_register_policy_transforms=False)
-    buffer = ReplayBuffer(storage=LazyTensorStorage(frames_per_batch, device=run.device),
-                          sampler=SamplerWithoutReplacement(), batch_size=hp["minibatch_frames"])
-    rewards, returns = TrainingReward(hp, run.n_envs, n), EpisodeReturns(run.n_envs, n)
+    parts = _setup(run)
     writer = SummaryWriter(str(run.logdir / "tb"))
-    monitor = _Monitor(run, modules, writer, run.config.algo.upper(), t0, on_checkpoint)
-    bar = tqdm(total=iterations * frames_per_batch * n, disable=not progress, unit="agent steps",
-               desc=f"{run.config.algo} {run.config.scenario}")
-    steps, interrupted = done, False
+    monitor = _Monitor(run, parts.modules, writer, run.config.algo.upper(), t0, on_checkpoint)
+    bar = tqdm(total=parts.iterations * parts.frames_per_batch * int(run.config.layout["n_chasers"]),
+               disable=not progress, unit="agent steps", desc=f"{run.config.algo} {run.config.scenario}")
     try:
-        monitor.validate(steps, optimizer)
-        for k, data in enumerate(collector):
-            t_iter = time.time()
-            if hp["lr_schedule"] == "linear":
-                for group in optimizer.param_groups:
-                    group["lr"] = hp["lr"] * (1.0 - k / iterations)
-            rewards(data)
-            finished = returns(data)
-            logs = _update(loss, optimizer, buffer, data, hp)
-            modules.update_normalisers(data)
-            collector.update_policy_weights_()
-            before, steps = steps, steps + frames_per_batch * n
-            _log_iteration(writer, steps, logs, finished, modules, frames_per_batch * n / max(time.time() - t_iter, 1e-9))
-            bar.update(frames_per_batch * n)
-            if finished:
-                bar.set_postfix(episode_return=f"{np.mean(finished):.1f}", refresh=False)
-            monitor.after(before, steps, optimizer)
-            if stop is not None and stop():
-                interrupted = True
-                break
-        if not interrupted and monitor.history["timesteps"][-1] != steps:
-            monitor.validate(steps, optimizer)
-        final = save_checkpoint(run.logdir / "final_model.pt", modules, run.config, optimizer, steps)
+        steps, interrupted = _iterate(run, parts, monitor, writer, bar, stop)
+        final = save_checkpoint(run.logdir / "final_model.pt", parts.modules, run.config, parts.optimizer, steps)
     finally:
         bar.close()
-        collector.shutdown()
+        parts.collector.shutdown()
         writer.close()
         torch.set_num_threads(threads)
-    config = dataclasses.replace(run.config, obs_norm=modules.obs_norm())
+    config = dataclasses.replace(run.config, obs_norm=parts.modules.obs_norm())
     return {"checkpoint": str(final), "best": str(run.logdir / "best_model.pt"), "timesteps": steps,
             "interrupted": interrupted,
-            "train_seconds": round(time.time() - t0, 1), "history": monitor.history,
-            "config": json.loads(config.to_json()), "policy": TorchRLPolicy(modules.actor, config)}
+            "train_seconds": round(time.time() - t0, 1), "history": monitor.validation.history,
+            "config": json.loads(config.to_json()), "policy": TorchRLPolicy(parts.modules.actor, config)}
+
+
+# ---------------------------------------------------------------------------------------------
+# a train.py run
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TorchRLOptions:
+    """The options of ``train.py --backend torchrl`` besides the common ones."""
+
+    n_envs: int | None = option(None, f"episodes stepped together (torchrl default: {DEFAULT_N_ENVS})", type=int)
+    val_episodes: int = option(8, "episodes per validation during training (default: 8)", type=int)
+    resume: Path | None = option(None, "a checkpoint saved by train.py (.pt) to start a new run from", type=Path)
+
+    def __post_init__(self) -> None:
+        if self.n_envs is not None:
+            positive_int("--n-envs", self.n_envs)
+        positive_int("--val-episodes", self.val_episodes)
+
+
+def prepare(request: Request, options: TorchRLOptions) -> Prepared:
+    """Check every argument of a MAPPO / IPPO run (:func:`resolve`); nothing is written."""
+    algo = request.algo
+    requested = checked_timesteps("--timesteps", DEFAULT_TIMESTEPS if request.timesteps is None else request.timesteps)
+    n_envs = DEFAULT_N_ENVS if options.n_envs is None else options.n_envs
+    device = torch_device(request.device)
+    try:
+        hyper = check_hyperparameters(algo, request.hyperparameters)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"--hp: {exc}") from None
+    config = make_config(algo, request.scenario, request.overrides, hyper)
+    rollout = iteration_timesteps(config, n_envs)
+    total = whole_rollouts(requested, rollout)
+    notes = () if total == requested else (
+        f"--timesteps {requested:,} -> {total:,}: {algo.upper()} trains in whole iterations of {rollout:,} agent "
+        f"timesteps ({n_envs} episodes x {hyper['rollout_steps']} steps x {config.layout['n_chasers']} chasers)",)
+    logdir, plan = request.plan(f"{algo}-{request.scenario}-{request.overrides['obs_mode']}-s{request.seed}")
+    run = resolve(algo, request.scenario, request.overrides, total, n_envs, request.seed, device, logdir, hyper,
+                  options.val_episodes, options.resume, request.threads)
+    return Prepared(plan, algo.upper(), run.config.scenario, run.config.overrides, json.loads(run.config.to_json()),
+                    request.seed, run.config.versions, requested, run.start, run.start + total, run, notes)
+
+
+def learn(run: TrainingRun, session: Session) -> Trained:
+    """Train a prepared run (:func:`train_run`) in ``session``'s run directory; Ctrl-C stops it after
+    the current iteration (the final model is saved)."""
+    config = run.config
+    n = config.layout["n_chasers"]
+    print(f"[train] {config.algo.upper()} on {config.scenario!r} ({config.overrides}), {run.timesteps:,} agent "
+          f"timesteps from {run.start:,}, {run.n_envs} episodes x {n} chasers (TorchRL), device {run.device}, "
+          f"logdir {session.run.path}", flush=True)
+    summary = train_run(run, session.progress_bar, stop=session.stop, on_checkpoint=session.run.progress)
+    session.run.progress(summary["timesteps"])
+    line = f"{summary['timesteps']:,} agent timesteps, {run.n_envs} episodes x {n} chasers, seed {run.seed}"
+    return Trained(summary["checkpoint"], summary["timesteps"], line, summary["train_seconds"],
+                   {"config": summary["config"], "timesteps": summary["timesteps"]}, summary["interrupted"])
+
+
+def _inspect(path: Path) -> SavedModel:
+    config = read_checkpoint(path)[1]
+    return SavedModel(config.algo, config.make_scenario())
+
+
+MAPPO = Learner("mappo", "torchrl", "TorchRL", TorchRLOptions, prepare, learn, load_policy,
+                lambda path: path.suffix == ".pt", _inspect, "TorchRL checkpoint (.pt)", "final_model.pt",
+                note=f"its reward shaping is --hp shaping=..., its validations and checkpoints fall at "
+                     f"1/{VALIDATIONS} and 1/{rundir.CHECKPOINTS} of the run")
+IPPO = dataclasses.replace(MAPPO, algo="ippo")

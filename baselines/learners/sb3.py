@@ -1,4 +1,5 @@
-"""Parameter-shared Stable-Baselines3 PPO / SAC for the pursuit env: build, save, load, act.
+"""Parameter-shared Stable-Baselines3 PPO and SAC (``train.py --algo ppo|sac``, ``--backend sb3``):
+build, train, save, load, act.
 
 Parameter sharing: every chaser of every episode is one sub-env of a single SB3 ``VecEnv``, so one
 policy network acts for all agents (each sees only its own observation, which tells it its role:
@@ -12,14 +13,25 @@ pinned bit, formation offset, neighbour slots). Two vector envs give that view:
   terminations there).
 
 The training stack, inside out: the vector env, :class:`FeatureObservations` (the network input,
-:func:`egocentric_features`), optionally :class:`PotentialShaping` (training-only reward shaping;
-native vector env only) and SB3's ``VecNormalize`` (running observation and reward normalisation).
+:func:`baselines.features.egocentric_features`), optionally :class:`PotentialShaping`
+(training-only reward shaping, :mod:`baselines.shaping`; native vector env only) and SB3's
+``VecNormalize`` (running observation and reward normalisation). Exploration is wide on the speed
+command and narrow on the others (:func:`default_hyperparameters`).
+
+A run (:func:`prepare`, :func:`learn`) trains in whole rollouts (PPO: ``n_steps`` per sub-env;
+SAC: ``train_freq`` steps), so ``--timesteps`` is rounded up to whole rollouts and the header says
+so; checkpoints and validations fall on rollout boundaries too (at most one each per rollout;
+by default every quarter and every tenth of the run; ``--checkpoint-freq``, ``--eval-freq``). The
+callback (:class:`Progress`) validates on held-out seeds (``evaluations.json``, ``best_model.zip``),
+checkpoints into ``checkpoints/`` and stops training at the next step once Ctrl-C asked. An
+interrupted or crashed run continues in place (a bare ``--resume``: from its final model if it was
+interrupted, else from its latest checkpoint); ``--resume MODEL.zip`` starts a new run from a model.
 
 A saved model is an SB3 ``.zip`` with one extra entry, ``uav_pursuit_config.json``: the
-:class:`PolicyConfig` that made it -- algorithm, scenario and overrides, observation layout,
-hyperparameters, training settings and the observation-normalisation statistics -- so that a
-model file alone can be evaluated (:func:`load_policy`) or trained further, and a model trained
-for another observation layout is refused with a clear error (:func:`check_layout`).
+:class:`~baselines.policy_config.PolicyConfig` that made it -- algorithm, scenario and overrides,
+observation layout, hyperparameters, training settings and the observation-normalisation
+statistics -- so that a model file alone can be evaluated (:func:`load_policy`) or trained
+further, and a model trained for another observation layout is refused with a clear error.
 
 A model file is a pickle inside a zip (SB3's format): loading one runs code. Load only models you
 trust. :func:`read_config` checks every entry of the archive against its CRC and
@@ -34,10 +46,11 @@ import inspect
 import io
 import json
 import platform
+import time
 import zipfile
 import zlib
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -45,8 +58,8 @@ import gymnasium
 import numpy as np
 import stable_baselines3
 import torch
-from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import (
     VecEnv,
@@ -57,149 +70,42 @@ from stable_baselines3.common.vec_env import (
 )
 
 import uav_pursuit_env
-from uav_pursuit_env.checks import number
+from uav_pursuit_env.checks import number, positive_int
 from uav_pursuit_env.envs.wrappers import ResidualController, ResidualParallelEnv, ResidualVecEnv
-from uav_pursuit_env.sim.observations import ObservationLayout
-from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS, Scenario, make_scenario
-from uav_pursuit_env.world import PursuitWorld
+from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
 from uav_pursuit_env.sim.agents import agent_names
+from uav_pursuit_env.sim.observations import ObservationLayout
 
-from .policy import BatchPolicy, one_torch_thread
-from .rundir import atomic_write
+from .. import rundir
+from ..checks import choice
+from ..devices import torch_device
+from ..features import FEATURES, egocentric_features
+from ..normalisation import CLIP, Statistics
+from ..options import count, option, timesteps, whole_rollouts
+from ..policy import BatchPolicy, one_torch_thread
+from ..policy_config import PolicyConfig, check_layout
+from ..residual import ResidualOptions
+from ..shaping import SHAPINGS, potential, shaped_reward
+from ..validation import VALIDATIONS, Validation
+from . import Learner, Prepared, Request, SavedModel, Session, Trained
 
-ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": stable_baselines3.PPO, "sac": stable_baselines3.SAC}
 VEC_BACKENDS = ("native", "supersuit")
 CONFIG_ENTRY = "uav_pursuit_config.json"
-FORMAT = 2
-#: Scenario fields a saved policy may override (JSON scalars; they define the MDP it was trained on).
-OVERRIDABLE = ("obs_mode", "max_steps", "message_dim")
-CLIP_OBS = 10.0
+#: Agent timesteps per algorithm (each chaser's step counts once); their run times: measured in the README.
+DEFAULT_TIMESTEPS = {"ppo": 3_000_000, "sac": 400_000}
+DEFAULT_N_ENVS = {"ppo": 16, "sac": 8}
 
 
-def check_choice(value: Any, choices: Any, name: str) -> str:
-    """``value`` if it is one of ``choices``, else a ``ValueError`` naming ``name`` and the choices."""
-    if value not in choices:
-        raise ValueError(f"{name} must be one of {sorted(choices)}, got {value!r}")
-    return value
-
-
-# ---------------------------------------------------------------------------------------------
-# configuration stored with every model
-# ---------------------------------------------------------------------------------------------
-def observation_layout(scenario: Scenario) -> ObservationLayout:
-    """The observation layout of ``scenario``, as the env builds it."""
-    return PursuitWorld(scenario, batch_size=1).layout
-
-
-def layout_of(scenario: Scenario) -> dict[str, Any]:
-    """What a policy's input and output look like in ``scenario``: the :class:`ObservationLayout`
-    fields (chasers, observation mode, message width, ...) and the observation and action dimensions."""
-    world = PursuitWorld(scenario, batch_size=1)
-    return {**dataclasses.asdict(world.layout), "observation_dim": world.layout.size, "action_dim": world.action_dim}
-
-
-def _describe(layout: Mapping[str, Any]) -> str:
-    return (f"{layout['n_chasers']} chasers, obs_mode={layout['obs_mode']!r}, message_dim={layout['message_dim']} "
-            f"-> observation ({layout['observation_dim']},), action ({layout['action_dim']},)")
-
-
-@dataclass(frozen=True)
-class PolicyConfig:
-    """Everything needed to rebuild the MDP a policy was trained on and to feed it observations.
-
-    ``scenario`` is a preset name and ``overrides`` the :data:`OVERRIDABLE` fields changed from it;
-    ``residual_scale`` is ``None`` or the scale of a residual policy's correction of the scripted
-    controller (:mod:`uav_pursuit_env.envs.wrappers`: what its actions mean);
-    ``layout`` is :func:`layout_of` the resulting scenario; ``features`` the network input
-    (:data:`FEATURES`: ``"egocentric"``, see :func:`egocentric_features`, or ``"raw"``); ``obs_norm`` the ``VecNormalize``
-    observation statistics (``mean``, ``var``, ``epsilon``, ``clip``) or None; ``train`` free-form
-    training settings (train.py records its arguments there).
-    """
-
-    algo: str
-    scenario: str
-    overrides: dict[str, Any]
-    layout: dict[str, Any]
-    hyperparameters: dict[str, Any] = field(default_factory=dict)
-    train: dict[str, Any] = field(default_factory=dict)
-    obs_norm: dict[str, Any] | None = None
-    versions: dict[str, str] = field(default_factory=dict)
-    features: str = "egocentric"
-    residual_scale: float | None = None
-
-    @classmethod
-    def create(cls, algo: str, scenario: str = DEFAULT_SCENARIO, overrides: Mapping[str, Any] | None = None,
-               hyperparameters: Mapping[str, Any] | None = None, train: Mapping[str, Any] | None = None,
-               features: str = "egocentric", residual_scale: float | None = None) -> PolicyConfig:
-        """A validated config; ``layout`` and ``versions`` are filled in."""
-        check_choice(algo, ALGORITHMS, "algo")
-        check_choice(features, FEATURES, "features")
-        check_choice(scenario, PRESETS, "scenario")
-        overrides = dict(overrides or {})
-        unknown = sorted(set(overrides) - set(OVERRIDABLE))
-        if unknown:
-            raise ValueError(f"overrides may only set {list(OVERRIDABLE)}, got {unknown}")
-        sc = make_scenario(scenario, **overrides)
-        versions = {"uav_pursuit_env": uav_pursuit_env.__version__, "stable_baselines3": stable_baselines3.__version__,
-                    "torch": torch.__version__, "python": platform.python_version()}
-        if residual_scale is not None:
-            residual_scale = ResidualController(sc, residual_scale).scale  # validated
-        return cls(algo, scenario, overrides, layout_of(sc), dict(hyperparameters or {}), dict(train or {}),
-                   None, versions, features, residual_scale)
-
-    @property
-    def observation_layout(self) -> ObservationLayout:
-        # fields missing from an older config take the layout's defaults
-        names = {f.name for f in dataclasses.fields(ObservationLayout)}
-        return ObservationLayout(**{k: v for k, v in self.layout.items() if k in names})
-
-    def network_input(self, obs: np.ndarray) -> np.ndarray:
-        """The env's observations ``(..., D)`` as the network sees them before normalisation."""
-        obs = np.asarray(obs, dtype=np.float64)
-        if self.features == "egocentric":
-            return egocentric_features(obs, self.observation_layout)
-        return obs.astype(np.float32)
-
-    def make_scenario(self) -> Scenario:
-        return make_scenario(self.scenario, **self.overrides)
-
-    def to_json(self) -> str:
-        return json.dumps({"format": FORMAT, **dataclasses.asdict(self)}, indent=1, default=_jsonable)
-
-    @classmethod
-    def from_json(cls, text: str, source: str = "config") -> PolicyConfig:
-        data = json.loads(text)
-        if data.pop("format", None) != FORMAT:
-            raise ValueError(f"{source}: unsupported policy config format (expected {FORMAT})")
-        names = {f.name for f in dataclasses.fields(cls)}
-        missing = sorted(n for n in ("algo", "scenario", "overrides", "layout") if n not in data)
-        if missing:
-            raise ValueError(f"{source}: policy config lacks {missing}")
-        return cls(**{k: v for k, v in data.items() if k in names})
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.integer, np.floating)):
-        return value.item()
-    if isinstance(value, type):
-        return value.__name__
-    return str(value)
-
-
-def check_layout(config: PolicyConfig, scenario: Scenario, source: str = "the policy") -> None:
-    """Raise ``ValueError`` unless ``config``'s observation/action layout is ``scenario``'s."""
-    actual = layout_of(scenario)
-    saved = {**dataclasses.asdict(config.observation_layout), "observation_dim": config.layout["observation_dim"],
-             "action_dim": config.layout["action_dim"]}
-    if saved != actual:
-        differ = ", ".join(f"{k}: {saved.get(k)!r} vs {actual.get(k)!r}" for k in actual if saved.get(k) != actual.get(k))
-        raise ValueError(
-            f"{source} was trained for another observation layout: {_describe(saved)}; "
-            f"the env ({scenario.name!r}) has {_describe(actual)} ({differ}). Use the scenario and --obs-mode "
-            f"{saved['obs_mode']!r} it was trained with."
-        )
+def make_config(algo: str, scenario: str = DEFAULT_SCENARIO, overrides: Mapping[str, Any] | None = None,
+                hyperparameters: Mapping[str, Any] | None = None, train: Mapping[str, Any] | None = None,
+                features: str = "egocentric", residual_scale: float | None = None) -> PolicyConfig:
+    """A validated :class:`~baselines.policy_config.PolicyConfig` of an SB3 ``algo`` (``"ppo"`` or
+    ``"sac"``), with the package versions that train it."""
+    choice("algo", algo, ALGORITHMS)
+    versions = {"uav_pursuit_env": uav_pursuit_env.__version__, "stable_baselines3": stable_baselines3.__version__,
+                "torch": torch.__version__, "python": platform.python_version()}
+    return PolicyConfig.create(algo, scenario, overrides, hyperparameters, train, features, residual_scale, versions)
 
 
 def read_config(path: str | Path) -> PolicyConfig:
@@ -210,7 +116,7 @@ def read_config(path: str | Path) -> PolicyConfig:
     try:
         with zipfile.ZipFile(path) as archive:
             if CONFIG_ENTRY not in archive.namelist():
-                raise ValueError(f"{str(path)!r} holds no {CONFIG_ENTRY}: it was not saved by baselines.sb3.save_policy "
+                raise ValueError(f"{str(path)!r} holds no {CONFIG_ENTRY}: it was not saved by baselines.learners.sb3.save_policy "
                                  "(train.py), so its env settings are unknown")
             damaged = archive.testzip()  # every entry against its CRC
             if damaged is not None:
@@ -224,73 +130,6 @@ def read_config(path: str | Path) -> PolicyConfig:
         return PolicyConfig.from_json(text, str(path))
     except (json.JSONDecodeError, TypeError) as exc:
         raise ValueError(f"model file {str(path)!r} is damaged: its {CONFIG_ENTRY} does not parse ({exc})") from None
-
-
-# ---------------------------------------------------------------------------------------------
-# vector envs and models
-# ---------------------------------------------------------------------------------------------
-FEATURES = ("egocentric", "raw")
-
-
-def _yaw_frame(vectors: np.ndarray, sin_chi: np.ndarray, cos_chi: np.ndarray) -> np.ndarray:
-    """World-frame vectors ``(..., K, 3)`` in the agent's heading frame (x along its course)."""
-    s, c = sin_chi[..., None], cos_chi[..., None]
-    x, y = vectors[..., 0], vectors[..., 1]
-    return np.stack((c * x + s * y, -s * x + c * y, vectors[..., 2]), axis=-1)
-
-
-def _slog(metres: np.ndarray) -> np.ndarray:
-    """Signed log compression ``sign(x) log(1 + |x| / 1 m)``: resolution at centimetres and hundreds of metres."""
-    return np.sign(metres) * np.log1p(np.abs(metres))
-
-
-def egocentric_features(obs: np.ndarray, layout: ObservationLayout) -> np.ndarray:
-    """The network input of ``features="egocentric"`` policies: ``(..., D) -> (..., F)``.
-
-    The observation re-expressed, nothing added that the agent does not observe: every relative
-    vector (target position, velocity, acceleration; each neighbour's position, velocity, offset;
-    the own offset) is rotated into the agent's heading frame, which makes the task's yaw symmetry
-    explicit; the slot errors the observation implies -- ``target - own + offset`` where pinned
-    and ``neighbour - own - (neighbour offset - own offset)`` per linked neighbour (the error that
-    neighbour's own slot would imply) -- are added in metres, plain and signed-log compressed, so
-    that both approach (hundreds of metres) and tracking (centimetres) are resolved after
-    normalisation. The absolute position is dropped (meaningless under translation). In
-    ``measurement`` mode the seeker's range/azimuth/elevation give the relative target position.
-    """
-    from uav_pursuit_env.sim.observations import POSITION_SCALE
-    from uav_pursuit_env.sim.sensors import seeker_h_inverse
-
-    O, T, N = layout.own, layout.target, layout.neighbor
-    own, tgt, nb = layout.split(np.asarray(obs, dtype=np.float64))
-    lead = obs.shape[:-1]
-    sin_chi, cos_chi = own[..., O.start("sin_chi")], own[..., O.start("cos_chi")]
-
-    def rot(vectors: np.ndarray) -> np.ndarray:
-        return _yaw_frame(vectors, sin_chi, cos_chi)
-
-    offset = own[..., O["offset"]]
-    pinned = tgt[..., T["mask"]]
-    # speed and flight path, the elapsed time, then what the mode and faults append (1-sigma, flags)
-    parts = [own[..., O.start("speed") : O["cos_gamma"].stop], own[..., O["time"]], own[..., O["time"].stop :], pinned,
-             rot(offset[..., None, :]).reshape(lead + (3,))]
-    if layout.obs_mode == "measurement":
-        scaled = np.concatenate([T.decode(tgt, name) for name in ("range", "azimuth", "elevation")], axis=-1)
-        rel_target = seeker_h_inverse(scaled) / POSITION_SCALE * pinned
-        target_vectors = rel_target[..., None, :]
-    else:
-        rel_target = tgt[..., T["rel_position"]]
-        target_vectors = tgt[..., T.start("rel_position") : T["acceleration"].stop].reshape(lead + (3, 3))
-        parts.append(tgt[..., T["acceleration"].stop :])  # estimate mode: the target filter's 1-sigma
-    target_error = rot(((rel_target + offset) * pinned)[..., None, :]).reshape(lead + (3,)) * POSITION_SCALE
-    parts += [rot(target_vectors).reshape(lead + (-1,)), target_error / POSITION_SCALE, _slog(target_error)]
-    if layout.n_neighbors:
-        linked = nb[..., N["mask"]]
-        kinematics = nb[..., N.start("rel_position") : N["rel_offset"].stop]
-        vectors = rot(kinematics.reshape(nb.shape[:-1] + (3, 3)).reshape(lead + (-1, 3)))
-        implied = rot(nb[..., N["rel_position"]] - nb[..., N["rel_offset"]]) * POSITION_SCALE * linked
-        parts += [linked.reshape(lead + (-1,)), vectors.reshape(lead + (-1,)), (implied / POSITION_SCALE).reshape(lead + (-1,)),
-                  _slog(implied).reshape(lead + (-1,)), nb[..., N["rel_offset"].stop :].reshape(lead + (-1,))]
-    return np.concatenate(parts, axis=-1).astype(np.float32)
 
 
 class FeatureObservations(VecEnvWrapper):
@@ -336,22 +175,12 @@ class _SuperSuitSeeding(VecEnvWrapper):
         return self.venv.step_wait()
 
 
-SHAPINGS = ("log", "none")
-
 
 class PotentialShaping(VecEnvWrapper):
-    """Potential-based reward shaping (Ng, Harada & Russell 1999) for training only.
-
-    Adds ``F = gamma * Phi(s') - Phi(s)`` to every agent's reward, with ``Phi(s) = -scale * log(1 +
-    d / 1 m)`` of its true distance to slot ``d`` (``Phi = 0`` at a termination; a time-limit
-    truncation keeps ``Phi(s')``, as SB3 bootstraps there). Shaping of this form leaves the optimal
-    policies of the env's reward unchanged; it only changes how the learning signal is spread:
-    the env's ``-d / 100`` per step gives the same signal for a metre gained at 200 m as at 2 m, so
-    the approach phase drowns the tracking phase in PPO's normalised advantages, while ``Phi`` pays
-    ``scale * log((1 + d) / (1 + d'))``, large where precision is won. Needs the native vector env
-    (:class:`~uav_pursuit_env.envs.vector.PursuitVecEnv`), whose world gives the true distances; the
-    evaluation always reports the env's own reward.
-    """
+    """Training-only potential-based reward shaping (:mod:`baselines.shaping`) of every sub-env's
+    reward. Needs the native vector env (:class:`~uav_pursuit_env.envs.vector.PursuitVecEnv`), whose
+    world gives the true distances to slot; time-limit truncations keep ``Phi(s')`` (SB3 bootstraps
+    there)."""
 
     def __init__(self, venv: VecEnv, gamma: float, scale: float = 1.0) -> None:
         super().__init__(venv)
@@ -369,7 +198,7 @@ class PotentialShaping(VecEnvWrapper):
         self._phi = np.zeros(self.num_envs)
 
     def _potential(self, distance: np.ndarray) -> np.ndarray:
-        return -self.scale * np.log1p(distance.reshape(-1))
+        return potential(distance.reshape(-1), self.scale)
 
     def _distances_now(self) -> np.ndarray:
         world = self.base.world
@@ -384,7 +213,7 @@ class PotentialShaping(VecEnvWrapper):
         obs, rewards, dones, infos = self.venv.step_wait()
         phi_next = self._potential(self.base.last_info.distance_to_slot)  # before any auto-reset
         terminal = dones & ~np.array([info.get("TimeLimit.truncated", False) for info in infos])
-        shaped = rewards + np.where(terminal, 0.0, self.gamma * phi_next) - self._phi
+        shaped = shaped_reward(rewards, self._phi, phi_next, terminal, self.gamma)
         self._phi = self._potential(self._distances_now())  # the new episodes' start where reset
         return obs, shaped.astype(rewards.dtype), dones, infos
 
@@ -399,10 +228,9 @@ def make_vec_env(scenario: str = DEFAULT_SCENARIO, n_envs: int = 8, seed: int | 
     controller's (:mod:`uav_pursuit_env.envs.wrappers`). Wrapped, for ``features="egocentric"``, in
     :class:`FeatureObservations`.
     """
-    check_choice(vec, VEC_BACKENDS, "vec")
-    check_choice(features, FEATURES, "features")
-    if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
-        raise ValueError(f"n_envs (episodes stepped together) must be a positive integer, got {n_envs!r}")
+    choice("vec", vec, VEC_BACKENDS)
+    choice("features", features, FEATURES)
+    positive_int("n_envs (episodes stepped together)", n_envs)
     if vec == "native":
         from uav_pursuit_env.envs.vector import PursuitVecEnv
 
@@ -421,22 +249,21 @@ def make_vec_env(scenario: str = DEFAULT_SCENARIO, n_envs: int = 8, seed: int | 
         if seed is not None:
             venv.seed(seed)
     if features == "egocentric":
-        venv = FeatureObservations(venv, observation_layout(make_scenario(scenario, **overrides)))
+        venv = FeatureObservations(venv, ObservationLayout.for_scenario(make_scenario(scenario, **overrides)))
     return venv
 
 
 def normalize(venv: VecEnv, gamma: float, obs_norm: Mapping[str, Any] | None = None) -> VecNormalize:
     """``VecNormalize`` (observations and rewards) around ``venv``; ``obs_norm`` restores saved statistics."""
-    norm = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=gamma, clip_obs=CLIP_OBS)
+    norm = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=gamma, clip_obs=CLIP)
     if obs_norm is not None:
-        rms = norm.obs_rms
-        rms.mean = np.asarray(obs_norm["mean"], dtype=np.float64)
-        rms.var = np.asarray(obs_norm["var"], dtype=np.float64)
-        rms.count = float(obs_norm.get("count", 1e4))
+        saved, rms = Statistics.from_dict(obs_norm), norm.obs_rms
+        rms.mean, rms.var, rms.count = saved.mean, saved.var, saved.count
         if rms.mean.shape != venv.observation_space.shape:
             raise ValueError(f"saved observation statistics have shape {rms.mean.shape}, the env's "
                              f"observations {venv.observation_space.shape}")
     return norm
+
 
 
 def default_hyperparameters(algo: str, residual: bool = False) -> dict[str, Any]:
@@ -452,7 +279,7 @@ def default_hyperparameters(algo: str, residual: bool = False) -> dict[str, Any]
     and orbit their slots. Residual policies start narrower still, so that early corrections do
     not wreck the scripted controller they correct.
     """
-    check_choice(algo, ALGORITHMS, "algo")
+    choice("algo", algo, ALGORITHMS)
     if algo == "ppo":
         return {"n_steps": 512, "batch_size": 2048, "n_epochs": 10, "gamma": 0.99, "gae_lambda": 0.95,
                 "learning_rate": 5e-4, "lr_schedule": "constant", "clip_range": 0.2, "ent_coef": 0.0,
@@ -501,7 +328,7 @@ def _train_freq(name: str, value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         if len(value) != 2:
             raise ValueError(f"{name} must be a number of steps or [n, 'step' | 'episode'], got {value!r}")
-        return [number(name, value[0], 1, integer=True), check_choice(value[1], ("step", "episode"), f"{name} unit")]
+        return [number(name, value[0], 1, integer=True), choice(f"{name} unit", value[1], ("step", "episode"))]
     return number(name, value, 1, integer=True)
 
 
@@ -536,7 +363,7 @@ def _target_entropy(name: str, value: Any) -> Any:
 _COMMON: dict[str, Check] = {
     "learning_rate": _real(0.0, low_open=True), "gamma": _real(0.0, 1.0), "batch_size": _integer(1),
     "use_sde": _flag, "sde_sample_freq": _integer(-1), "stats_window_size": _integer(1), "policy_kwargs": _keywords,
-    "lr_schedule": lambda name, value: check_choice(value, LR_SCHEDULES, name),
+    "lr_schedule": lambda name, value: choice(name, value, LR_SCHEDULES),
 }
 #: Per algorithm, every hyperparameter ``--hp`` may set and its check; build_model's own keys
 #: (``speed_log_std``, ``lr_schedule``) besides SB3's constructor arguments.
@@ -561,7 +388,7 @@ def check_hyperparameters(algo: str, hyperparameters: Mapping[str, Any], sub_env
     """``hyperparameters`` checked key by key against ``algo``'s constructor signature and the
     ranges of :data:`HYPERPARAMETERS`, for a vector env of ``sub_envs`` sub-envs; a
     ``ValueError`` / ``TypeError`` names the key (``source`` prefixes it). Returns a copy."""
-    cls = ALGORITHMS[check_choice(algo, ALGORITHMS, "algo")]
+    cls = ALGORITHMS[choice("algo", algo, ALGORITHMS)]
     table = HYPERPARAMETERS[algo]
     signature = [k for k in inspect.signature(cls.__init__).parameters if k not in MANAGED]
     out = {}
@@ -592,10 +419,10 @@ def rollout_timesteps(algo: str, hyperparameters: Mapping[str, Any], sub_envs: i
 def build_model(algo: str, venv: VecEnv, hyperparameters: Mapping[str, Any], seed: int | None = 0,
                 device: str = "cpu", tensorboard_log: str | None = None) -> BaseAlgorithm:
     """A fresh SB3 model (``"MlpPolicy"``) on ``venv`` (see :func:`default_hyperparameters` for the extra keys)."""
-    cls = ALGORITHMS[check_choice(algo, ALGORITHMS, "algo")]
+    cls = ALGORITHMS[choice("algo", algo, ALGORITHMS)]
     hyper = copy.deepcopy(dict(hyperparameters))  # SB3 writes into policy_kwargs
     speed_log_std = hyper.pop("speed_log_std", None)
-    schedule = check_choice(hyper.pop("lr_schedule", "constant"), LR_SCHEDULES, "lr_schedule")
+    schedule = choice("lr_schedule", hyper.pop("lr_schedule", "constant"), LR_SCHEDULES)
     if schedule == "linear":
         initial = float(hyper["learning_rate"])
         hyper["learning_rate"] = lambda progress_remaining: progress_remaining * initial
@@ -608,12 +435,12 @@ def build_model(algo: str, venv: VecEnv, hyperparameters: Mapping[str, Any], see
     return model
 
 
+
 def _obs_norm_of(model: BaseAlgorithm) -> dict[str, Any] | None:
     norm = unwrap_vec_normalize(model.get_env()) if model.get_env() is not None else None
     if norm is None or not norm.norm_obs:
         return None
-    return {"mean": norm.obs_rms.mean.tolist(), "var": norm.obs_rms.var.tolist(), "count": float(norm.obs_rms.count),
-            "epsilon": norm.epsilon, "clip": norm.clip_obs}
+    return Statistics(norm.obs_rms.mean, norm.obs_rms.var, norm.obs_rms.count, norm.epsilon, norm.clip_obs).to_dict()
 
 
 def save_policy(model: BaseAlgorithm, path: str | Path, config: PolicyConfig) -> Path:
@@ -629,7 +456,7 @@ def save_policy(model: BaseAlgorithm, path: str | Path, config: PolicyConfig) ->
     config = dataclasses.replace(config, obs_norm=_obs_norm_of(model))
     with zipfile.ZipFile(buffer, "a") as archive:
         archive.writestr(CONFIG_ENTRY, config.to_json())
-    return atomic_write(path, buffer.getvalue())
+    return rundir.atomic_write(path, buffer.getvalue())
 
 
 def load_model(path: str | Path, device: str = "cpu", env: VecEnv | None = None) -> tuple[BaseAlgorithm, PolicyConfig]:
@@ -639,7 +466,7 @@ def load_model(path: str | Path, device: str = "cpu", env: VecEnv | None = None)
     deserialise) raises a ``ValueError`` naming it. Loading runs the pickles in the file: load only
     what you trust."""
     config = read_config(path)
-    cls = ALGORITHMS[check_choice(config.algo, ALGORITHMS, f"{path}: algo")]
+    cls = ALGORITHMS[choice(f"{path}: algo", config.algo, ALGORITHMS)]
     try:
         return cls.load(path, device=device, env=env), config
     except Exception as exc:  # whatever a damaged archive makes SB3, torch or pickle raise
@@ -665,14 +492,17 @@ class SB3Policy(BatchPolicy):
 
     ``act(observations: dict[agent, obs]) -> dict[agent, action]`` for one PettingZoo episode and
     ``act_batch(obs (B, N, D)) -> (B, N, A)``; deterministic (the distribution's mode) by default.
-    Observations are normalised with the training statistics: ``obs_rms`` is a live
-    ``RunningMeanStd`` (a model being trained) or None, else ``config.obs_norm`` is used.
+    Observations are normalised with the training statistics
+    (:class:`~baselines.normalisation.Statistics`): ``obs_rms`` is a live ``RunningMeanStd`` (a
+    model being trained) or None, else ``config.obs_norm`` is used. ``overrides`` are the scenario
+    overrides it was trained with.
     """
 
     def __init__(self, model: BaseAlgorithm, config: PolicyConfig, deterministic: bool = True,
                  obs_rms: RunningMeanStd | None = None, name: str | None = None) -> None:
         self.model = model
         self.config = config
+        self.overrides = dict(config.overrides)
         self.deterministic = deterministic
         self.name = name or (config.algo + (" residual" if config.residual_scale is not None else ""))
         self.residual_scale = config.residual_scale
@@ -683,18 +513,19 @@ class SB3Policy(BatchPolicy):
         self.input_dim = int(model.observation_space.shape[0])
         self.action_dim = int(config.layout["action_dim"])
         self.agents = agent_names(self.n)
-        self._rms = obs_rms
-        norm = config.obs_norm
-        if obs_rms is None and norm is not None:
-            self._rms = RunningMeanStd(shape=(self.input_dim,))
-            self._rms.mean = np.asarray(norm["mean"], dtype=np.float64)
-            self._rms.var = np.asarray(norm["var"], dtype=np.float64)
-        self._epsilon = float(norm["epsilon"]) if norm else 1e-8
-        self._clip = float(norm["clip"]) if norm else CLIP_OBS
+        self._live = obs_rms
+        self._saved = None if config.obs_norm is None else Statistics.from_dict(config.obs_norm)
         expected = config.network_input(np.zeros((1, self.obs_dim))).shape[1:]
         if model.observation_space.shape != expected:
             raise ValueError(f"model input space {model.observation_space.shape} does not match its config "
                              f"(layout {self.obs_dim}, features {config.features!r} -> {expected})")
+
+    def _statistics(self) -> Statistics | None:
+        """The statistics the inputs are normalised with now (a live model's current ones)."""
+        if self._live is None:
+            return self._saved
+        saved = self._saved or Statistics(self._live.mean, self._live.var, self._live.count)
+        return Statistics(self._live.mean, self._live.var, self._live.count, saved.epsilon, saved.clip)
 
     def reset(self) -> None:
         """A residual policy forgets its scripted controller's state; a plain one is stateless."""
@@ -706,8 +537,9 @@ class SB3Policy(BatchPolicy):
         if obs.ndim != 3 or obs.shape[1:] != (self.n, self.obs_dim):
             raise ValueError(f"obs must have shape (B, {self.n}, {self.obs_dim}), got {obs.shape}")
         flat = self.config.network_input(obs.reshape(-1, self.obs_dim)).astype(np.float64)
-        if self._rms is not None:
-            flat = np.clip((flat - self._rms.mean) / np.sqrt(self._rms.var + self._epsilon), -self._clip, self._clip)
+        statistics = self._statistics()
+        if statistics is not None:
+            flat = statistics.normalise(flat)
         with one_torch_thread():
             actions, _ = self.model.predict(flat.astype(np.float32), deterministic=self.deterministic)
         actions = np.asarray(actions, dtype=np.float32).reshape(obs.shape[0], self.n, self.action_dim)
@@ -724,3 +556,251 @@ def load_policy(path: str | Path, scenario: Scenario | None = None, device: str 
         check_layout(config, scenario, f"model {str(path)!r}")
     model, config = load_model(path, device=device)
     return SB3Policy(model, config, deterministic=deterministic)
+
+# ---------------------------------------------------------------------------------------------
+# a train.py run
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SB3Options(ResidualOptions):
+    """The options of ``train.py --backend sb3`` besides the common ones (see train.py's docstring)."""
+
+    n_envs: int | None = option(None, f"episodes stepped together; sub-envs = n_envs x chasers "
+                                      f"(sb3 default: {DEFAULT_N_ENVS})", type=int)
+    val_episodes: int = option(8, "episodes per validation during training (default: 8)", type=int)
+    vec: str = option("native", "sb3: native (PursuitVecEnv) or supersuit (ParallelEnv via SuperSuit) "
+                                "(default: native)")
+    features: str = option("egocentric", "sb3: network input: egocentric (heading-frame relative vectors and slot "
+                                         "errors) or raw (default: egocentric)")
+    shaping: str | None = option(None, "sb3: training-only potential-based reward shaping: log or none (default: "
+                                       "log with --vec native, none with supersuit, which cannot see the true distances)")
+    shaping_scale: float = option(1.0, "sb3: scale of the shaping potential (default: 1)", type=float)
+    eval_freq: int | None = option(None, f"sb3: timesteps between validations, whole rollouts (default: 1/{VALIDATIONS}"
+                                         f" of the run)", type=count)
+    checkpoint_freq: int | None = option(None, f"timesteps between checkpoints, whole rollouts (default: "
+                                               f"1/{rundir.CHECKPOINTS} of the run)", type=count)
+    resume: Path | None = option(None, "a model saved by train.py (.zip) to start a new run from", type=Path)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        choice("--vec", self.vec, VEC_BACKENDS)
+        choice("--features", self.features, FEATURES)
+        choice("--shaping", self.shaping_kind, SHAPINGS)
+        if self.shaping_kind != "none" and self.vec != "native":
+            raise ValueError(f"--shaping {self.shaping_kind} needs --vec native (it reads the true distances from the "
+                             "batched world); use --shaping none with --vec supersuit")
+        if not (np.isfinite(self.shaping_scale) and self.shaping_scale > 0):
+            raise ValueError(f"--shaping-scale must be a positive number, got {self.shaping_scale!r}")
+        if self.n_envs is not None:
+            positive_int("--n-envs", self.n_envs)
+        positive_int("--val-episodes", self.val_episodes)
+        for name in ("eval_freq", "checkpoint_freq"):
+            if getattr(self, name) is not None:
+                timesteps(f"--{name.replace('_', '-')}", getattr(self, name))
+
+    @property
+    def shaping_kind(self) -> str:
+        """``--shaping``, by default ``log`` with the native vector env (it sees the true distances)."""
+        return self.shaping or ("log" if self.vec == "native" else "none")
+
+
+@dataclass(frozen=True)
+class SB3Job:
+    """A prepared SB3 run: its config (``train`` holds the run's settings), the normalised vector
+    env and the model built on it, the policy's label and the agent timesteps it starts from."""
+
+    config: PolicyConfig
+    venv: VecNormalize
+    model: BaseAlgorithm
+    label: str
+    start: int
+
+
+def prepare(request: Request, options: SB3Options) -> Prepared:
+    """Check every argument of an SB3 run and build its env and model (anything SB3 refuses at
+    construction is a ``ValueError`` here); nothing is written."""
+    algo = request.algo
+    requested = timesteps("--timesteps", DEFAULT_TIMESTEPS[algo] if request.timesteps is None else request.timesteps)
+    n_envs = DEFAULT_N_ENVS[algo] if options.n_envs is None else options.n_envs
+    device = torch_device(request.device)
+    scenario = make_scenario(request.scenario, **request.overrides)
+    sub_envs = n_envs * scenario.n_chasers
+    hyper = default_hyperparameters(algo, options.residual)
+    hyper.update(request.hyperparameters)
+    hyper = check_hyperparameters(algo, hyper, sub_envs)
+    start = _check_resume_model(options, scenario) if options.resume is not None else 0
+    rollout = rollout_timesteps(algo, hyper, sub_envs)
+    schedule = _schedule(algo, options, hyper, requested, rollout, start, request.continuing)
+    residual = "-residual" if options.residual else ""
+    logdir, plan = request.plan(f"{algo}{residual}-{request.scenario}-{request.overrides['obs_mode']}-s{request.seed}")
+    train = {"timesteps": schedule["timesteps"], "requested_timesteps": requested, "n_envs": n_envs,
+             "seed": request.seed, "vec": options.vec, "device": device, "threads": request.threads,
+             "shaping": options.shaping_kind, "shaping_scale": options.shaping_scale,
+             "resume": None if options.resume is None else str(options.resume), "eval_freq": schedule["eval_freq"],
+             "checkpoint_freq": schedule["checkpoint_freq"], "val_episodes": options.val_episodes}
+    config = make_config(algo, request.scenario, request.overrides, hyper, train, options.features, options.scale)
+    label = f"{algo.upper()}{' residual' if options.residual else ''}"
+    venv, model = _build(config)
+    return Prepared(plan, label, config.scenario, config.overrides, json.loads(config.to_json()), request.seed,
+                    config.versions, requested, start, start + schedule["timesteps"], SB3Job(config, venv, model, label, start),
+                    tuple(schedule["notes"]))
+
+
+def _check_resume_model(options: SB3Options, scenario: Scenario) -> int:
+    """Check the ``--resume`` model against the run's arguments and load it whole (a damaged file
+    is refused here, before the logdir exists); returns the agent timesteps it was trained for."""
+    source = f"--resume {str(options.resume)!r}"
+    saved = read_config(options.resume)
+    check_layout(saved, scenario, source)
+    if saved.features != options.features:
+        raise ValueError(f"{source} takes {saved.features!r} features, but --features is {options.features!r}")
+    if saved.residual_scale != options.scale:
+        trained = "no residual" if saved.residual_scale is None else f"residual scale {saved.residual_scale}"
+        raise ValueError(f"{source} was trained with {trained}; pass the same --residual/--residual-scale")
+    model, _ = load_model(options.resume, device="cpu")
+    return int(model.num_timesteps)
+
+
+def _schedule(algo: str, options: SB3Options, hyper: Mapping[str, Any], requested: int, rollout: int, start: int,
+              continuing: rundir.Plan | None) -> dict[str, Any]:
+    """Timesteps to train in this session and the checkpoint and validation frequencies, in whole
+    rollouts of ``rollout`` agent timesteps (what SB3 trains in); ``notes`` say what was rounded."""
+    unit = f"{algo.upper()} trains in whole rollouts of {rollout:,} agent timesteps"
+    total = whole_rollouts(requested, rollout)
+    notes = [] if total == requested else [f"--timesteps {requested:,} -> {total:,}: {unit}"]
+    if algo == "sac" and start == 0 and total <= hyper.get("learning_starts", 100):
+        raise ValueError(f"--timesteps {requested:,} is not more than SAC's learning_starts "
+                         f"({hyper.get('learning_starts', 100):,}): no gradient step would be taken; "
+                         f"pass more --timesteps or a smaller --hp learning_starts")
+    freqs = {}
+    for key, flag, parts in (("eval_freq", "--eval-freq", VALIDATIONS),
+                             ("checkpoint_freq", "--checkpoint-freq", rundir.CHECKPOINTS)):
+        given = getattr(options, key)
+        freqs[key] = whole_rollouts(given if given is not None else -(-total // parts), rollout)
+        if given is not None and freqs[key] != given:
+            notes.append(f"{flag} {given:,} -> {freqs[key]:,}: {unit}")
+    if continuing is not None:  # the rest of the run being resumed
+        total = max(0, continuing.manifest["timesteps"]["target"] - start)
+        notes = []
+    return {"timesteps": total, "notes": notes, **freqs}
+
+
+def _build(config: PolicyConfig) -> tuple[VecNormalize, BaseAlgorithm]:
+    """The normalised (and shaped) vector env of ``config`` and the model on it, new or from the
+    ``--resume`` model; what SB3 and torch refuse of the hyperparameters is a ``ValueError``."""
+    tr = config.train
+    torch.set_num_threads(tr["threads"])
+    venv = make_vec_env(config.scenario, tr["n_envs"], tr["seed"], tr["vec"], config.features, config.residual_scale,
+                        **config.overrides)
+    gamma = config.hyperparameters.get("gamma", 0.99)
+    if tr["shaping"] != "none":
+        venv = PotentialShaping(venv, gamma, tr["shaping_scale"])
+    try:
+        if tr["resume"] is not None:
+            venv = normalize(venv, gamma, read_config(tr["resume"]).obs_norm)
+            model, _ = load_model(tr["resume"], device=tr["device"], env=venv)
+        else:
+            venv = normalize(venv, gamma)
+            model = build_model(config.algo, venv, config.hyperparameters, tr["seed"], tr["device"], None)
+    except (AssertionError, TypeError, ValueError, RuntimeError, KeyError) as exc:  # SB3 and torch on what --hp set
+        venv.close()
+        if tr["resume"] is not None and isinstance(exc, ValueError):
+            raise
+        raise ValueError(f"--hp: Stable-Baselines3 refused the hyperparameters: {type(exc).__name__}: {exc}") from None
+    return venv, model
+
+
+class Progress(BaseCallback):
+    """The run's callback: at every rollout boundary (the model trained on every timestep counted),
+    a checkpoint every ``checkpoint_freq`` and a validation every ``eval_freq`` timesteps; between
+    steps, it stops training once ``stop()`` says Ctrl-C asked for it (``boundary`` is then the
+    last rollout boundary, the timesteps the model was trained on)."""
+
+    def __init__(self, config: PolicyConfig, run: rundir.RunDirectory, validation: Validation,
+                 stop: Callable[[], bool]) -> None:
+        super().__init__()
+        self.config, self.run, self.validation, self.stop = config, run, validation, stop
+        self.boundary = self.last = 0
+
+    def _on_training_start(self) -> None:
+        self.boundary = self.last = int(self.num_timesteps)
+        if self.validation.last != self.boundary:
+            self._validate()
+
+    def _on_rollout_start(self) -> None:
+        self._reached(int(self.num_timesteps))
+
+    def _on_step(self) -> bool:
+        return not self.stop()
+
+    def _on_training_end(self) -> None:
+        if not self.stop():
+            self._reached(int(self.num_timesteps), final=True)
+
+    def _reached(self, timesteps: int, final: bool = False) -> None:
+        self.boundary = timesteps
+        every_checkpoint, every_validation = self.config.train["checkpoint_freq"], self.config.train["eval_freq"]
+        if timesteps // every_checkpoint > self.last // every_checkpoint:
+            save_policy(self.model, self.run.path / "checkpoints" / f"model_{timesteps}_steps.zip", self.config)
+            self.run.progress(timesteps)
+        if timesteps // every_validation > self.last // every_validation or (final and self.validation.last != timesteps):
+            self._validate()
+        self.last = timesteps
+
+    def _validate(self) -> None:
+        norm = unwrap_vec_normalize(self.training_env)
+        policy = SB3Policy(self.model, self.config, obs_rms=norm.obs_rms if norm is not None else None)
+        best = self.run.path / "best_model.zip"
+        summary = self.validation(policy, self.boundary, lambda: save_policy(self.model, best, self.config))
+        for key, (mean, _) in summary.items():
+            self.logger.record(f"eval/{key}", mean)
+        self.logger.dump(self.boundary)
+
+
+def learn(job: SB3Job, session: Session) -> Trained:
+    """Train a prepared run in ``session``'s run directory: TensorBoard logs (``tb/``), checkpoints,
+    validations, ``final_model.zip``; Ctrl-C stops it at the next step (the model is saved)."""
+    config, venv, model = job.config, job.venv, job.model
+    tr, logdir = config.train, session.run.path
+    t0 = time.time() - Validation.elapsed(logdir)
+    model.tensorboard_log = str(logdir / "tb")
+    print(f"[train] {job.label} on {config.scenario!r} ({config.overrides}), {tr['timesteps']:,} agent timesteps "
+          f"from {job.start:,}, {venv.num_envs} sub-envs ({tr['n_envs']} episodes x "
+          f"{config.layout['n_chasers']} chasers, {tr['vec']}), device {tr['device']}, logdir {logdir}", flush=True)
+    validation = Validation(logdir, job.label, config.scenario, config.overrides, tr["val_episodes"], t0, resume=True)
+    progress = Progress(config, session.run, validation, session.stop)
+    if tr["timesteps"] > 0:
+        model.learn(tr["timesteps"], callback=progress, progress_bar=session.progress_bar, tb_log_name=config.algo,
+                    reset_num_timesteps=tr["resume"] is None)
+    if session.stop():
+        model.num_timesteps = progress.boundary  # the partial rollout was not trained on
+    final = save_policy(model, logdir / "final_model.zip", config)
+    done = int(model.num_timesteps)
+    session.run.progress(done)
+    venv.close()
+    line = f"{done:,} agent timesteps, {tr['n_envs']} episodes x {config.layout['n_chasers']} chasers, seed {tr['seed']}"
+    return Trained(str(final), done, line, time.time() - t0, {"config": json.loads(config.to_json()), "timesteps": done},
+                   interrupted=session.stop())
+
+
+def continue_from(plan: rundir.Plan) -> Path:
+    """The model an unfinished run continues from: its final model if it was interrupted, else its
+    latest checkpoint."""
+    model = plan.logdir / "final_model.zip"
+    if plan.manifest["status"] != "interrupted" or not model.is_file():
+        checkpoints = sorted((plan.logdir / "checkpoints").glob("model_*_steps.zip"),
+                             key=lambda p: int(p.stem.split("_")[1]))
+        if not checkpoints:
+            raise ValueError(f"--resume: the run in {str(plan.logdir)!r} ({plan.manifest['status']}) has no saved "
+                             f"model to continue from (no final_model.zip, no checkpoints)")
+        model = checkpoints[-1]
+    return model
+
+
+def _inspect(path: Path) -> SavedModel:
+    config = read_config(path)
+    return SavedModel(config.algo, config.make_scenario())
+
+
+PPO = Learner("ppo", "sb3", "SB3", SB3Options, prepare, learn, load_policy, lambda path: path.suffix == ".zip",
+              _inspect, "Stable-Baselines3 model (.zip)", "final_model.zip", continue_from)
+SAC = dataclasses.replace(PPO, algo="sac")

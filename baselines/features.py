@@ -1,0 +1,74 @@
+"""The network input of the learned policies: the observation re-expressed in the agent's heading frame.
+
+``features="egocentric"`` policies (every learner's default) see :func:`egocentric_features` of
+their observation; ``features="raw"`` ones the observation itself. Nothing here depends on a
+learner's library: the Stable-Baselines3 wrappers, the TorchRL transform and the saved policies'
+:meth:`~baselines.policy_config.PolicyConfig.network_input` all call it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from uav_pursuit_env.sim.observations import POSITION_SCALE, ObservationLayout, ObsMode
+from uav_pursuit_env.sim.sensors import seeker_h_inverse
+
+FEATURES = ("egocentric", "raw")
+
+
+def _yaw_frame(vectors: np.ndarray, sin_chi: np.ndarray, cos_chi: np.ndarray) -> np.ndarray:
+    """World-frame vectors ``(..., K, 3)`` in the agent's heading frame (x along its course)."""
+    s, c = sin_chi[..., None], cos_chi[..., None]
+    x, y = vectors[..., 0], vectors[..., 1]
+    return np.stack((c * x + s * y, -s * x + c * y, vectors[..., 2]), axis=-1)
+
+
+def _slog(metres: np.ndarray) -> np.ndarray:
+    """Signed log compression ``sign(x) log(1 + |x| / 1 m)``: resolution at centimetres and hundreds of metres."""
+    return np.sign(metres) * np.log1p(np.abs(metres))
+
+
+def egocentric_features(obs: np.ndarray, layout: ObservationLayout) -> np.ndarray:
+    """The network input of ``features="egocentric"`` policies: ``(..., D) -> (..., F)``.
+
+    The observation re-expressed, nothing added that the agent does not observe: every relative
+    vector (target position, velocity, acceleration; each neighbour's position, velocity, offset;
+    the own offset) is rotated into the agent's heading frame, which makes the task's yaw symmetry
+    explicit; the slot errors the observation implies -- ``target - own + offset`` where pinned
+    and ``neighbour - own - (neighbour offset - own offset)`` per linked neighbour (the error that
+    neighbour's own slot would imply) -- are added in metres, plain and signed-log compressed, so
+    that both approach (hundreds of metres) and tracking (centimetres) are resolved after
+    normalisation. The absolute position is dropped (meaningless under translation). In
+    ``measurement`` mode the seeker's range/azimuth/elevation give the relative target position.
+    """
+    O, T, N = layout.own, layout.target, layout.neighbor
+    own, tgt, nb = layout.split(np.asarray(obs, dtype=np.float64))
+    lead = obs.shape[:-1]
+    sin_chi, cos_chi = own[..., O.start("sin_chi")], own[..., O.start("cos_chi")]
+
+    def rot(vectors: np.ndarray) -> np.ndarray:
+        return _yaw_frame(vectors, sin_chi, cos_chi)
+
+    offset = own[..., O["offset"]]
+    pinned = tgt[..., T["mask"]]
+    # speed and flight path, the elapsed time, then what the mode and faults append (1-sigma, flags)
+    parts = [own[..., O.start("speed") : O["cos_gamma"].stop], own[..., O["time"]], own[..., O["time"].stop :], pinned,
+             rot(offset[..., None, :]).reshape(lead + (3,))]
+    if ObsMode(layout.obs_mode) is ObsMode.MEASUREMENT:
+        scaled = np.concatenate([T.decode(tgt, name) for name in ("range", "azimuth", "elevation")], axis=-1)
+        rel_target = seeker_h_inverse(scaled) / POSITION_SCALE * pinned
+        target_vectors = rel_target[..., None, :]
+    else:
+        rel_target = tgt[..., T["rel_position"]]
+        target_vectors = tgt[..., T.start("rel_position") : T["acceleration"].stop].reshape(lead + (3, 3))
+        parts.append(tgt[..., T["acceleration"].stop :])  # estimate mode: the target filter's 1-sigma
+    target_error = rot(((rel_target + offset) * pinned)[..., None, :]).reshape(lead + (3,)) * POSITION_SCALE
+    parts += [rot(target_vectors).reshape(lead + (-1,)), target_error / POSITION_SCALE, _slog(target_error)]
+    if layout.n_neighbors:
+        linked = nb[..., N["mask"]]
+        kinematics = nb[..., N.start("rel_position") : N["rel_offset"].stop]
+        vectors = rot(kinematics.reshape(nb.shape[:-1] + (3, 3)).reshape(lead + (-1, 3)))
+        implied = rot(nb[..., N["rel_position"]] - nb[..., N["rel_offset"]]) * POSITION_SCALE * linked
+        parts += [linked.reshape(lead + (-1,)), vectors.reshape(lead + (-1,)), (implied / POSITION_SCALE).reshape(lead + (-1,)),
+                  _slog(implied).reshape(lead + (-1,)), nb[..., N["rel_offset"].stop :].reshape(lead + (-1,))]
+    return np.concatenate(parts, axis=-1).astype(np.float32)

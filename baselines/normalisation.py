@@ -1,0 +1,48 @@
+"""Observation normalisation with running statistics, as every learner saves and applies it.
+
+A network sees ``clip((x - mean) / sqrt(var + epsilon), -clip, clip)`` of its input ``x``, with
+the mean and variance of everything it saw in training. The learners keep the statistics their
+own way while training (Stable-Baselines3's ``VecNormalize``, the TorchRL learner's
+``RunningNorm`` modules); a saved model stores them in one form, :class:`Statistics` as a dict
+(``mean``, ``var``, ``count``, ``epsilon``, ``clip``), from which a loaded policy normalises.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+#: Bound of a normalised input.
+CLIP = 10.0
+#: Added to the variance before its square root.
+EPSILON = 1e-8
+
+
+@dataclass(frozen=True)
+class Statistics:
+    """Running statistics of a network's inputs: ``mean`` and ``var`` per input, the ``count`` of
+    samples they summarise, and the ``epsilon`` and ``clip`` of :meth:`normalise`."""
+
+    mean: np.ndarray | Sequence[float]
+    var: np.ndarray | Sequence[float]
+    count: float
+    epsilon: float = EPSILON
+    clip: float = CLIP
+
+    @classmethod
+    def from_dict(cls, saved: Mapping[str, Any], count: float = 1e4) -> Statistics:
+        """The statistics a model saved (:meth:`to_dict`); ``count`` if it holds none."""
+        return cls(np.asarray(saved["mean"], dtype=np.float64), np.asarray(saved["var"], dtype=np.float64),
+                   float(saved.get("count", count)), float(saved.get("epsilon", EPSILON)),
+                   float(saved.get("clip", CLIP)))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"mean": np.asarray(self.mean).tolist(), "var": np.asarray(self.var).tolist(), "count": float(self.count),
+                "epsilon": self.epsilon, "clip": self.clip}
+
+    def normalise(self, x: np.ndarray) -> np.ndarray:
+        """``clip((x - mean) / sqrt(var + epsilon), -clip, clip)``."""
+        return np.clip((x - self.mean) / np.sqrt(self.var + self.epsilon), -self.clip, self.clip)

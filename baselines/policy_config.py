@@ -1,0 +1,148 @@
+"""What a saved policy carries to rebuild the MDP it was trained on and to feed it observations.
+
+Every learner that saves a model file (the Stable-Baselines3 ``.zip``, the TorchRL ``.pt``) stores
+a :class:`PolicyConfig` in it as JSON: algorithm, scenario and overrides, observation layout,
+hyperparameters, training settings, the observation-normalisation statistics and the package
+versions. A model file alone can then be evaluated or trained further, and a model trained for
+another observation layout is refused with a clear error (:func:`check_layout`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS, Scenario, make_scenario
+from uav_pursuit_env.sim.actions import COMMAND_DIM
+from uav_pursuit_env.sim.observations import ObservationLayout, ObsMode
+
+from .checks import choice
+from .features import FEATURES, egocentric_features
+
+FORMAT = 2
+#: Scenario fields a saved policy may override (JSON scalars; they define the MDP it was trained on).
+OVERRIDABLE = ("obs_mode", "max_steps", "message_dim")
+
+
+def layout_of(scenario: Scenario) -> dict[str, Any]:
+    """What a policy's input and output look like in ``scenario``: the :class:`ObservationLayout`
+    fields (chasers, observation mode, message width, ...) and the observation and action dimensions."""
+    layout = ObservationLayout.for_scenario(scenario)
+    return {**_fields(layout), "observation_dim": layout.size, "action_dim": COMMAND_DIM + scenario.message_dim}
+
+
+def _fields(layout: ObservationLayout) -> dict[str, Any]:
+    """The fields of ``layout`` as JSON values (the observation mode as its name)."""
+    return {**dataclasses.asdict(layout), "obs_mode": ObsMode(layout.obs_mode).value}
+
+
+def _describe(layout: Mapping[str, Any]) -> str:
+    return (f"{layout['n_chasers']} chasers, obs_mode={layout['obs_mode']!r}, message_dim={layout['message_dim']} "
+            f"-> observation ({layout['observation_dim']},), action ({layout['action_dim']},)")
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """Everything needed to rebuild the MDP a policy was trained on and to feed it observations.
+
+    ``scenario`` is a preset name and ``overrides`` the :data:`OVERRIDABLE` fields changed from it;
+    ``residual_scale`` is ``None`` or the scale of a residual policy's correction of the scripted
+    controller (:mod:`uav_pursuit_env.envs.wrappers`: what its actions mean);
+    ``layout`` is :func:`layout_of` the resulting scenario; ``features`` the network input
+    (:data:`~baselines.features.FEATURES`: ``"egocentric"``, see
+    :func:`~baselines.features.egocentric_features`, or ``"raw"``); ``obs_norm`` the observation
+    statistics (:class:`~baselines.normalisation.Statistics` as a dict) or None; ``train``
+    free-form training settings (train.py records its arguments there); ``versions`` the packages
+    that trained it.
+    """
+
+    algo: str
+    scenario: str
+    overrides: dict[str, Any]
+    layout: dict[str, Any]
+    hyperparameters: dict[str, Any] = field(default_factory=dict)
+    train: dict[str, Any] = field(default_factory=dict)
+    obs_norm: dict[str, Any] | None = None
+    versions: dict[str, str] = field(default_factory=dict)
+    features: str = "egocentric"
+    residual_scale: float | None = None
+
+    @classmethod
+    def create(cls, algo: str, scenario: str = DEFAULT_SCENARIO, overrides: Mapping[str, Any] | None = None,
+               hyperparameters: Mapping[str, Any] | None = None, train: Mapping[str, Any] | None = None,
+               features: str = "egocentric", residual_scale: float | None = None,
+               versions: Mapping[str, str] | None = None) -> PolicyConfig:
+        """A validated config (scenario, overrides, features, residual scale); ``layout`` is filled
+        in. The learner checks ``algo`` and ``hyperparameters``."""
+        choice("features", features, FEATURES)
+        choice("scenario", scenario, PRESETS)
+        overrides = dict(overrides or {})
+        unknown = sorted(set(overrides) - set(OVERRIDABLE))
+        if unknown:
+            raise ValueError(f"overrides may only set {list(OVERRIDABLE)}, got {unknown}")
+        sc = make_scenario(scenario, **overrides)
+        if residual_scale is not None:
+            from uav_pursuit_env.envs.wrappers import ResidualController  # imports the vector envs: only when asked
+
+            residual_scale = ResidualController(sc, residual_scale).scale  # validated
+        return cls(algo, scenario, overrides, layout_of(sc), dict(hyperparameters or {}), dict(train or {}),
+                   None, dict(versions or {}), features, residual_scale)
+
+    @property
+    def observation_layout(self) -> ObservationLayout:
+        # fields missing from an older config take the layout's defaults
+        names = {f.name for f in dataclasses.fields(ObservationLayout)}
+        return ObservationLayout(**{k: v for k, v in self.layout.items() if k in names})
+
+    def network_input(self, obs: np.ndarray) -> np.ndarray:
+        """The env's observations ``(..., D)`` as the network sees them before normalisation."""
+        obs = np.asarray(obs, dtype=np.float64)
+        if self.features == "egocentric":
+            return egocentric_features(obs, self.observation_layout)
+        return obs.astype(np.float32)
+
+    def make_scenario(self) -> Scenario:
+        return make_scenario(self.scenario, **self.overrides)
+
+    def to_json(self) -> str:
+        return json.dumps({"format": FORMAT, **dataclasses.asdict(self)}, indent=1, default=_jsonable)
+
+    @classmethod
+    def from_json(cls, text: str, source: str = "config") -> PolicyConfig:
+        data = json.loads(text)
+        if data.pop("format", None) != FORMAT:
+            raise ValueError(f"{source}: unsupported policy config format (expected {FORMAT})")
+        names = {f.name for f in dataclasses.fields(cls)}
+        missing = sorted(n for n in ("algo", "scenario", "overrides", "layout") if n not in data)
+        if missing:
+            raise ValueError(f"{source}: policy config lacks {missing}")
+        return cls(**{k: v for k, v in data.items() if k in names})
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.integer, np.floating)):
+        return value.item()
+    if isinstance(value, type):
+        return value.__name__
+    return str(value)
+
+
+def check_layout(config: PolicyConfig, scenario: Scenario, source: str = "the policy") -> None:
+    """Raise ``ValueError`` unless ``config``'s observation/action layout is ``scenario``'s."""
+    actual = layout_of(scenario)
+    saved = {**_fields(config.observation_layout), "observation_dim": config.layout["observation_dim"],
+             "action_dim": config.layout["action_dim"]}
+    if saved != actual:
+        differ = ", ".join(f"{k}: {saved.get(k)!r} vs {actual.get(k)!r}" for k in actual if saved.get(k) != actual.get(k))
+        raise ValueError(
+            f"{source} was trained for another observation layout: {_describe(saved)}; "
+            f"the env ({scenario.name!r}) has {_describe(actual)} ({differ}). Use the scenario and --obs-mode "
+            f"{saved['obs_mode']!r} it was trained with."
+        )

@@ -1,0 +1,102 @@
+"""A prepared run's life in its run directory: open it, train through its learner, evaluate, finish.
+
+:func:`train` creates (or clears, or reopens) the logdir as the run's plan says and writes its
+manifest, hands the learner a :class:`~baselines.learners.Session`, then evaluates the final model
+(:mod:`baselines.results`) and marks the run ``completed``. Ctrl-C: the first asks a learner that
+polls for it to stop at its next step -- the final model and the curve so far are kept, the run
+is marked ``interrupted`` and what to do next is printed (exit status 130) -- and a second exits at
+once (``aborted``); a learner that does not poll is interrupted at once. An error marks it ``failed``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+from uav_pursuit_env.scenarios import make_scenario
+
+from . import learners, rundir
+from .evaluate import plot_learning_curves
+from .results import report
+from .validation import CURVE
+
+
+def train(learner: learners.Learner, prepared: learners.Prepared, argv: Sequence[str], eval_episodes: int = 20,
+          progress_bar: bool = True) -> dict[str, Any]:
+    """Open the logdir (recording the command line ``argv``), train, evaluate on ``eval_episodes``
+    held-out episodes; returns the results."""
+    run = _open(learner, prepared, argv)
+    with _finishing(run, learner):
+        stopping = rundir.Interrupts(on_abort=lambda: run.finish("aborted")) if learner.stops_on_request else \
+            contextlib.nullcontext()
+        with stopping as stop:
+            session = learners.Session(run, lambda: stop is not None and stop.requested, progress_bar)
+            trained = learner.learn(prepared.job, session)
+            if trained.interrupted:
+                _stop_interrupted(run, learner)
+        scenario = make_scenario(prepared.scenario, **prepared.overrides)
+        policy = learner.load_policy(Path(trained.model), scenario=scenario, device="cpu")
+        results = report(run.path, prepared.label, learner.backend, prepared.scenario, prepared.overrides, policy,
+                         trained.model, episodes=eval_episodes, description=trained.description,
+                         train_seconds=trained.train_seconds, record=trained.record)
+        run.finish("completed")
+        return results
+
+
+def _open(learner: learners.Learner, prepared: learners.Prepared, argv: Sequence[str]) -> rundir.RunDirectory:
+    """Create the logdir as the plan says, write the manifest (status ``running``), print the headline."""
+    import uav_pursuit_env
+
+    versions = {"uav_pursuit_env": uav_pursuit_env.__version__, **prepared.versions}
+    timesteps = {"requested": prepared.requested, "target": prepared.target, "done": prepared.start}
+    run = rundir.RunDirectory.open(prepared.plan, argv, learner.backend, prepared.config, prepared.seed, versions,
+                                   timesteps)
+    print(prepared.plan.headline(), flush=True)
+    for note in prepared.notes:
+        print(f"[train] {note}", flush=True)
+    return run
+
+
+@contextlib.contextmanager
+def _finishing(run: rundir.RunDirectory, learner: learners.Learner) -> Iterator[None]:
+    """Mark the run ``interrupted`` on a Ctrl-C outside training, ``failed`` on an error."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        run.finish("interrupted")
+        _interrupted(run, learner)
+    except SystemExit:
+        raise
+    except BaseException as exc:
+        run.finish("failed", error=f"{type(exc).__name__}: {exc}")
+        raise
+
+
+def _interrupted(run: rundir.RunDirectory, learner: learners.Learner) -> None:
+    """Say what an interrupted run kept and how to go on from it, and exit with status 130."""
+    t = run.manifest["timesteps"]
+    if learner.final_model is None:
+        print(f"[train] interrupted; {learner.family} runs do not resume (checkpoints: {run.path / 'checkpoints'})",
+              flush=True)
+        raise SystemExit(rundir.INTERRUPTED_EXIT)
+    final = run.path / learner.final_model
+    kept = [str(path) for path in (final, run.path / CURVE) if path.is_file()]
+    print(f"[train] interrupted at {t['done']:,} of {t['target']:,} agent timesteps; kept "
+          f"{', '.join(kept) or 'no model yet'}. ", end="", flush=True)
+    if learner.continue_from is None:  # a new run from the model, with the run's own arguments
+        print(f"{learner.family} runs do not continue in place; train on from the model with:\n    "
+              f"{run.manifest['command']} --resume {final} --logdir NEW_DIR --timesteps {t['target'] - t['done']}",
+              flush=True)
+    else:
+        print(f"Resume with:\n    python train.py --logdir {run.path} --resume", flush=True)
+    raise SystemExit(rundir.INTERRUPTED_EXIT)
+
+
+def _stop_interrupted(run: rundir.RunDirectory, learner: learners.Learner) -> None:
+    """After a Ctrl-C saved the final model: plot the curve so far, mark the run, exit (130)."""
+    if (run.path / CURVE).is_file():
+        plot_learning_curves([run.path], run.path / "learning_curve.png")
+    run.finish("interrupted")
+    _interrupted(run, learner)

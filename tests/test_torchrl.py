@@ -484,3 +484,32 @@ def test_ctrl_c_stops_a_mappo_run_after_the_iteration_and_saves_it(tmp_path):
     assert f"--resume {logdir / 'final_model.pt'} --logdir NEW_DIR --timesteps {76800 - done}" in out
     assert (logdir / "learning_curve.png").is_file() and not (logdir / "results.json").exists()
 
+
+#: ``python -c WITHOUT_SB3 MODULE ARGS`` runs ``python -m MODULE ARGS`` where Stable-Baselines3 cannot be imported.
+WITHOUT_SB3 = """
+import runpy, sys
+
+sys.modules["stable_baselines3"] = None  # as if not installed: importing it fails, importlib.util.find_spec finds none
+module, sys.argv = sys.argv[1], sys.argv[1:]
+runpy.run_module(module, run_name="__main__")
+imported = sorted(m for m, v in sys.modules.items() if v is not None and m.startswith(("stable_baselines3",
+                                                                                      "baselines.learners.sb3")))
+assert not imported, imported
+"""
+
+
+def test_mappo_trains_and_evaluates_without_stable_baselines3(tmp_path):
+    import json
+    import os
+
+    logdir = tmp_path / "run"
+    env = {**os.environ, "MPLBACKEND": "Agg", "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+    out = subprocess.run([sys.executable, "-c", WITHOUT_SB3, "train", "--algo", "mappo", "--timesteps", "768",
+                          "--logdir", str(logdir), *TRAIN_PY], cwd=ROOT, env=env, capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert json.loads((logdir / "run.json").read_text())["status"] == "completed"
+    assert (logdir / "final_model.pt").is_file() and (logdir / "results.md").is_file()
+    out = subprocess.run([sys.executable, "-c", WITHOUT_SB3, "baselines.evaluate", "--policy", str(logdir / "final_model.pt"),
+                          "--episodes", "1"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0 and "| MAPPO |" in out.stdout, out.stderr

@@ -19,8 +19,8 @@ from typing import Any
 
 from uav_pursuit_env.checks import positive_int
 
-#: The most agent timesteps a run may ask for: about two weeks at the ~10k agent timesteps/s of
-#: PPO on two cores; more cannot finish, and its validations and checkpoints would never come.
+#: The most agent timesteps a run may ask for: weeks of training at the throughputs the README
+#: measures; more cannot finish, and its validations and checkpoints would never come.
 MAX_TIMESTEPS = 10**10
 
 

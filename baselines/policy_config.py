@@ -42,7 +42,7 @@ def _fields(layout: ObservationLayout) -> dict[str, Any]:
 
 
 def _describe(layout: Mapping[str, Any]) -> str:
-    return (f"{layout['n_chasers']} chasers, obs_mode={layout['obs_mode']!r}, message_dim={layout['message_dim']} "
+    return (f"{layout['n_chasers']} chasers, obs_mode={str(layout['obs_mode'])!r}, message_dim={layout['message_dim']} "
             f"-> observation ({layout['observation_dim']},), action ({layout['action_dim']},)")
 
 
@@ -144,5 +144,5 @@ def check_layout(config: PolicyConfig, scenario: Scenario, source: str = "the po
         raise ValueError(
             f"{source} was trained for another observation layout: {_describe(saved)}; "
             f"the env ({scenario.name!r}) has {_describe(actual)} ({differ}). Use the scenario and --obs-mode "
-            f"{saved['obs_mode']!r} it was trained with."
+            f"{str(saved['obs_mode'])!r} it was trained with."
         )

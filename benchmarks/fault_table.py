@@ -1,4 +1,4 @@
-"""The scripted policy under every fault type: the README's robustness table.
+"""The scripted policy under every fault type: the robustness table of docs/estimation.md.
 
 Run ``python benchmarks/fault_table.py`` (about 10 minutes on one core; ``--quick``: one seed,
 4 episodes per case). For each case, B episodes of the default cooperative scenario

@@ -101,24 +101,8 @@ def imported_names(module: str, nodes) -> set[str]:
 
 def imports(module: str) -> set[str]:
     """Repository modules ``module`` imports explicitly (module level or inside functions)."""
-    path = MODULES[module]
-    package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
-    found = set()
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            names = [a.name for a in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")
-                base = base[: len(base) - node.level + 1]
-                stem = ".".join(base + ([node.module] if node.module else []))
-            else:
-                stem = node.module or ""
-            names = [f"{stem}.{a.name}" if f"{stem}.{a.name}" in MODULES else stem for a in node.names]
-        else:
-            continue
-        found.update(n for n in names if n in MODULES and n != module)
-    return found
+    tree = ast.parse(MODULES[module].read_text())
+    return {n for n in imported_names(module, ast.walk(tree)) if n in MODULES and n != module}
 
 
 GRAPH = {m: imports(m) for m in MODULES}

@@ -55,10 +55,35 @@ def test_render(monkeypatch):
 def test_registries():
     import pettingzoo
 
-    par = pettingzoo.make("parallel", "uav_pursuit_env/Pursuit-v0", obs_mode="truth")
+    par = pettingzoo.make("parallel", "uav_pursuit_env/Cooperative-v0", obs_mode="truth")
     assert isinstance(par, uav_pursuit_env.PursuitParallelEnv)
     single = gymnasium.make("uav_pursuit_env/Pursuit-v0")
     assert single.observation_space.shape == single.reset(seed=0)[0].shape
+
+
+def test_different_envs_have_different_ids():
+    """PettingZoo's id makes the cooperative team, Gymnasium's the single chaser."""
+    import pettingzoo
+
+    assert uav_pursuit_env.PETTINGZOO_ID != uav_pursuit_env.GYM_ID
+    par = pettingzoo.make("parallel", uav_pursuit_env.PETTINGZOO_ID)
+    aec = pettingzoo.make("aec", uav_pursuit_env.PETTINGZOO_ID, max_steps=50)
+    assert isinstance(par, uav_pursuit_env.PursuitParallelEnv) and par.scenario == uav_pursuit_env.make_scenario()
+    assert aec.unwrapped.scenario == uav_pursuit_env.make_scenario(max_steps=50) and len(aec.possible_agents) == 3
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # Gymnasium's id is not deprecated
+        assert gymnasium.make(uav_pursuit_env.GYM_ID).unwrapped.scenario.n_chasers == 1
+
+
+@pytest.mark.parametrize("kind", ["parallel", "aec"])
+def test_the_old_pettingzoo_id_still_works_and_names_the_new_one(kind):
+    import pettingzoo
+
+    with pytest.warns(DeprecationWarning, match="uav_pursuit_env/Cooperative-v0") as caught:
+        old = pettingzoo.make(kind, "uav_pursuit_env/Pursuit-v0", obs_mode="truth")
+    assert caught[0].filename == __file__  # the warning points at the caller's line
+    new = pettingzoo.make(kind, uav_pursuit_env.PETTINGZOO_ID, obs_mode="truth")
+    assert type(old) is type(new) and old.unwrapped.scenario == new.unwrapped.scenario
 
 
 def test_gymnasium_and_sb3_env_checkers():

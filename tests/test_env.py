@@ -11,7 +11,7 @@ from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parall
 from pettingzoo.test.state_test import test_state as pettingzoo_state_test
 
 import uav_pursuit_env
-from uav_pursuit_env.scenarios import EstimationConfig
+from uav_pursuit_env.scenarios import EstimationConfig, make_scenario
 from uav_pursuit_env.sim import topology as topo
 
 MODES = ["truth", "measurement", "estimate"]
@@ -23,7 +23,8 @@ def random_actions(env, rng):
 
 @pytest.mark.parametrize("mode", MODES)
 def test_parallel_api(mode):
-    env = uav_pursuit_env.parallel_env(obs_mode=mode, message_dim=2)
+    learned = 2  # channels beyond the ones the mode's estimate flow needs
+    env = uav_pursuit_env.parallel_env(obs_mode=mode, message_dim=make_scenario(obs_mode=mode).message_dim + learned)
     parallel_api_test(env, num_cycles=1000)
 
 

@@ -1,6 +1,8 @@
 """Interoperability with the libraries around the envs: observation dtypes, info dictionaries,
 rendering convention and registration, as Gymnasium, PettingZoo and their users expect them."""
 
+import importlib.util
+
 import gymnasium
 import numpy as np
 import pytest
@@ -185,6 +187,43 @@ def test_make_vec_builds_the_packages_vector_env():
     assert truncated == [False] * 4 + [True]
     team = gymnasium.make_vec(uav_pursuit_env.GYM_ID, num_envs=6, scenario="cooperative")
     assert team.num_episodes == 2 and team.n_agents == 3
+
+
+def test_every_entry_point_runs_the_one_default_task():
+    """``estimate`` mode, the three commands as the action: the task the RL table measures."""
+    import pettingzoo
+
+    default = uav_pursuit_env.make_scenario("cooperative")
+    assert default == uav_pursuit_env.make_scenario() and default.obs_mode == "estimate" and default.message_dim == 0
+    scenarios = {
+        "parallel_env": uav_pursuit_env.parallel_env().scenario,
+        "env": uav_pursuit_env.env().unwrapped.scenario,
+        "raw_env": uav_pursuit_env.raw_env().unwrapped.scenario,
+        "pettingzoo.make": pettingzoo.make("parallel", uav_pursuit_env.PETTINGZOO_ID).scenario,
+        "PursuitVecEnv": PursuitVecEnv(num_episodes=1).scenario,
+        "PursuitGymVectorEnv": PursuitGymVectorEnv(num_episodes=1).scenario,
+    }
+    if importlib.util.find_spec("torchrl") is not None:
+        from uav_pursuit_env.envs.torchrl import PursuitTorchRLEnv
+
+        scenarios["PursuitTorchRLEnv"] = PursuitTorchRLEnv().scenario
+    assert {name: sc for name, sc in scenarios.items() if sc != default} == {}
+    par = uav_pursuit_env.parallel_env()
+    assert par.action_space("chaser_0") == gymnasium.spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+
+@pytest.mark.parametrize("mode", ["estimate", "truth"])
+def test_the_default_action_is_the_three_commands_where_no_estimate_flows_over_the_broadcast(mode):
+    par = uav_pursuit_env.parallel_env(obs_mode=mode)
+    assert all(par.action_space(a) == gymnasium.spaces.Box(-1.0, 1.0, (3,), np.float32) for a in par.possible_agents)
+    assert "message" not in par.layout.neighbor
+
+
+def test_measurement_mode_sizes_the_broadcast_for_the_estimate_message():
+    from uav_pursuit_env.sim.target_estimate import ESTIMATE_MESSAGE_DIM
+
+    par = uav_pursuit_env.parallel_env(obs_mode="measurement")
+    assert par.action_space("chaser_0").shape == (3 + ESTIMATE_MESSAGE_DIM,)
 
 
 @pytest.mark.parametrize("kwargs, message", [

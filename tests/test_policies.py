@@ -12,7 +12,7 @@ from uav_pursuit_env.control import backstepping
 from uav_pursuit_env.control import consensus
 from uav_pursuit_env.sim.state import CHI, acceleration, velocity
 from uav_pursuit_env.sim.targets.inputs import THESIS_INPUT
-from uav_pursuit_env.control.scripted import ScriptedPolicy
+from uav_pursuit_env.control.scripted import MESSAGE_DIM, ScriptedPolicy
 from uav_pursuit_env.experiments.episodes import fly_batch
 from uav_pursuit_env.scenarios import EstimationConfig, make_scenario
 from uav_pursuit_env.world import PursuitWorld
@@ -32,9 +32,14 @@ def run_batch(scenario, batch, seed):
 MEASUREMENT_BOUND = 2.5
 
 
+#: Truth mode's broadcast: the policy spreads the target's velocity and acceleration over it
+#: (feedforward="estimate"); the env's default channel there is empty.
+TRUTH_CHANNEL = dict(obs_mode="truth", message_dim=MESSAGE_DIM)
+
+
 @pytest.mark.parametrize("mode, bound", [("measurement", MEASUREMENT_BOUND), ("estimate", MEASUREMENT_BOUND), ("truth", 0.25)])
 def test_scripted_policy_tracks_on_default_scenario(mode, bound):
-    scenario = make_scenario("cooperative", obs_mode=mode)
+    scenario = make_scenario("cooperative", **(TRUTH_CHANNEL if mode == "truth" else dict(obs_mode=mode)))
     d = run_batch(scenario, batch=6, seed=2024)
     last_quarter = d[3 * len(d) // 4 :].mean(axis=0)  # (B, N)
     assert np.all(np.isfinite(last_quarter))
@@ -45,7 +50,7 @@ def test_scripted_policy_tracks_on_default_scenario(mode, bound):
 def test_truth_mode_matches_core_controller_trajectory():
     """The policy through the env reproduces the core law run on the true states directly."""
     scenario = make_scenario(
-        "cooperative", obs_mode="truth", target_program=THESIS_INPUT,
+        "cooperative", **TRUTH_CHANNEL, target_program=THESIS_INPUT,
         initial=dataclasses.replace(make_scenario("cooperative").initial, position_spread=0.0,
                                     speed_spread=0.0, gamma_spread=0.0, chi_spread=0.0),
         max_steps=400,
@@ -103,7 +108,7 @@ def test_single_chaser_gym_env_tracks():
 
 def test_decentralised_agents_do_not_read_others_observations():
     """Agent i's action depends on agent i's observation only."""
-    scenario = make_scenario("cooperative", obs_mode="truth")
+    scenario = make_scenario("cooperative", **TRUTH_CHANNEL)
     world = PursuitWorld(scenario, 1)
     world.seed(0)
     obs = world.reset()
@@ -115,11 +120,24 @@ def test_decentralised_agents_do_not_read_others_observations():
     assert not np.array_equal(base[0, 1], moved[0, 1])
 
 
+def test_scripted_policy_fuses_in_measurement_mode_with_no_argument():
+    """The default broadcast of measurement mode carries the target estimates: unpinned chasers hold one."""
+    env = uav_pursuit_env.parallel_env(obs_mode="measurement")
+    policy = ScriptedPolicy(env)
+    obs, _ = env.reset(seed=1)
+    for _ in range(10):
+        obs, *_ = env.step(policy.act(obs))
+    assert env.scenario.topology.pinning.tolist() == [1, 0, 0]  # only chaser 0 measures the target
+    assert policy.sends_estimates and policy.filters.target_started.all()
+
+
 def test_policy_input_errors():
     with pytest.raises(ValueError, match="message_dim >= 54"):  # fusion sends target estimates
-        ScriptedPolicy(make_scenario("cooperative", message_dim=0))
+        ScriptedPolicy(make_scenario("cooperative", obs_mode="measurement", message_dim=0))
     with pytest.raises(ValueError, match="message_dim >= 6"):  # the thesis's flow shares velocity, acceleration
         ScriptedPolicy(make_scenario("cooperative", message_dim=0, estimation=EstimationConfig(fusion="none")))
+    with pytest.raises(ValueError, match="message_dim >= 6.*feedforward='thesis'"):  # so does truth mode's
+        ScriptedPolicy(make_scenario("cooperative", obs_mode="truth"))
     policy = ScriptedPolicy(make_scenario("cooperative"))
     with pytest.raises(ValueError, match="obs must have shape"):
         policy.act_batch(np.zeros((1, 3, 5)))

@@ -19,8 +19,10 @@ from uav_pursuit_env import scenarios
 from uav_pursuit_env.scenarios import tasks
 from uav_pursuit_env.scenarios import thesis
 from uav_pursuit_env.sim import topology as topo
+from uav_pursuit_env.control import scripted
 from uav_pursuit_env.control.backstepping import zoh_bandwidth
 from uav_pursuit_env.sim.dynamics import Model
+from uav_pursuit_env.sim.target_estimate import ESTIMATE_MESSAGE_DIM, TRACK_DIM
 from uav_pursuit_env.sim.targets.inputs import AutopilotHold, ConstantInput
 
 DEG = np.pi / 180.0
@@ -250,3 +252,62 @@ def test_thesis_lambda_matches_the_thesis_law_per_period():
     fraction = -np.expm1(-c * T) / (c * T)
     assert control_config.thesis_lambda() == pytest.approx(50.0 * fraction)
     assert isinstance(scenarios.make_scenario("thesis_3_1_case1").target_program, ConstantInput)
+
+
+# -- the broadcast's width: what the scenario's own estimate flow needs ---------------------------------
+def test_the_default_task_observes_estimates_and_its_action_is_the_three_commands():
+    sc = scenarios.make_scenario()
+    assert sc.obs_mode == "estimate" and sc.message_dim == 0
+    assert scenarios.make_scenario("cooperative", obs_mode="truth").message_dim == 0
+
+
+@pytest.mark.parametrize("overrides, width", [
+    (dict(obs_mode="measurement"), ESTIMATE_MESSAGE_DIM),  # each chaser's policy sends its target estimate
+    (dict(obs_mode="estimate"), 0),  # the env carries its filters' estimates over its links
+    (dict(obs_mode="truth"), 0),
+    (dict(obs_mode="measurement", estimation=scenarios.EstimationConfig(fusion="none")), 0),
+    (dict(obs_mode="measurement", n_chasers=1), 0),  # nobody to tell
+    (dict(obs_mode="measurement", n_chasers=5), ESTIMATE_MESSAGE_DIM),
+], ids=["measurement", "estimate", "truth", "no-fusion", "one-chaser", "five-chasers"])
+def test_message_dim_defaults_to_the_estimate_flow(overrides, width):
+    assert scenarios.make_scenario("cooperative", **overrides).message_dim == width
+
+
+def test_the_estimate_message_width_is_the_trackers_state_size():
+    n = TRACK_DIM
+    assert ESTIMATE_MESSAGE_DIM == n + n * (n + 1) // 2 == 54  # the mean, then a Cholesky factor's lower triangle
+
+
+def test_a_default_width_is_sized_again_by_replace_and_an_explicit_one_is_kept():
+    sc = scenarios.make_scenario("cooperative")
+    assert sc.replace(obs_mode="measurement").message_dim == ESTIMATE_MESSAGE_DIM
+    assert sc.replace(obs_mode="measurement").replace(obs_mode="truth").message_dim == 0
+    explicit = scenarios.make_scenario("cooperative", message_dim=7)
+    assert explicit.replace(obs_mode="truth").message_dim == 7
+    assert explicit.replace(obs_mode="measurement", message_dim=60).replace(obs_mode="truth").message_dim == 60
+    assert explicit.replace(message_dim=None).message_dim == 0
+    for width in (0, 3, ESTIMATE_MESSAGE_DIM, ESTIMATE_MESSAGE_DIM + 10):  # any width where no estimate flows over it
+        assert scenarios.make_scenario("cooperative", obs_mode="truth", message_dim=width).message_dim == width
+
+
+@pytest.mark.parametrize("width", [0, 6, ESTIMATE_MESSAGE_DIM - 1])
+def test_fusion_over_too_few_channels_is_refused_naming_the_width(width):
+    with pytest.raises(ValueError, match=rf"needs message_dim >= {ESTIMATE_MESSAGE_DIM}.*got {width}"):
+        scenarios.make_scenario("cooperative", obs_mode="measurement", message_dim=width)
+    with pytest.raises(ValueError, match=rf"needs message_dim >= {ESTIMATE_MESSAGE_DIM}"):
+        scenarios.make_scenario("cooperative", message_dim=width).replace(obs_mode="measurement")
+    fusion_off = scenarios.EstimationConfig(fusion="none")
+    assert scenarios.make_scenario("cooperative", obs_mode="measurement", message_dim=width,
+                                   estimation=fusion_off).message_dim == width
+
+
+def test_the_presets_take_the_default_width_but_section_4_2_s_consensus_channel():
+    assert scenarios.make_scenario("thesis_4_3_fixed").message_dim == ESTIMATE_MESSAGE_DIM
+    assert scenarios.make_scenario("thesis_4_3_switching").message_dim == ESTIMATE_MESSAGE_DIM
+    for name in ("thesis_4_2_topology1", "thesis_4_2_topology2", "thesis_4_2_switching3", "thesis_4_2_switching4"):
+        # truth mode: the scripted controller spreads the target's velocity and acceleration itself
+        assert scenarios.make_scenario(name).message_dim == thesis.S42_MESSAGE_DIM == scripted.MESSAGE_DIM
+    for name in THESIS_NAMES:
+        if not name.startswith("thesis_4_2"):
+            sc = scenarios.make_scenario(name)
+            assert sc.message_dim == sc.estimate_message_dim(), name

@@ -11,7 +11,7 @@ from uav_pursuit_env.envs.parallel import PursuitParallelEnv
 from uav_pursuit_env.sim.observations import POSITION_SCALE
 from uav_pursuit_env.envs.vector import PursuitGymVectorEnv, PursuitVecEnv
 
-A = PursuitParallelEnv("cooperative").action_space("chaser_0").shape[0]  # 3 commands + the message channel
+A = PursuitParallelEnv("cooperative").action_space("chaser_0").shape[0]  # the default task's: 3 commands
 TIME = 14  # index of the elapsed-fraction entry of the observation (ObservationLayout's self block)
 Z = 2  # altitude / L
 
@@ -22,13 +22,14 @@ def test_one_episode_batch_matches_parallel_env_step_for_step(mode, ground):
     par = PursuitParallelEnv("cooperative", **overrides)
     vec = PursuitVecEnv("cooperative", num_episodes=1, seed=11, **overrides)
     agents = par.possible_agents
+    width = par.action_space(agents[0]).shape[0]  # measurement mode: the estimate message too
     par_obs, _ = par.reset(seed=11)
     vec_obs = vec.reset()
     rng = np.random.default_rng(0)
     endings = []
     for _ in range(30):
         np.testing.assert_array_equal(vec_obs, np.stack([par_obs[a] for a in agents]).astype(np.float32))
-        actions = rng.uniform(-1.2, 1.2, (len(agents), A)).astype(np.float32)
+        actions = rng.uniform(-1.2, 1.2, (len(agents), width)).astype(np.float32)
         par_obs, rewards, terms, truncs, _ = par.step(dict(zip(agents, actions)))
         vec_obs, vec_rewards, dones, infos = vec.step(actions)
         np.testing.assert_array_equal(vec_rewards, np.array([rewards[a] for a in agents], dtype=np.float32))

@@ -226,14 +226,13 @@ class ScriptedPolicy:
         with the target's velocity and acceleration spread by consensus (``[v_hat / 40, a_hat / 10]``)."""
         self.fuses = (self.cooperative and sc.obs_mode.takes_readings and sc.estimation.fuses
                       and (sc.obs_mode.runs_filters or self.target_filter == "cartesian"))
+        # the scenario sizes its broadcast for the estimate messages (Scenario.estimate_message_dim)
         self.sends_estimates = self.fuses and sc.obs_mode.observes_readings
         self.shares = self.cooperative and ctrl.feedforward == "estimate" and not self.fuses
-        need, what = ((ESTIMATE_MESSAGE_DIM, "fusion sends target estimates") if self.sends_estimates else
-                      (MESSAGE_DIM, "feedforward='estimate' shares the target's velocity and acceleration")
-                      if self.shares else (0, ""))
-        if sc.message_dim < need:
-            raise ValueError(f"{what} over the broadcast channel: the scenario needs message_dim >= {need}, "
-                             f"got {sc.message_dim}")
+        if self.shares and sc.message_dim < MESSAGE_DIM:
+            raise ValueError(f"feedforward='estimate' shares the target's velocity and acceleration over the broadcast "
+                             f"channel: the scenario needs message_dim >= {MESSAGE_DIM}, got {sc.message_dim}; or fly "
+                             f"Eq. 4.7's feedforward, ControllerConfig(feedforward='thesis')")
 
     # -- public API --------------------------------------------------------------------------
     def reset(self) -> None:

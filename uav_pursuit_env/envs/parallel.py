@@ -41,7 +41,10 @@ class PursuitParallelEnv(ParallelEnv):
     switch in time. Observations contain only what an agent could know.
 
     ## Action space
-    ``Box(-1, 1, (3 + message_dim,), float32)``. For autopilot chasers (Eq. 2.1):
+    ``Box(-1, 1, (3 + message_dim,), float32)``; ``message_dim`` is by default what the scenario's
+    estimate flow needs (:class:`~uav_pursuit_env.scenarios.config.Scenario`): 0 on the default
+    task (``estimate`` mode) and in ``truth`` mode, the target-estimate message in ``measurement``
+    mode with fusion. For autopilot chasers (Eq. 2.1):
 
     | index | meaning | physical range (default) |
     |---|---|---|
@@ -59,7 +62,8 @@ class PursuitParallelEnv(ParallelEnv):
     ``Box(-1000, 1000, (D,), float32)`` (``obs_dtype="float64"``: float64), laid out by the schema of :mod:`uav_pursuit_env.sim.observations`
     (``env.layout.describe()`` lists every slice): own navigation state, the target block (masked
     unless pinned), and one slot per other chaser (masked unless linked). Modes: ``truth``
-    (complete information), ``measurement`` (GPS+IMU and seeker readings), ``estimate`` (env-run EKFs).
+    (complete information), ``measurement`` (GPS+IMU and seeker readings), ``estimate`` (env-run
+    EKFs; the default task's).
 
     ## Rewards
     Per agent: ``-distance_weight |p_i - slot_i| / distance_scale - effort_weight |a_i|^2

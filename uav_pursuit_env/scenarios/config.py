@@ -30,6 +30,7 @@ from ..sim.rewards import RewardConfig
 from ..sim.sensor_faults import SensorFaults
 from ..sim.sensors import GpsImu, NoiseConfig, Seeker, SeekerMode
 from ..sim.state import CONTROL_PERIOD
+from ..sim.target_estimate import ESTIMATE_MESSAGE_DIM
 from ..sim.targets import TARGET_PROGRAMS, THESIS_INPUT, TargetProgram, as_program
 
 #: The observation modes' values (command-line choices): :class:`~uav_pursuit_env.sim.observations.ObsMode`.
@@ -152,7 +153,15 @@ class EstimationConfig:
 
 @dataclass(frozen=True)
 class Scenario:
-    """Everything that defines an episode family. See the module docstring."""
+    """Everything that defines an episode family. See the module docstring.
+
+    ``message_dim`` is the length of the broadcast each chaser's action carries after its three
+    commands. ``None`` (the default) sizes it to the scenario's own estimate flow
+    (:meth:`estimate_message_dim`): :data:`~uav_pursuit_env.sim.target_estimate.ESTIMATE_MESSAGE_DIM`
+    in ``measurement`` mode with fusion and more than one chaser, zero otherwise. An integer sets
+    any width; in ``measurement`` mode with fusion a team needs at least the estimate message. A
+    width sized by default is sized again by :meth:`replace`, from the replaced fields.
+    """
 
     name: str
     initial: InitialConditions
@@ -172,7 +181,7 @@ class Scenario:
     max_steps: int = 400
     collision_radius: float | None = None
     ground_altitude: float | None = None
-    message_dim: int = 0
+    message_dim: int | None = None
     faults: FaultConfig | None = None
     estimation: EstimationConfig = field(default_factory=EstimationConfig)
     formation_frame: FormationFrame = FormationFrame.WORLD
@@ -212,11 +221,7 @@ class Scenario:
             raise ValueError(f"collision_radius must be None or a finite positive number, got {shown(self.collision_radius)}")
         if self.ground_altitude is not None and not np.isfinite(real("ground_altitude", self.ground_altitude)):
             raise ValueError(f"ground_altitude must be None or finite, got {shown(self.ground_altitude)}")
-        if isinstance(self.message_dim, bool) or not isinstance(self.message_dim, (int, np.integer)) or self.message_dim < 0:
-            raise ValueError(f"message_dim must be a non-negative integer, got {self.message_dim!r}")
-        if self.message_dim > MAX_MESSAGE_DIM:
-            raise ValueError(f"message_dim must be at most {MAX_MESSAGE_DIM} (every observation holds one message per "
-                             f"neighbour), got {self.message_dim:,}")
+        self._size_message()
         if not isinstance(self.chaser, VehicleModel) or not isinstance(self.target, VehicleModel):
             raise TypeError("chaser and target must be VehicleModel instances")
         program = self.target_program
@@ -238,6 +243,40 @@ class Scenario:
         if self.estimation.fuses and self.obs_mode.takes_readings and not np.any(self.topology.union().pinning > 0):
             raise ValueError("estimation.fusion needs at least one pinned agent (a chaser that measures the target); "
                              "the topology pins none: pin one, or use fusion='none'")
+
+    def _size_message(self) -> None:
+        """``message_dim`` as given, or :meth:`estimate_message_dim` for ``None``; refused past
+        :data:`MAX_MESSAGE_DIM`, or narrower than the estimate message where the estimates flow over
+        the broadcast."""
+        derived = self.message_dim is None
+        object.__setattr__(self, "_message_dim_derived", derived)
+        if derived:
+            object.__setattr__(self, "message_dim", self.estimate_message_dim())
+            return
+        if isinstance(self.message_dim, bool) or not isinstance(self.message_dim, (int, np.integer)) or self.message_dim < 0:
+            raise ValueError(f"message_dim must be a non-negative integer, got {self.message_dim!r}")
+        if self.message_dim > MAX_MESSAGE_DIM:
+            raise ValueError(f"message_dim must be at most {MAX_MESSAGE_DIM} (every observation holds one message per "
+                             f"neighbour), got {self.message_dim:,}")
+        need = self.estimate_message_dim()
+        if self.message_dim < need:
+            raise ValueError(f"estimation.fusion in measurement mode sends each chaser's target estimate over its "
+                             f"broadcast: the scenario needs message_dim >= {need} (None, the default, sizes it so), "
+                             f"got {self.message_dim}; or use estimation=EstimationConfig(fusion='none')")
+
+    def estimate_message_dim(self) -> int:
+        """The broadcast the scenario's own estimate flow needs (the default ``message_dim``).
+
+        :data:`~uav_pursuit_env.sim.target_estimate.ESTIMATE_MESSAGE_DIM` in ``measurement`` mode
+        with fusion and more than one chaser: each chaser's policy sends its target estimate to the
+        chasers that hear it (docs/dissertation.md#estimate-message). Zero otherwise: ``estimate``
+        mode's env carries its filters' estimates over its links itself; ``truth`` mode and
+        ``fusion="none"`` have no target estimate to send (a policy that spreads one of its own
+        sets its channel: the scripted policy's consensus feedforward needs
+        :data:`uav_pursuit_env.control.scripted.MESSAGE_DIM`); one chaser has nobody to tell.
+        """
+        sends = self.obs_mode.observes_readings and self.estimation.fuses and self.n_chasers > 1
+        return ESTIMATE_MESSAGE_DIM if sends else 0
 
     def _check_speed(self) -> None:
         """The fastest speed command of the action map, after the chaser's own saturation, is physical."""
@@ -303,8 +342,11 @@ class Scenario:
 
     def replace(self, **overrides) -> Scenario:
         """A copy with fields replaced; an unknown field name raises Python's ``TypeError`` ("got an
-        unexpected keyword argument"), naming it."""
+        unexpected keyword argument"), naming it. A ``message_dim`` sized by default is sized again
+        for the copy unless ``overrides`` set it."""
         check_keywords("Scenario.replace", overrides, scenario_fields())
+        if self._message_dim_derived:
+            overrides.setdefault("message_dim", None)
         return dataclasses.replace(self, **overrides)
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..sim import topology as topo
-from ..sim.target_estimate import ESTIMATE_MESSAGE_DIM
 from ..sim.targets import RandomTarget
 from .config import InitialConditions, Scenario
 
@@ -23,8 +22,9 @@ def cooperative() -> Scenario:
     target pinned into UAV 1), onboard seekers with Table 3.2 noise, GPS+IMU with Table 3.3 noise,
     formation slots on a 15 m ring around the target (so the chasers neither collide nor fly into
     the seeker's range singularity, docs/dissertation.md#formation-offsets), a target flying seeded random piecewise-constant
-    maneuvers, randomised initial states, 30 s episodes, and a 12-component broadcast channel
-    (in measurement mode the scripted policy sends its target estimate over it, ``estimation.fusion``).
+    maneuvers, randomised initial states and 30 s episodes. Observations in ``estimate`` mode (the
+    env's filters, fused over the links, ``estimation.fusion``), so an action is the three commands;
+    in ``measurement`` mode the broadcast carries the policy's target estimate (``message_dim``).
     """
     return Scenario(
         name="cooperative",
@@ -39,11 +39,10 @@ def cooperative() -> Scenario:
         topology=topo.thesis_topology_1(),
         target_program=RandomTarget(),
         offsets=ring_offsets(3, 15.0),
-        obs_mode="measurement",
+        obs_mode="estimate",
         max_steps=600,
         collision_radius=1.0,
         ground_altitude=0.0,
-        message_dim=ESTIMATE_MESSAGE_DIM,
     )
 
 

@@ -27,7 +27,6 @@ import numpy as np
 from ..sim import topology as topo
 from ..sim.dynamics import Model, VehicleModel, target_model
 from ..sim.sensors import GPS_IMU_COLORED_VARIANCE, SEEKER_COLORED_VARIANCE, NoiseConfig
-from ..sim.target_estimate import ESTIMATE_MESSAGE_DIM
 from ..sim.targets import THESIS_INPUT, AutopilotHold, circle, helix, straight
 from .config import InitialConditions, Scenario
 
@@ -283,7 +282,6 @@ _S42_TARGET = (100.0, 100.0, 100.0, 15.0, *_deg(10.0, 12.0))
 
 def _cooperative(name: str, doc: str | None, topology, target: tuple[float, ...], chasers, max_steps: int,
                  **fields) -> Scenario:
-    fields.setdefault("message_dim", 6)
     return Scenario(
         name=name,
         description=(doc or "").strip().splitlines()[0],
@@ -296,6 +294,17 @@ def _cooperative(name: str, doc: str | None, topology, target: tuple[float, ...]
     )
 
 
+#: Section 4.2's broadcast: the scripted controller's distributed estimate of the target's velocity
+#: and acceleration, three components each (``control.scripted.MESSAGE_DIM``), which its default
+#: feedforward (``controller.feedforward="estimate"``) spreads to the unpinned UAVs in truth mode.
+S42_MESSAGE_DIM = 6
+
+
+def _section_4_2(name: str, doc: str | None, topology, chasers, max_steps: int) -> Scenario:
+    return _cooperative(name, doc, topology, _S42_TARGET, chasers, max_steps, obs_mode="truth",
+                        message_dim=S42_MESSAGE_DIM)
+
+
 def thesis_4_2_topology1() -> Scenario:
     """Section 4.2 Case 1, topology 1: 3 UAVs, A1 strongly connected, target pinned to UAV 1, truth.
 
@@ -303,11 +312,11 @@ def thesis_4_2_topology1() -> Scenario:
     12 m/s, 0.2, 0.2 m/s^2; UAVs as printed. Gains c = 100, alpha = 5, lambda = 5 (Section 4.3's,
     the only cooperative ones printed, docs/dissertation.md#cooperative-gains). No formation offsets (the thesis tracks the
     target itself; collisions are not modelled). Default controller: the distributed target
-    estimate as feedforward (message_dim = 6); the literal law (Eq. 4.7 feedforward, Eq. 4.4 bias)
+    estimate as feedforward (over :data:`S42_MESSAGE_DIM` channels); the literal law (Eq. 4.7 feedforward, Eq. 4.4 bias)
     is ``controller.feedforward="thesis", literal_bias=True``. Run length not stated: 20 s.
     """
-    return _cooperative("thesis_4_2_topology1", thesis_4_2_topology1.__doc__, topo.thesis_topology_1(),
-                        _S42_TARGET, _S42_CHASERS[:3], 400, obs_mode="truth")
+    return _section_4_2("thesis_4_2_topology1", thesis_4_2_topology1.__doc__, topo.thesis_topology_1(),
+                        _S42_CHASERS[:3], 400)
 
 
 def thesis_4_2_topology2() -> Scenario:
@@ -316,8 +325,8 @@ def thesis_4_2_topology2() -> Scenario:
     As :func:`thesis_4_2_topology1`; UAV 4's initial state is not given: (70, 120, 130) m,
     14 m/s, 23 deg, 23 deg, continuing UAVs 1-3's pattern (docs/dissertation.md#initial-states). 20 s.
     """
-    return _cooperative("thesis_4_2_topology2", thesis_4_2_topology2.__doc__, topo.thesis_topology_2(),
-                        _S42_TARGET, _S42_CHASERS, 400, obs_mode="truth")
+    return _section_4_2("thesis_4_2_topology2", thesis_4_2_topology2.__doc__, topo.thesis_topology_2(),
+                        _S42_CHASERS, 400)
 
 
 def thesis_4_2_switching3() -> Scenario:
@@ -325,8 +334,8 @@ def thesis_4_2_switching3() -> Scenario:
 
     Initial states are not restated: topology 1's. The printed run is one pass of 15 s.
     """
-    return _cooperative("thesis_4_2_switching3", thesis_4_2_switching3.__doc__,
-                        topo.thesis_switching_3(cyclic=False), _S42_TARGET, _S42_CHASERS[:3], 300, obs_mode="truth")
+    return _section_4_2("thesis_4_2_switching3", thesis_4_2_switching3.__doc__,
+                        topo.thesis_switching_3(cyclic=False), _S42_CHASERS[:3], 300)
 
 
 def thesis_4_2_switching4() -> Scenario:
@@ -334,8 +343,8 @@ def thesis_4_2_switching4() -> Scenario:
 
     Initial states as :func:`thesis_4_2_topology2` (not restated).
     """
-    return _cooperative("thesis_4_2_switching4", thesis_4_2_switching4.__doc__,
-                        topo.thesis_switching_4(cyclic=False), _S42_TARGET, _S42_CHASERS, 300, obs_mode="truth")
+    return _section_4_2("thesis_4_2_switching4", thesis_4_2_switching4.__doc__,
+                        topo.thesis_switching_4(cyclic=False), _S42_CHASERS, 300)
 
 
 #: Section 4.3's truth: target (100, 100, 100) m, 10 m/s, gamma 10 deg, chi 12 deg; chasers as printed.
@@ -362,8 +371,7 @@ def thesis_4_3_fixed() -> Scenario:
     :data:`THESIS_PRIORS` (UAV 1's printed x_e1 = z_e1 = 102 m read as 92 m, see there).
     """
     return _cooperative("thesis_4_3_fixed", thesis_4_3_fixed.__doc__, topo.thesis_chain_3(), _S43_TARGET,
-                        _S43_CHASERS, 400, obs_mode="measurement", seeker="ground", noise=_S43_NOISE,
-                        message_dim=ESTIMATE_MESSAGE_DIM)
+                        _S43_CHASERS, 400, obs_mode="measurement", seeker="ground", noise=_S43_NOISE)
 
 
 def thesis_4_3_switching() -> Scenario:
@@ -374,8 +382,7 @@ def thesis_4_3_switching() -> Scenario:
     run length), so the schedule repeats (cyclic) from 15 s.
     """
     return _cooperative("thesis_4_3_switching", thesis_4_3_switching.__doc__, topo.thesis_switching_3(cyclic=True),
-                        _S43_TARGET, _S43_CHASERS, 400, obs_mode="measurement", seeker="ground", noise=_S43_NOISE,
-                        message_dim=ESTIMATE_MESSAGE_DIM)
+                        _S43_TARGET, _S43_CHASERS, 400, obs_mode="measurement", seeker="ground", noise=_S43_NOISE)
 
 
 _S32_PRIOR = EstimatorPrior(

@@ -7,7 +7,8 @@ from typing import Any
 import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
-from pettingzoo.utils.conversions import parallel_to_aec
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
 from ..checks import observation_dtype
 from ..scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
@@ -18,18 +19,23 @@ from ..world import PursuitWorld, StepInfo
 from ..sim.agents import agent_names
 
 
+def check_agent_action(action: Any, agent: str, dim: int) -> np.ndarray:
+    """``agent``'s action as a float64 ``(dim,)`` array, or the error of
+    :func:`~uav_pursuit_env.sim.actions.check_actions` naming the agent."""
+    return check_actions(action, (dim,), "(action_dim,)", name=f"action for {agent}")
+
+
 def stack_actions(actions: dict[str, Any], agents: list[str], dim: int) -> np.ndarray:
     """The agents' actions as one float64 ``(len(agents), dim)`` array, validated once.
 
     Real NumPy ``(dim,)`` arrays take one vectorised check; anything else, or a non-finite batch,
-    goes through :func:`~uav_pursuit_env.sim.actions.check_actions` agent by agent, whose errors
-    name the agent."""
+    goes through :func:`check_agent_action` agent by agent."""
     arrays = [actions[a] for a in agents]
     if all(type(x) is np.ndarray and x.shape == (dim,) and x.dtype.kind in "fiu" for x in arrays):
         batch = np.array(arrays, dtype=np.float64)
         if np.isfinite(batch).all():
             return batch
-    return np.stack([check_actions(x, (dim,), "(action_dim,)", name=f"action for {a}") for a, x in zip(agents, arrays)])
+    return np.stack([check_agent_action(x, a, dim) for a, x in zip(agents, arrays)])
 
 
 class PursuitParallelEnv(ParallelEnv):
@@ -275,9 +281,23 @@ def parallel_env(scenario: str | Scenario = DEFAULT_SCENARIO, **kwargs: Any) -> 
     return PursuitParallelEnv(scenario, **kwargs)
 
 
-def raw_env(scenario: str | Scenario = DEFAULT_SCENARIO, **kwargs: Any):
-    """The AEC version, PettingZoo style: ``parallel_to_aec(parallel_env(...))``."""
-    return parallel_to_aec(PursuitParallelEnv(scenario, **kwargs))
+class PursuitAECEnv(parallel_to_aec_wrapper):
+    """The AEC view of :class:`PursuitParallelEnv` (PettingZoo's conversion: the agents act in
+    turn, the parallel env steps when the last one has), checking each agent's action when it is
+    given: a rejected action raises at once, in the parallel env's words
+    (:func:`check_agent_action`), and is not kept, so the agent is still the one to act."""
+
+    def step(self, action: Any) -> None:
+        agent = self.agent_selection
+        if not (self.terminations[agent] or self.truncations[agent]):
+            action = check_agent_action(action, agent, self.env.world.action_dim)
+        super().step(action)
+
+
+def raw_env(scenario: str | Scenario = DEFAULT_SCENARIO, **kwargs: Any) -> OrderEnforcingWrapper:
+    """The AEC env, PettingZoo style: :class:`PursuitAECEnv` of ``parallel_env(...)`` in
+    PettingZoo's ``OrderEnforcingWrapper`` (what ``parallel_to_aec`` builds)."""
+    return OrderEnforcingWrapper(PursuitAECEnv(PursuitParallelEnv(scenario, **kwargs)))
 
 
 env = raw_env

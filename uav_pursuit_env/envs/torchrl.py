@@ -18,6 +18,10 @@ key                                            shape                   dtype
 ``"state"`` (unless ``state=False``)           ``(B, S)``              float (``PursuitWorld.state``)
 =============================================  ======================  ===========================
 
+An action is checked as in every other face (:func:`~uav_pursuit_env.sim.actions.check_actions`):
+one that requires grad is refused with a ``TypeError`` (pass ``action.detach()``), a non-finite one
+with a ``ValueError``, before anything moves.
+
 An episode ends for all its agents together, so the per-agent flags repeat the episode's.
 Finished episodes stay frozen until they are reset: TorchRL's collectors and
 ``rollout(..., break_when_any_done=False)`` reset them through :meth:`reset` with the ``"_reset"``
@@ -46,6 +50,7 @@ except ImportError as _error:  # TorchRL is the optional "torchrl" extra
 
 from ..checks import positive_int
 from ..scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
+from ..sim.actions import check_actions
 from ..sim.observations import OBS_BOUND
 from ..world import PursuitWorld, StepInfo
 from ..sim.agents import agent_names
@@ -213,8 +218,12 @@ class PursuitTorchRLEnv(EnvBase):
         return self._output(obs, None, self._step_info(self.world.info()))
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get((GROUP, "action"))
-        obs, rewards, terminated, truncated, step_info = self.world.step(action.detach().cpu().numpy())
+        """One period of every episode; an action that requires grad, or is not finite, is refused
+        (:func:`~uav_pursuit_env.sim.actions.check_actions`) before anything moves."""
+        world = self.world
+        action = check_actions(tensordict.get((GROUP, "action")).cpu(), (self.num_envs, self.n_agents, world.action_dim),
+                               "(B, N, action_dim)", name=f"({GROUP!r}, 'action')")
+        obs, rewards, terminated, truncated, step_info = world.step(action, validated=True)
         self._terminated |= terminated
         self._truncated |= truncated
         return self._output(obs, rewards, self._step_info(step_info))

@@ -11,7 +11,7 @@ from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parall
 from pettingzoo.test.state_test import test_state as pettingzoo_state_test
 
 import uav_pursuit_env
-from uav_pursuit_env.scenarios import EstimationConfig
+from uav_pursuit_env.scenarios import EstimationConfig, make_scenario
 from uav_pursuit_env.sim import topology as topo
 
 MODES = ["truth", "measurement", "estimate"]
@@ -23,7 +23,8 @@ def random_actions(env, rng):
 
 @pytest.mark.parametrize("mode", MODES)
 def test_parallel_api(mode):
-    env = uav_pursuit_env.parallel_env(obs_mode=mode, message_dim=2)
+    learned = 2  # channels beyond the ones the mode's estimate flow needs
+    env = uav_pursuit_env.parallel_env(obs_mode=mode, message_dim=make_scenario(obs_mode=mode).message_dim + learned)
     parallel_api_test(env, num_cycles=1000)
 
 
@@ -55,10 +56,35 @@ def test_render(monkeypatch):
 def test_registries():
     import pettingzoo
 
-    par = pettingzoo.make("parallel", "uav_pursuit_env/Pursuit-v0", obs_mode="truth")
+    par = pettingzoo.make("parallel", "uav_pursuit_env/Cooperative-v0", obs_mode="truth")
     assert isinstance(par, uav_pursuit_env.PursuitParallelEnv)
     single = gymnasium.make("uav_pursuit_env/Pursuit-v0")
     assert single.observation_space.shape == single.reset(seed=0)[0].shape
+
+
+def test_different_envs_have_different_ids():
+    """PettingZoo's id makes the cooperative team, Gymnasium's the single chaser."""
+    import pettingzoo
+
+    assert uav_pursuit_env.PETTINGZOO_ID != uav_pursuit_env.GYM_ID
+    par = pettingzoo.make("parallel", uav_pursuit_env.PETTINGZOO_ID)
+    aec = pettingzoo.make("aec", uav_pursuit_env.PETTINGZOO_ID, max_steps=50)
+    assert isinstance(par, uav_pursuit_env.PursuitParallelEnv) and par.scenario == uav_pursuit_env.make_scenario()
+    assert aec.unwrapped.scenario == uav_pursuit_env.make_scenario(max_steps=50) and len(aec.possible_agents) == 3
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # Gymnasium's id is not deprecated
+        assert gymnasium.make(uav_pursuit_env.GYM_ID).unwrapped.scenario.n_chasers == 1
+
+
+@pytest.mark.parametrize("kind", ["parallel", "aec"])
+def test_the_old_pettingzoo_id_still_works_and_names_the_new_one(kind):
+    import pettingzoo
+
+    with pytest.warns(DeprecationWarning, match="uav_pursuit_env/Cooperative-v0") as caught:
+        old = pettingzoo.make(kind, "uav_pursuit_env/Pursuit-v0", obs_mode="truth")
+    assert caught[0].filename == __file__  # the warning points at the caller's line
+    new = pettingzoo.make(kind, uav_pursuit_env.PETTINGZOO_ID, obs_mode="truth")
+    assert type(old) is type(new) and old.unwrapped.scenario == new.unwrapped.scenario
 
 
 def test_gymnasium_and_sb3_env_checkers():

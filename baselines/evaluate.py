@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from uav_pursuit_env.checks import output_file, positive_int
-from uav_pursuit_env.control.scripted import ScriptedPolicy
+from uav_pursuit_env.control.scripted import ScriptedPolicy, message_dim_for
 from uav_pursuit_env.experiments.backends import BACKENDS, init_ray, run_tasks
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS, Scenario, make_scenario
 from uav_pursuit_env.sim.actions import COMMAND_DIM
@@ -116,11 +116,18 @@ def load(spec: str, scenario: str = DEFAULT_SCENARIO, seed: int = 0, device: str
     """``(name, policy, env_overrides)`` for ``"scripted"``, ``"random"`` or the path of a saved model.
 
     ``env_overrides`` are the scenario overrides to evaluate the policy with: ``overrides``, updated for a
-    saved model with those it was trained with (its episode length). A model whose
-    observation layout differs from the scenario's raises ``ValueError``.
+    saved model with those it was trained with (its episode length; its observation mode unless
+    ``overrides`` name one), and for the scripted policy with
+    the broadcast width its consensus needs where the scenario has none (``truth`` mode,
+    ``fusion="none"``: the same physics, reward and episodes). A model whose observation layout
+    differs from the scenario's raises ``ValueError``.
     """
     sc = make_scenario(scenario, **overrides)
-    if spec == "scripted":
+    if spec == "scripted":  # on the broadcast its consensus needs (control.scripted.message_dim_for)
+        needed = message_dim_for(sc)
+        if needed != sc.message_dim:
+            overrides = {**overrides, "message_dim": needed}
+            sc = make_scenario(scenario, **overrides)
         return "scripted", ScriptedPolicy(sc), dict(overrides)
     if spec == "random":
         return "random", RandomPolicy(sc, seed), dict(overrides)
@@ -128,6 +135,9 @@ def load(spec: str, scenario: str = DEFAULT_SCENARIO, seed: int = 0, device: str
         learner = learners.reader(spec)
     except ValueError as exc:
         raise ValueError(f"policy must be 'scripted', 'random' or a saved model: {exc}") from None
+    if "obs_mode" not in overrides:  # a saved model is evaluated in the mode it was trained in
+        overrides = {**overrides, "obs_mode": ObsMode(learner.inspect(Path(spec)).scenario.obs_mode).value}
+        sc = make_scenario(scenario, **overrides)
     policy = learner.load_policy(Path(spec), scenario=sc, device=device)
     return policy.name, policy, {**overrides, **policy.overrides}
 

@@ -210,7 +210,7 @@ def test_rejected_world_steps_leave_a_faulty_episode_unchanged(mode):
     good = np.zeros((2, 3, world.action_dim))
     nan, inf = good.copy(), good.copy()
     nan[1, 2, 0] = NAN
-    inf[0, 0, 4] = -INF
+    inf[0, 0, -1] = -INF
     bad_actions = [nan, inf, good[:, :2], good[None], good.astype(str), "go", None, [[0.0], [0.0, 0.0]],
                    np.array([[[object()] * world.action_dim] * 3] * 2)]
     for bad in bad_actions:

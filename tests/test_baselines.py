@@ -24,7 +24,8 @@ from baselines.evaluate import main as evaluate_main
 from baselines.features import egocentric_features
 from baselines.learners import sb3
 from uav_pursuit_env.sim.state import CHI
-from uav_pursuit_env.control.scripted import ScriptedPolicy
+from uav_pursuit_env.control.config import ControllerConfig
+from uav_pursuit_env.control.scripted import MESSAGE_DIM, ScriptedPolicy
 from uav_pursuit_env.scenarios import make_scenario
 from uav_pursuit_env.world import PursuitWorld
 from uav_pursuit_env.sim.observations import ObservationLayout
@@ -38,11 +39,12 @@ SMALL_HP = {
 
 
 def observations(scenario, episodes=3, steps=20, seed=3):
-    """Real observations (B, N, D) from a few steps of the scripted policy."""
+    """Real observations (B, N, D) from a few steps of the scripted policy (on Eq. 4.7's feedforward,
+    which needs no broadcast channel: the tiny models' task has none)."""
     world = PursuitWorld(scenario, episodes)
     world.seed(seed)
     obs = world.reset()
-    policy = ScriptedPolicy(scenario)
+    policy = ScriptedPolicy(scenario, controller=ControllerConfig(feedforward="thesis"))
     for _ in range(steps):
         obs = world.step(policy.act_batch(obs))[0]
     return obs
@@ -125,7 +127,7 @@ def test_supersuit_parameter_sharing_path_trains(tmp_path):
 # evaluation
 # ---------------------------------------------------------------------------------------------
 def test_table_ranks_scripted_above_random_on_fixed_seeds():
-    sc = make_scenario("cooperative", obs_mode="truth", max_steps=200)
+    sc = make_scenario("cooperative", obs_mode="truth", max_steps=200, message_dim=MESSAGE_DIM)
     evs = [evaluate(RandomPolicy(sc), sc, 6, name="random"), evaluate(ScriptedPolicy(sc), sc, 6, name="scripted")]
     for metric in ("return", "mean_distance", "last_quarter_distance", "capture"):
         assert ranking(evs, metric) == ["scripted", "random"], metric
@@ -291,15 +293,15 @@ def test_chunked_evaluation_is_one_batch_per_chunk_on_any_backend():
     with pytest.raises(ValueError, match="chunk_size must be a positive integer"):
         chunks(7, 0)
     one, = evaluate_many(["scripted"], "cooperative", 3, TEST_SEED, obs_mode="truth", max_steps=30)
-    direct = evaluate(ScriptedPolicy(make_scenario("cooperative", obs_mode="truth", max_steps=30)), "cooperative", 3,
-                      TEST_SEED, obs_mode="truth", max_steps=30)
+    # in truth mode the scripted reference flies with the broadcast its consensus needs
+    wide = {"obs_mode": "truth", "max_steps": 30, "message_dim": MESSAGE_DIM}
+    direct = evaluate(ScriptedPolicy(make_scenario("cooperative", **wide)), "cooperative", 3, TEST_SEED, **wide)
     np.testing.assert_array_equal(one.metrics["return"], direct.metrics["return"])  # one chunk: plain evaluate()
     # chunk k is the batch seeded seed + k, whether run here or over worker processes
     serial = evaluate_many(["scripted", "random"], "cooperative", 5, TEST_SEED, chunk_size=2, obs_mode="truth", max_steps=30)
     pooled = evaluate_many(["scripted", "random"], "cooperative", 5, TEST_SEED, chunk_size=2, jobs=2,
                            obs_mode="truth", max_steps=30)
-    second = evaluate(ScriptedPolicy(make_scenario("cooperative", obs_mode="truth", max_steps=30)), "cooperative", 2,
-                      TEST_SEED + 1, obs_mode="truth", max_steps=30)
+    second = evaluate(ScriptedPolicy(make_scenario("cooperative", **wide)), "cooperative", 2, TEST_SEED + 1, **wide)
     for a, b in zip(serial, pooled):
         assert a.name == b.name and a.settings == b.settings
         for key in a.metrics:

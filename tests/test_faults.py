@@ -19,7 +19,7 @@ from uav_pursuit_env.sim.targets.evasive import EvasiveTarget
 from uav_pursuit_env.sim.targets.singer import SingerTarget
 from uav_pursuit_env.estimation.filter_bank import NavigationFilters
 from uav_pursuit_env.sim.observations import POSITION_SCALE
-from uav_pursuit_env.control.scripted import ScriptedPolicy
+from uav_pursuit_env.control.scripted import MESSAGE_DIM, ScriptedPolicy
 from uav_pursuit_env.experiments.episodes import fly_batch
 from uav_pursuit_env.scenarios import make_scenario
 from uav_pursuit_env.sim.sensor_faults import SensorFaultProcess
@@ -127,7 +127,7 @@ def test_gilbert_elliott_losses_come_in_bursts():
 
 def test_delay_delivers_packets_k_periods_late():
     k = 3
-    world, obs = make_world("truth", links(delay=k), batch=1)
+    world, obs = make_world("truth", links(delay=k), batch=1, message_dim=1)
     lay = world.layout
     _, _, nb = lay.split(obs)
     assert not nb[..., 0].any()  # nothing has arrived at reset
@@ -413,7 +413,8 @@ def test_singer_target_is_a_gauss_markov_process():
 
 @pytest.mark.parametrize("program", [EvasiveTarget(), SingerTarget()])
 def test_new_targets_fly_in_the_world_and_the_policy_tracks_them(program):
-    scenario = make_scenario("cooperative", obs_mode="truth", target_program=program, max_steps=300)
+    scenario = make_scenario("cooperative", obs_mode="truth", target_program=program, max_steps=300,
+                             message_dim=MESSAGE_DIM)
     world = PursuitWorld(scenario, 2)
     world.seed(4)
     policy = ScriptedPolicy(scenario)
@@ -470,8 +471,8 @@ def target_rms(scenario, seed=1, batch=4, **policy_kw):
 
 
 def test_outlier_gating_keeps_the_target_ekf_accurate_under_glint():
-    clean = target_rms(make_scenario("cooperative", max_steps=400))
-    glint = make_scenario("cooperative", max_steps=400, faults=sensors(outlier=0.05))
+    clean = target_rms(make_scenario("cooperative", obs_mode="measurement", max_steps=400))
+    glint = make_scenario("cooperative", obs_mode="measurement", max_steps=400, faults=sensors(outlier=0.05))
     gated = target_rms(glint)
     ungated = target_rms(glint, outlier_gate=None)
     assert gated < 1.5 * clean, (gated, clean)
@@ -480,7 +481,8 @@ def test_outlier_gating_keeps_the_target_ekf_accurate_under_glint():
 
 def test_collision_avoidance_keeps_chasers_apart():
     """All three chasers are sent to the same slot: without avoidance they collide."""
-    scenario = make_scenario("cooperative", obs_mode="truth", offsets=((0.0, 0.0, 0.0),) * 3, max_steps=300)
+    scenario = make_scenario("cooperative", obs_mode="truth", offsets=((0.0, 0.0, 0.0),) * 3, max_steps=300,
+                             message_dim=MESSAGE_DIM)
     results = {}
     for radius in (None, 5.0):
         world = PursuitWorld(scenario, 4)

@@ -6,7 +6,7 @@ estimate through its neighbours -- over perfect links and with 20 % packet loss.
 import numpy as np
 import pytest
 
-from uav_pursuit_env.control.scripted import ScriptedPolicy
+from uav_pursuit_env.control.scripted import MESSAGE_DIM, ScriptedPolicy
 from uav_pursuit_env.estimation import fusion
 from uav_pursuit_env.estimation.consistency import chi2_band
 from uav_pursuit_env.scenarios import EstimationConfig, FaultConfig, LinkFaults, make_scenario
@@ -117,7 +117,8 @@ def test_a_chaser_two_hops_from_the_pinned_one_holds_a_consistent_estimate(links
 
 
 def test_without_fusion_the_unpinned_chasers_hold_no_estimate():
-    sc = make_scenario("cooperative", obs_mode="estimate", max_steps=120, estimation=EstimationConfig(fusion="none"))
+    sc = make_scenario("cooperative", obs_mode="estimate", max_steps=120, estimation=EstimationConfig(fusion="none"),
+                       message_dim=MESSAGE_DIM)  # the scripted policy's consensus channel
     _, held = _nees_coverage(sc, episodes=4, settle=20)
     assert held[0] == 1.0 and held[1] == held[2] == 0.0
 

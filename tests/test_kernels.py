@@ -378,7 +378,7 @@ def reference_observation(world):
 @pytest.mark.parametrize("path", compiled.PATHS)
 @pytest.mark.parametrize("n_chasers,B", [(1, 1), (3, 1), (4, 5)])
 def test_observe_matches_the_layout(path, n_chasers, B):
-    sc = make_scenario("cooperative", n_chasers=n_chasers)
+    sc = make_scenario("cooperative", obs_mode="measurement", n_chasers=n_chasers)
     with compiled.using(path):
         world = PursuitWorld(sc, batch_size=B)
         world.seed(0)

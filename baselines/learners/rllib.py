@@ -86,7 +86,9 @@ def build_config(env_config: dict[str, Any], num_env_runners: int = 1, seed: int
     return (
         PPOConfig()
         .environment(ENV_NAME, env_config=env_config)
-        .env_runners(num_env_runners=num_env_runners, num_envs_per_env_runner=1)
+        # no sample timeout: RLlib drops the samples of an env runner slower than it, so a loaded machine
+        # would train on fewer steps per iteration and the run would depend on the load
+        .env_runners(num_env_runners=num_env_runners, num_envs_per_env_runner=1, sample_timeout_s=None)
         .multi_agent(policies={MODULE_ID}, policy_mapping_fn=lambda agent_id, *args, **kwargs: MODULE_ID)
         .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs={MODULE_ID: RLModuleSpec()}))
         .training(train_batch_size_per_learner=train_batch_size, minibatch_size=minibatch_size,

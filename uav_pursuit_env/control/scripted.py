@@ -140,6 +140,33 @@ class _Reading(NamedTuple):
     neighbors: np.ndarray  # the raw neighbour slots (B, N, N-1, M)
 
 
+def information_flow(sc: Scenario, ctrl: ControllerConfig, target_filter: str) -> tuple[bool, bool, bool]:
+    """``(fuses, sends_estimates, shares)`` of the scripted policy on ``sc``: with fusion
+    (``estimation.fusion``; ``estimate`` mode, or ``measurement`` mode with the Cartesian filter)
+    every agent holding a target estimate acts on it, and in ``measurement`` mode broadcasts it
+    (:func:`~uav_pursuit_env.sim.target_estimate.encode_estimate`, the width the scenario sizes
+    itself by, ``Scenario.estimate_message_dim``); otherwise, with ``feedforward="estimate"``, the
+    team shares the target's velocity and acceleration by consensus over :data:`MESSAGE_DIM`
+    channels (``[v_hat / 40, a_hat / 10]``) -- the thesis's flow."""
+    cooperative = sc.n_chasers > 1
+    fuses = (cooperative and sc.obs_mode.takes_readings and sc.estimation.fuses
+             and (sc.obs_mode.runs_filters or target_filter == "cartesian"))
+    sends = fuses and sc.obs_mode.observes_readings
+    shares = cooperative and ctrl.feedforward == "estimate" and not fuses
+    return fuses, sends, shares
+
+
+def message_dim_for(sc: Scenario, controller: ControllerConfig | None = None, target_filter: str | None = None) -> int:
+    """The broadcast width the scripted policy needs on ``sc``: the scenario's own, or
+    :data:`MESSAGE_DIM` where its consensus shares the target's velocity and acceleration
+    (``truth`` mode, ``fusion="none"``: the scenario itself sends nothing there). Evaluations run
+    the scripted reference on ``sc.replace(message_dim=message_dim_for(sc))``: the same physics,
+    reward and episodes, with the channels its flow needs."""
+    ctrl = controller_for(sc) if controller is None else controller
+    _, _, shares = information_flow(sc, ctrl, sc.estimation.target_filter if target_filter is None else target_filter)
+    return max(sc.message_dim, MESSAGE_DIM) if shares else sc.message_dim
+
+
 class ScriptedPolicy:
     """The dissertation's controller as a decentralised policy on observations (see module docs).
 
@@ -219,16 +246,8 @@ class ScriptedPolicy:
         self._filters: NavigationFilters | None = None
 
     def _configure_information(self, sc: Scenario, ctrl: ControllerConfig) -> None:
-        """Who knows the target and what the broadcast carries: with fusion (``estimation.fusion``,
-        ``estimate`` mode, or ``measurement`` mode with the Cartesian filter) every agent holding a
-        target estimate acts on it, and in ``measurement`` mode broadcasts it
-        (:func:`~uav_pursuit_env.sim.target_estimate.encode_estimate`); otherwise the thesis's flow,
-        with the target's velocity and acceleration spread by consensus (``[v_hat / 40, a_hat / 10]``)."""
-        self.fuses = (self.cooperative and sc.obs_mode.takes_readings and sc.estimation.fuses
-                      and (sc.obs_mode.runs_filters or self.target_filter == "cartesian"))
-        # the scenario sizes its broadcast for the estimate messages (Scenario.estimate_message_dim)
-        self.sends_estimates = self.fuses and sc.obs_mode.observes_readings
-        self.shares = self.cooperative and ctrl.feedforward == "estimate" and not self.fuses
+        """Who knows the target and what the broadcast carries (:func:`information_flow`)."""
+        self.fuses, self.sends_estimates, self.shares = information_flow(sc, ctrl, self.target_filter)
         if self.shares and sc.message_dim < MESSAGE_DIM:
             raise ValueError(f"feedforward='estimate' shares the target's velocity and acceleration over the broadcast "
                              f"channel: the scenario needs message_dim >= {MESSAGE_DIM}, got {sc.message_dim}; or fly "

@@ -102,9 +102,11 @@ def finite_positive(name: str, value: Any) -> float:
 
 
 def number(name: str, value: Any, low: float = -np.inf, high: float = np.inf, *, integer: bool = False,
-           low_open: bool = False) -> float | int:
-    """A finite real number (an integer with ``integer``) in ``[low, high]`` (``(low, high]`` with
-    ``low_open``); ``TypeError`` for a non-number or a bool, ``ValueError`` naming the range otherwise."""
+           low_open: bool = False, high_open: bool = False, why: str = "") -> float | int:
+    """A finite real number (an integer with ``integer``) in ``[low, high]`` (open at ``low`` with
+    ``low_open``, at ``high`` with ``high_open``); ``TypeError`` for a non-number or a bool,
+    ``ValueError`` naming the range (and ``why``, in parentheses after it) otherwise. A float comes
+    back as a float (``-0.0`` as ``0.0``), an integer as an int."""
     kinds = (int, np.integer) if integer else _REAL
     what = "an integer" if integer else "a real number"
     if isinstance(value, bool) or not isinstance(value, kinds):
@@ -112,10 +114,12 @@ def number(name: str, value: Any, low: float = -np.inf, high: float = np.inf, *,
     if not np.isfinite(value):
         raise ValueError(f"{name} must be finite, got {shown(value)}")
     below = value <= low if low_open else value < low
-    if below or value > high:
-        opening = "(" if low_open else "["
-        raise ValueError(f"{name} must lie in {opening}{low:g}, {high:g}], got {value!r}")
-    return int(value) if integer else float(value)
+    above = value >= high if high_open else value > high
+    if below or above:
+        opening, closing = "(" if low_open else "[", ")" if high_open else "]"
+        reason = f" ({why})" if why else ""
+        raise ValueError(f"{name} must lie in {opening}{low:g}, {high:g}{closing}{reason}, got {value!r}")
+    return int(value) if integer else float(value) + 0.0
 
 
 def probability(name: str, value: Any) -> float:

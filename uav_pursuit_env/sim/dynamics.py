@@ -44,12 +44,32 @@ import math
 import numpy as np
 from numba import prange
 
-from ..checks import positive_int
+from ..checks import finite_tuple, float_array, number, shown
 from ..compiled import block, inline, kernel
 from .state import CHI, CONTROL_PERIOD, GAMMA, STATE_DIM, V, velocity, wrap, wrap_angle
 
 #: Indices into a vehicle's packed parameter vector (:attr:`VehicleModel.kernel_params`).
 P_ACCELERATION, P_C1, P_C2, P_C3, P_V_MIN, P_V_MAX, P_GAMMA_LIMIT, P_SUBSTEPS = range(8)
+
+#: Speeds (m/s) a vehicle may be commanded to or held at: Mach 3, far beyond any UAV modelled here.
+MAX_SPEED = 1_000.0
+#: Ranges (m) a radio, a sensor or a target's threat detection may be given: Earth's diameter
+#: (12,742 km) rounded up, beyond any link or sight between aircraft (and its square far from overflow).
+MAX_RANGE = 1e7
+#: Acceleration commands (m/s^2) of Eq. 2.6, about 100 g: beyond any airframe, and small enough
+#: that a target filter's input prior (its square) and a turn's rate stay far from overflow.
+MAX_ACCELERATION = 1_000.0
+#: Bandwidths c1, c2, c3 (1/s) of Eq. 2.1 and the speed gain of Eq. 2.6: ten times the thesis's
+#: fastest autopilot (c = 100 1/s, Section 3.2), a lag of a millisecond. A period's cost grows with
+#: c dt -- the exact step's quadrature intervals (:data:`LAG_SPAN`), the own filters' Riccati
+#: sub-steps -- so this also bounds the work of a step (2,000 intervals at a 1 s period).
+MAX_GAIN = 1_000.0
+#: RK4 sub-steps per control period (Eq. 2.6): at :data:`MAX_GAIN` and a 1 s period RK4 is stable
+#: from 360 sub-steps on (:data:`RK4_STABILITY`); more only costs time.
+MAX_SUBSTEPS = 1_000
+#: RK4's stability limit on the negative real axis (``|R(-2.785)| = 1``): the speed lag of Eq. 2.6
+#: (rate c1) integrates stably in sub-steps ``h`` with ``c1 h`` at most this, and diverges beyond.
+RK4_STABILITY = 2.785
 
 
 class Model(str, Enum):
@@ -148,19 +168,22 @@ class VehicleModel:
     model:
         :class:`Model` (or its string value): ``"autopilot"`` (Eq. 2.1) or ``"acceleration"`` (Eq. 2.6).
     gains:
-        ``(c1, c2, c3)``, the autopilot bandwidths in 1/s (Eq. 2.1); the acceleration model uses c1 only.
+        ``(c1, c2, c3)``, the autopilot bandwidths in 1/s (Eq. 2.1), each in ``(0, MAX_GAIN]``; the
+        acceleration model uses c1 only.
     speed_limits:
-        ``(v_min, v_max)`` in m/s. The speed command is saturated to this band and the integrated
-        speed projected onto it. Default ``(0.5, inf)``: permissive, only keeping Eq. 2.6's 1/v finite.
+        ``(v_min, v_max)`` in m/s, ``v_min`` at most :data:`MAX_SPEED`. The speed command is saturated
+        to this band and the integrated speed projected onto it. Default ``(0.5, inf)``: permissive,
+        only keeping Eq. 2.6's 1/v finite.
     gamma_limit:
         Largest ``|gamma|`` in radians; the flight-path command (autopilot) is saturated to it and
         the state projected. Default 85 deg, keeping Eq. 2.6's 1/cos(gamma) finite.
     command_low, command_high:
-        Optional saturation of the whole command vector (length-3 sequences, ``None`` = no limit).
-        For the autopilot model the course command is an angle and is never saturated.
+        Optional saturation of the whole command vector (length-3 sequences, ``None`` = no limit,
+        ``+-inf`` none on a component). For the autopilot model the course command is an angle and
+        is never saturated.
     substeps:
-        RK4 steps per control period of the acceleration model (Eq. 2.6); the autopilot model
-        (Eq. 2.1) is integrated exactly (module docs).
+        RK4 steps per control period of the acceleration model (Eq. 2.6), at most
+        :data:`MAX_SUBSTEPS`; the autopilot model (Eq. 2.1) is integrated exactly (module docs).
     """
 
     model: Model = Model.AUTOPILOT
@@ -176,24 +199,36 @@ class VehicleModel:
     def __post_init__(self) -> None:
         try:
             object.__setattr__(self, "model", Model(self.model))
-        except ValueError:
+        except (TypeError, ValueError):
             raise ValueError(
                 f"model must be one of {[m.value for m in Model]}, got {self.model!r}"
             ) from None
-        gains = np.asarray(self.gains, dtype=float)
-        if gains.shape != (3,) or not np.all(np.isfinite(gains)) or np.any(gains <= 0):
-            raise ValueError(f"gains must be three finite positive numbers (c1, c2, c3), got {self.gains!r}")
-        v_min, v_max = (float(s) for s in self.speed_limits)
-        if not (0.0 < v_min < v_max):
+        gains = finite_tuple(self.gains, 3, "gains")
+        if not all(0.0 < c <= MAX_GAIN for c in gains):
+            raise ValueError(f"gains must be three finite positive numbers (c1, c2, c3) of at most {MAX_GAIN:g} 1/s, "
+                             f"got {self.gains!r}")
+        object.__setattr__(self, "gains", gains)
+        limits = float_array(self.speed_limits, "speed_limits", "two speeds (v_min, v_max)")
+        if limits.shape != (2,) or np.isnan(limits).any():
+            shown_limits = shown(self.speed_limits) if limits.shape == (2,) else repr(self.speed_limits)
+            raise ValueError(f"speed_limits must be two speeds (v_min, v_max), got {shown_limits}")
+        v_min = number("speed_limits: v_min", limits[0], 0.0, MAX_SPEED, low_open=True)
+        v_max = float(limits[1])
+        if not v_min < v_max:
             raise ValueError(f"speed_limits must satisfy 0 < v_min < v_max, got {self.speed_limits!r}")
-        if not (0.0 < self.gamma_limit < np.pi / 2):
-            raise ValueError(f"gamma_limit must lie in (0, pi/2), got {self.gamma_limit!r}")
+        object.__setattr__(self, "speed_limits", (v_min, v_max))
+        object.__setattr__(self, "gamma_limit", number("gamma_limit", self.gamma_limit, 0.0, np.pi / 2,
+                                                       low_open=True, high_open=True))
         for name in ("command_low", "command_high"):
-            bound = getattr(self, name)
-            if bound is not None and np.shape(bound) != (3,):
-                raise ValueError(f"{name} must be None or a length-3 sequence, got {bound!r}")
-        positive_int("substeps", self.substeps)
-        object.__setattr__(self, "_gains", gains)
+            object.__setattr__(self, name, _command_limit(name, getattr(self, name)))
+        low, high = self.command_low, self.command_high
+        if low is not None and high is not None and any(lo > hi for lo, hi in zip(low, high)):
+            raise ValueError(f"command_low must not exceed command_high, got {low!r} and {high!r}")
+        if low is not None and low[0] > MAX_SPEED:
+            raise ValueError(f"command_low[0], the floor of the speed command, must be at most {MAX_SPEED:g} m/s, "
+                             f"got {low[0]:g}")
+        object.__setattr__(self, "substeps", number("substeps", self.substeps, 1, MAX_SUBSTEPS, integer=True))
+        object.__setattr__(self, "_gains", np.asarray(gains))
         params = np.array([self.model is Model.ACCELERATION, *gains, v_min, v_max, self.gamma_limit, self.substeps],
                           dtype=float)
         object.__setattr__(self, "_kernel_params", params)
@@ -253,6 +288,17 @@ class VehicleModel:
         vehicle_step(x.reshape(1, -1, STATE_DIM), u.reshape(1, -1, 3), self._kernel_params, float(dt),
                      np.ones(1, dtype=bool), NO_NOISE, NO_NORMALS)
         return x
+
+
+def _command_limit(name: str, bound: object) -> tuple[float, float, float] | None:
+    """``None``, or three limits of a command vector (``+-inf``: none on that component; not NaN)."""
+    if bound is None:
+        return None
+    limits = float_array(bound, name, "None or three command limits")
+    if limits.shape != (3,) or np.isnan(limits).any():
+        given = shown(bound) if limits.shape == (3,) else repr(bound)
+        raise ValueError(f"{name} must be None or a length-3 sequence of limits (+-inf for none), got {given}")
+    return tuple(float(b) for b in limits)
 
 
 def target_model(model: Model | str = Model.ACCELERATION, **kwargs) -> VehicleModel:

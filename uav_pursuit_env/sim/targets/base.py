@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...checks import finite_positive, finite_tuple
-from ..dynamics import Model
+from ...checks import finite_array, finite_positive, finite_tuple, float_array, number, shown
+from ..dynamics import MAX_ACCELERATION, MAX_SPEED, Model
 
 #: Default soft flight-path limit of the random targets: beyond it the vertical command is
 #: reversed when it points outwards, so the target never climbs or dives into its hard limit.
@@ -140,7 +140,12 @@ class InputProgram(TargetProgram):
 
 
 class FunctionProgram(InputProgram):
-    """A plain callable ``function(t, state) -> command`` as an :class:`InputProgram`."""
+    """A plain callable ``function(t, state) -> command`` as an :class:`InputProgram`.
+
+    Its commands are user code's, so every call checks them (one pass over the ``(..., 3)``
+    result): real numbers that broadcast to one command per state, finite, speeds within
+    :data:`~uav_pursuit_env.sim.dynamics.MAX_SPEED`; else a ``TypeError`` / ``ValueError`` naming
+    the program."""
 
     def __init__(self, function: Callable[[float | np.ndarray, np.ndarray], np.ndarray]) -> None:
         if not callable(function):
@@ -148,7 +153,31 @@ class FunctionProgram(InputProgram):
         self.function = function
 
     def __call__(self, t: float | np.ndarray, state: np.ndarray) -> np.ndarray:
-        return self.function(t, state)
+        return self._checked(self.function(t, state), np.shape(state)[:-1] + (3,))
+
+    def _checked(self, command: object, shape: tuple[int, ...]) -> np.ndarray:
+        """``command`` as an array, if it is a valid command of ``shape``."""
+        name = f"target_program {self.function!r}"
+        try:
+            arr = np.asarray(command)
+        except ValueError:  # ragged nested sequences
+            raise ValueError(f"{name} must return commands of shape {shape}, got {command!r}") from None
+        if arr.dtype.kind not in "biuf":
+            raise TypeError(f"{name} must return real commands of shape {shape}, got {type(command).__name__} "
+                            f"of dtype {arr.dtype}")
+        try:
+            fits = np.broadcast_shapes(arr.shape, shape) == shape
+        except ValueError:
+            fits = False
+        if not fits:
+            raise ValueError(f"{name} must return commands of shape {shape}, got shape {arr.shape}")
+        if not np.isfinite(arr).all():
+            raise ValueError(f"{name} returned non-finite commands {arr.tolist()!r}")
+        speed = np.abs(np.broadcast_to(arr, shape)[..., 0])
+        if speed.size and speed.max() > MAX_SPEED:
+            raise ValueError(f"{name} returned a speed command of {speed.max():g} m/s; speeds must be at most "
+                             f"{MAX_SPEED:g} m/s")
+        return arr
 
     def __repr__(self) -> str:
         return f"FunctionProgram({self.function!r})"
@@ -159,10 +188,51 @@ def as_program(program: TargetProgram | Callable) -> TargetProgram:
     or a ``TypeError``."""
     if isinstance(program, TargetProgram):
         return program
+    if isinstance(program, type):
+        raise TypeError(f"target_program must be a TargetProgram instance or a callable program(t, state) -> "
+                        f"command, got the class {program.__name__} itself: pass {program.__name__}(...)")
     if callable(program):
         return FunctionProgram(program)
     raise TypeError("target_program must be a TargetProgram (see uav_pursuit_env.sim.targets) or a callable "
                     f"program(t, state) -> command, got {type(program).__name__}")
+
+
+#: The shortest time scale (s) of a program's maneuvers -- a piecewise-constant segment, a weave's
+#: period, a Singer time constant: a millisecond, quicker than any airframe changes its maneuver.
+#: (A count ``t // segment`` or a phase ``t / period`` then stays far inside its range.)
+MIN_MANEUVER_TIME = 1e-3
+
+
+def maneuver_time(name: str, value: object) -> float:
+    """A finite time scale of at least :data:`MIN_MANEUVER_TIME` s, or an error naming ``name``."""
+    return number(name, value, MIN_MANEUVER_TIME, why="seconds: the shortest maneuver time scale")
+
+
+def speed(name: str, value: object) -> float:
+    """A program's speed in ``(0, MAX_SPEED]`` m/s, or an error naming ``name``."""
+    return number(name, value, 0.0, MAX_SPEED, low_open=True)
+
+
+def speed_range(name: str, value: object) -> tuple[float, float]:
+    """Speeds ``(low, high)`` with ``0 < low <= high <= MAX_SPEED`` m/s, or an error naming ``name``."""
+    speeds = float_array(value, name, "two speeds (low, high)")
+    if speeds.shape != (2,) or not (np.all(np.isfinite(speeds)) and 0 < speeds[0] <= speeds[1] <= MAX_SPEED):
+        raise ValueError(f"{name} must be two finite speeds with 0 < low <= high <= {MAX_SPEED:g} m/s, "
+                         f"got {shown(value) if speeds.shape == (2,) else repr(value)}")
+    return float(speeds[0]), float(speeds[1])
+
+
+def input_commands(name: str, value: object, shape: tuple[int | None, ...]) -> np.ndarray:
+    """Eq. 2.6 commands ``[v_c, a_h, a_v]`` of ``shape`` (``None``: any length on that axis; the
+    last axis 3): finite, ``|v_c| <= MAX_SPEED``, ``|a_h|, |a_v| <= MAX_ACCELERATION`` (an autopilot
+    program's ``[v_c, gamma_c, chi_c]`` takes the same bounds), or an error naming ``name``."""
+    commands = finite_array(value, shape, name)
+    if np.abs(commands[..., 0]).max(initial=0.0) > MAX_SPEED:
+        raise ValueError(f"{name}: speed commands must be at most {MAX_SPEED:g} m/s, got {commands[..., 0].tolist()}")
+    if np.abs(commands[..., 1:]).max(initial=0.0) > MAX_ACCELERATION:
+        raise ValueError(f"{name}: commands [.., a_h, a_v] must be at most {MAX_ACCELERATION:g} m/s^2 in magnitude, "
+                         f"got {commands[..., 1:].tolist()}")
+    return commands
 
 
 def broadcast(command: np.ndarray, state: np.ndarray) -> np.ndarray:

@@ -6,10 +6,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...checks import finite_positive
-from ..dynamics import Model
+from ...checks import number
+from ..dynamics import MAX_ACCELERATION, MAX_GAIN, MAX_RANGE, Model
 from ..state import CHI, GAMMA, V, Z, wrap_angle
-from .base import GAMMA_SOFT_LIMIT, ManeuverStatistics, TargetProgram
+from .base import GAMMA_SOFT_LIMIT, ManeuverStatistics, TargetProgram, speed
+
+
+#: The slowest heading loop (1/s): its time constant, a million seconds, outlasts the longest episode.
+MIN_TURN_GAIN = 1e-6
 
 
 @dataclass(frozen=True)
@@ -43,15 +47,18 @@ class EvasiveTarget(TargetProgram):
     floor_altitude: float = 30.0
 
     def __post_init__(self) -> None:
-        for name in ("cruise_speed", "dash_speed", "threat_range", "max_a_h", "max_a_v", "turn_gain", "climb_limit"):
-            object.__setattr__(self, name, finite_positive(f"EvasiveTarget.{name}", getattr(self, name)))
-        if not self.climb_limit < np.pi / 2:
-            raise ValueError(f"EvasiveTarget.climb_limit must be below pi/2, got {self.climb_limit!r}")
-        floor = self.floor_altitude
-        if isinstance(floor, bool) or not isinstance(floor, (int, float, np.integer, np.floating)):
-            raise TypeError(f"EvasiveTarget.floor_altitude must be a number, got {type(floor).__name__}")
-        if not np.isfinite(floor):
-            raise ValueError(f"EvasiveTarget.floor_altitude must be finite, got {floor!r}")
+        for name in ("cruise_speed", "dash_speed"):
+            object.__setattr__(self, name, speed(f"EvasiveTarget.{name}", getattr(self, name)))
+        for name in ("max_a_h", "max_a_v"):
+            object.__setattr__(self, name, number(f"EvasiveTarget.{name}", getattr(self, name), 0.0, MAX_ACCELERATION,
+                                                  low_open=True))
+        object.__setattr__(self, "threat_range", number("EvasiveTarget.threat_range", self.threat_range, 0.0,
+                                                        MAX_RANGE, low_open=True, why="metres"))
+        object.__setattr__(self, "turn_gain", number("EvasiveTarget.turn_gain", self.turn_gain, MIN_TURN_GAIN, MAX_GAIN,
+                                                     why="a heading loop's rate, 1/s"))
+        object.__setattr__(self, "climb_limit", number("EvasiveTarget.climb_limit", self.climb_limit, 0.0, np.pi / 2,
+                                                       low_open=True, high_open=True))
+        object.__setattr__(self, "floor_altitude", number("EvasiveTarget.floor_altitude", self.floor_altitude))
 
     def maneuver_statistics(self) -> ManeuverStatistics:
         """Reactive, so no exact model: accelerations within its limits that revert to level cruise

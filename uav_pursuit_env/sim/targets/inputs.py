@@ -7,9 +7,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..dynamics import Model
+from ...checks import finite_positive, float_array, number
+from ..dynamics import MAX_ACCELERATION, MAX_SPEED, Model
 from ..state import GAMMA
-from .base import CONSTANT_MANEUVERS, GAMMA_SOFT_LIMIT, InputProgram, ManeuverStatistics, broadcast, soft_gamma_limit
+from .base import (CONSTANT_MANEUVERS, GAMMA_SOFT_LIMIT, InputProgram, ManeuverStatistics, broadcast, input_commands,
+                   maneuver_time, soft_gamma_limit)
+
+#: Segments of a schedule :func:`random_maneuver` draws (24 MB of commands): more than the control
+#: periods of the longest episodes at 20 Hz (14 h), so no flown schedule needs more.
+MAX_SEGMENTS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -19,9 +25,8 @@ class ConstantInput(InputProgram):
     value: tuple[float, float, float]
 
     def __post_init__(self) -> None:
-        cmd = np.asarray(self.value, dtype=float)
-        if cmd.shape != (3,) or not np.all(np.isfinite(cmd)):
-            raise ValueError(f"value must be three finite numbers (the constant command), got {self.value!r}")
+        value = input_commands("ConstantInput.value (the constant command)", self.value, (3,))
+        object.__setattr__(self, "value", tuple(value.tolist()))
 
     def __call__(self, t: float, state: np.ndarray) -> np.ndarray:
         return broadcast(np.asarray(self.value, dtype=float), state)
@@ -37,14 +42,12 @@ THESIS_INPUT = ConstantInput((12.0, 0.2, 0.2))
 
 def straight(speed: float) -> ConstantInput:
     """Straight flight at constant speed (acceleration model, Fig. 3.12)."""
-    return ConstantInput((float(speed), 0.0, 0.0))
+    return ConstantInput((number("straight: speed", speed, -MAX_SPEED, MAX_SPEED), 0.0, 0.0))
 
 
 def circle(speed: float, radius: float) -> ConstantInput:
     """Level coordinated turn of the given radius: ``a_h = v^2 / R`` (Fig. 3.13; start with gamma = 0)."""
-    if radius <= 0:
-        raise ValueError(f"radius must be positive, got {radius!r}")
-    return ConstantInput((float(speed), float(speed) ** 2 / float(radius), 0.0))
+    return _turn("circle", speed, radius, 0.0)
 
 
 def helix(speed: float, radius: float, climb_angle: float) -> ConstantInput:
@@ -54,10 +57,19 @@ def helix(speed: float, radius: float, climb_angle: float) -> ConstantInput:
     horizontal speed is ``v cos(gamma)`` and the turn rate ``a_h / (v cos(gamma))``, so the radius
     is ``v^2 cos^2(gamma) / a_h``.
     """
-    if radius <= 0:
-        raise ValueError(f"radius must be positive, got {radius!r}")
-    a_h = (float(speed) * np.cos(climb_angle)) ** 2 / float(radius)
-    return ConstantInput((float(speed), a_h, 0.0))
+    return _turn("helix", speed, radius, number("helix: climb_angle", climb_angle))
+
+
+def _turn(name: str, speed: float, radius: float, climb_angle: float) -> ConstantInput:
+    """The constant input of a turn of horizontal ``radius`` at ``speed`` and ``climb_angle``:
+    ``a_h = (v cos(gamma))^2 / R``, at most :data:`~uav_pursuit_env.sim.dynamics.MAX_ACCELERATION`."""
+    speed = number(f"{name}: speed", speed, -MAX_SPEED, MAX_SPEED)
+    radius = finite_positive(f"{name}: radius", radius)
+    a_h = (speed * np.cos(climb_angle)) ** 2 / radius
+    if a_h > MAX_ACCELERATION:
+        raise ValueError(f"{name}: the turn's acceleration (speed cos(climb_angle))^2 / radius must be at most "
+                         f"{MAX_ACCELERATION:g} m/s^2, got {a_h:g}: a larger radius")
+    return ConstantInput((speed, a_h, 0.0))
 
 
 @dataclass(frozen=True)
@@ -69,6 +81,11 @@ class AutopilotHold(InputProgram):
     speed: float
     gamma: float
     chi: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "speed", number("AutopilotHold.speed", self.speed, -MAX_SPEED, MAX_SPEED))
+        for name in ("gamma", "chi"):
+            object.__setattr__(self, name, number(f"AutopilotHold.{name}", getattr(self, name)))
 
     def __call__(self, t: float, state: np.ndarray) -> np.ndarray:
         return broadcast(np.array([self.speed, self.gamma, self.chi], dtype=float), state)
@@ -115,12 +132,14 @@ class PiecewiseConstant(InputProgram):
     gamma_soft_limit: float = GAMMA_SOFT_LIMIT
 
     def __post_init__(self) -> None:
-        cmd = np.asarray(self.commands, dtype=float)
-        if cmd.ndim < 2 or cmd.shape[-1] != 3 or cmd.shape[-2] < 1 or not np.all(np.isfinite(cmd)):
-            raise ValueError(f"commands must be a finite (..., K, 3) array, got shape {cmd.shape}")
-        if not self.segment > 0:
-            raise ValueError(f"segment must be positive, got {self.segment!r}")
-        object.__setattr__(self, "commands", cmd)
+        name = "PiecewiseConstant.commands"
+        cmd = float_array(self.commands, name, "a finite (..., K, 3) array")
+        if cmd.ndim < 2 or cmd.shape[-2] < 1:
+            raise ValueError(f"{name} must be a finite (..., K, 3) array, got shape {cmd.shape}")
+        object.__setattr__(self, "commands", input_commands(name, cmd, (None,) * (cmd.ndim - 1) + (3,)))
+        object.__setattr__(self, "segment", maneuver_time("PiecewiseConstant.segment", self.segment))
+        object.__setattr__(self, "gamma_soft_limit", finite_positive("PiecewiseConstant.gamma_soft_limit",
+                                                                     self.gamma_soft_limit))
 
     def maneuver_statistics(self) -> ManeuverStatistics:
         """Redrawn every ``segment`` seconds, with the spread of the schedule's own commands."""
@@ -140,8 +159,13 @@ class PiecewiseConstant(InputProgram):
 
 
 def random_maneuver(seed: int, horizon: float = 600.0, segment: float = 4.0, **limits) -> PiecewiseConstant:
-    """Seeded random piecewise-constant maneuvers over ``horizon`` seconds (see :func:`random_schedule`)."""
-    if not horizon > 0:
-        raise ValueError(f"horizon must be positive, got {horizon!r}")
+    """Seeded random piecewise-constant maneuvers over ``horizon`` seconds (see :func:`random_schedule`),
+    at most :data:`MAX_SEGMENTS` segments."""
+    seed = number("random_maneuver: seed", seed, 0, integer=True)
+    horizon = finite_positive("random_maneuver: horizon", horizon)
+    segment = maneuver_time("random_maneuver: segment", segment)
     n = int(np.ceil(horizon / segment)) + 1
+    if n > MAX_SEGMENTS:
+        raise ValueError(f"random_maneuver: horizon / segment must be at most {MAX_SEGMENTS:,} segments, got "
+                         f"{horizon:g} s / {segment:g} s = {n:,}")
     return PiecewiseConstant(random_schedule(np.random.default_rng(seed), n, **limits), segment=segment)

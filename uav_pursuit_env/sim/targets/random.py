@@ -6,11 +6,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...checks import float_array, real
+from ...checks import number
 from ...compiled import kernel
-from ..dynamics import Model
+from ..dynamics import MAX_ACCELERATION, Model
 from ..state import GAMMA
-from .base import GAMMA_SOFT_LIMIT, ManeuverStatistics, TargetProgram
+from .base import GAMMA_SOFT_LIMIT, ManeuverStatistics, TargetProgram, maneuver_time, speed_range
 from .inputs import PiecewiseConstant, random_schedule
 
 
@@ -32,14 +32,10 @@ class RandomTarget(TargetProgram):
     model = Model.ACCELERATION
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(real("RandomTarget.segment", self.segment)) and self.segment > 0):
-            raise ValueError(f"RandomTarget.segment must be a finite positive time, got {self.segment!r}")
-        speed = float_array(self.speed_range, "RandomTarget.speed_range", "two numbers (low, high)")
-        if speed.shape != (2,) or not (np.all(np.isfinite(speed)) and 0 < speed[0] <= speed[1]):
-            raise ValueError(f"RandomTarget.speed_range must satisfy 0 < low <= high, got {self.speed_range!r}")
+        object.__setattr__(self, "segment", maneuver_time("RandomTarget.segment", self.segment))
+        object.__setattr__(self, "speed_range", speed_range("RandomTarget.speed_range", self.speed_range))
         for name in ("max_a_h", "max_a_v"):
-            if not (np.isfinite(real(f"RandomTarget.{name}", getattr(self, name))) and getattr(self, name) >= 0):
-                raise ValueError(f"RandomTarget.{name} must be finite and non-negative, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, number(f"RandomTarget.{name}", getattr(self, name), 0.0, MAX_ACCELERATION))
 
     def maneuver_statistics(self) -> ManeuverStatistics:
         """Exact: every ``segment`` seconds a fresh draw, uniform (mean, variance of each

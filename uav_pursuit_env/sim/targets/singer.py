@@ -6,10 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...checks import finite_positive
-from ..dynamics import Model
+from ...checks import finite_array, finite_positive
+from ..dynamics import MAX_ACCELERATION, MAX_SPEED, Model
 from ..state import GAMMA
-from .base import GAMMA_SOFT_LIMIT, ManeuverStatistics, TargetProgram, soft_gamma_limit
+from .base import GAMMA_SOFT_LIMIT, ManeuverStatistics, TargetProgram, maneuver_time, soft_gamma_limit, speed
 
 
 @dataclass(frozen=True)
@@ -38,12 +38,14 @@ class SingerTarget(TargetProgram):
     gamma_soft_limit: float = GAMMA_SOFT_LIMIT
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "speed", finite_positive("SingerTarget.speed", self.speed))
-        object.__setattr__(self, "tau", finite_positive("SingerTarget.tau", self.tau))
+        object.__setattr__(self, "speed", speed("SingerTarget.speed", self.speed))
+        object.__setattr__(self, "tau", maneuver_time("SingerTarget.tau", self.tau))
         object.__setattr__(self, "gamma_soft_limit", finite_positive("SingerTarget.gamma_soft_limit", self.gamma_soft_limit))
-        sigma = np.asarray(self.sigma, dtype=float)
-        if sigma.shape != (3,) or not np.all(np.isfinite(sigma)) or np.any(sigma < 0):
-            raise ValueError(f"SingerTarget.sigma must be three finite non-negative numbers, got {self.sigma!r}")
+        sigma = finite_array(self.sigma, (3,), "SingerTarget.sigma")
+        if np.any(sigma < 0) or sigma[0] > MAX_SPEED or np.any(sigma[1:] > MAX_ACCELERATION):
+            raise ValueError(f"SingerTarget.sigma must be three non-negative numbers, the speed's at most "
+                             f"{MAX_SPEED:g} m/s and the accelerations' at most {MAX_ACCELERATION:g} m/s^2, "
+                             f"got {self.sigma!r}")
         object.__setattr__(self, "sigma", tuple(float(v) for v in sigma))
 
     def state_size(self, horizon: float) -> int:

@@ -6,10 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...checks import finite_positive, real
-from ..dynamics import Model
+from ...checks import number
+from ..dynamics import MAX_ACCELERATION, Model
 from ..state import GAMMA
-from .base import GAMMA_SOFT_LIMIT, ManeuverStatistics, TargetProgram, soft_gamma_limit
+from .base import GAMMA_SOFT_LIMIT, ManeuverStatistics, TargetProgram, maneuver_time, soft_gamma_limit, speed
 
 
 @dataclass(frozen=True)
@@ -29,10 +29,11 @@ class WeaveTarget(TargetProgram):
     model = Model.ACCELERATION
 
     def __post_init__(self) -> None:
-        for name in ("speed", "amplitude", "period"):
-            object.__setattr__(self, name, finite_positive(f"WeaveTarget.{name}", getattr(self, name)))
-        if not np.isfinite(real("WeaveTarget.phase", self.phase)):
-            raise ValueError(f"WeaveTarget.phase must be finite, got {self.phase!r}")
+        object.__setattr__(self, "speed", speed("WeaveTarget.speed", self.speed))
+        object.__setattr__(self, "amplitude", number("WeaveTarget.amplitude", self.amplitude, 0.0, MAX_ACCELERATION,
+                                                     low_open=True))
+        object.__setattr__(self, "period", maneuver_time("WeaveTarget.period", self.period))
+        object.__setattr__(self, "phase", number("WeaveTarget.phase", self.phase))
         if not isinstance(self.random_phase, (bool, np.bool_)):
             raise TypeError(f"WeaveTarget.random_phase must be a bool, got {type(self.random_phase).__name__}")
 

@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from ..checks import float_array, real
+from ..checks import float_array, number, shown
 from ..compiled import kernel
-from .dynamics import Model, VehicleModel
+from .dynamics import MAX_ACCELERATION, Model, VehicleModel
 from .state import wrap, wrap_angle
 
 #: Physical command components of an action (the rest of an action is its message).
@@ -38,7 +38,7 @@ class ActionLimits:
     +-pi wrap). ``course_change`` lies below pi: a change of exactly +-pi names no turn direction
     (``wrap`` of the command error would pick one by a rounding-level sign, and a filter predicting
     the turn could pick the other). Acceleration chasers (Eq. 2.6): ``[v_c, a_h, a_v]`` with ``|a_h| <= a_h``,
-    ``|a_v| <= a_v``.
+    ``|a_v| <= a_v`` (each at most :data:`~uav_pursuit_env.sim.dynamics.MAX_ACCELERATION`).
     """
 
     speed: tuple[float, float] = (4.0, 40.0)
@@ -50,20 +50,19 @@ class ActionLimits:
     def __post_init__(self) -> None:
         speed = float_array(self.speed, "action_limits.speed", "two numbers (low, high)")
         if speed.shape != (2,) or not np.all(np.isfinite(speed)):
-            raise ValueError(f"action_limits.speed must be two finite numbers (low, high), got {self.speed!r}")
-        for name in ("gamma", "course_change", "a_h", "a_v"):
-            if not np.isfinite(real(f"action_limits.{name}", getattr(self, name))):
-                raise ValueError(f"action_limits.{name} must be finite, got {getattr(self, name)!r}")
+            given = shown(self.speed) if speed.shape == (2,) else repr(self.speed)
+            raise ValueError(f"action_limits.speed must be two finite numbers (low, high), got {given}")
         lo, hi = self.speed
         if not 0 < lo < hi:
             raise ValueError(f"action_limits.speed must satisfy 0 < low < high, got {self.speed!r}")
-        if not 0 < self.gamma < np.pi / 2:
-            raise ValueError(f"action_limits.gamma must lie in (0, pi/2), got {self.gamma!r}")
-        if not 0 < self.course_change < np.pi:
-            raise ValueError("action_limits.course_change must lie in (0, pi) -- a change of +-pi has no turn "
-                             f"direction -- got {self.course_change!r}")
-        if not (self.a_h > 0 and self.a_v > 0):
-            raise ValueError("action_limits.a_h and a_v must be positive")
+        object.__setattr__(self, "gamma", number("action_limits.gamma", self.gamma, 0.0, np.pi / 2,
+                                                 low_open=True, high_open=True))
+        object.__setattr__(self, "course_change", number("action_limits.course_change", self.course_change, 0.0, np.pi,
+                                                         low_open=True, high_open=True,
+                                                         why="a change of +-pi has no turn direction"))
+        for name in ("a_h", "a_v"):
+            object.__setattr__(self, name, number(f"action_limits.{name}", getattr(self, name), 0.0, MAX_ACCELERATION,
+                                                  low_open=True))
 
     def command_from_action(self, chaser: VehicleModel, action: np.ndarray, course: np.ndarray) -> np.ndarray:
         """Physical commands ``(..., 3)`` of normalised actions ``(..., >=3)`` for ``chaser``;

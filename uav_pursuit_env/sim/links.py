@@ -12,11 +12,13 @@ the world's generator, only for the fault processes that are switched on.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..checks import optional_positive, probability, shown
+from .dynamics import MAX_RANGE
 from .observations import others_index
 
 #: Longest delivery delay (control periods): the channel keeps ``delay + 1`` packets per sender
@@ -40,7 +42,8 @@ class LinkFaults:
       ``burst_start / (burst_start + burst_end)``); off while ``burst_start = 0``;
     * ``delay``: it arrives ``delay`` control periods after it was sent (the packet of period k is
       the candidate for delivery at period k + delay; earlier there is nothing to deliver);
-    * ``comm_range``: the chasers are at most this far apart (m, true positions); ``None`` = no limit;
+    * ``comm_range``: the chasers are at most this far apart (m, true positions, at most
+      :data:`~uav_pursuit_env.sim.dynamics.MAX_RANGE`); ``None`` = no limit;
     * radios: neither chaser's radio has failed -- ``radio_failures`` lists ``(agent, time_s)``
       pairs (that chaser neither sends nor receives from ``time_s`` on), and each chaser's radio
       also fails with probability ``radio_failure_probability`` per episode, at a uniform random
@@ -74,11 +77,15 @@ class LinkFaults:
             raise ValueError(f"faults.links.delay must be at most {MAX_DELAY} control periods (the channel holds "
                              f"delay + 1 packets per sender), got {self.delay:,}")
         object.__setattr__(self, "delay", int(self.delay))
-        object.__setattr__(self, "comm_range", optional_positive("faults.links.comm_range", self.comm_range))
+        object.__setattr__(self, "comm_range", optional_positive("faults.links.comm_range", self.comm_range,
+                                                                 MAX_RANGE))
         max_age = optional_positive("faults.links.max_age", self.max_age)
         if max_age is None:
             raise ValueError("faults.links.max_age must be a finite positive number of seconds, got None")
         object.__setattr__(self, "max_age", max_age)
+        if isinstance(self.radio_failures, (str, bytes)) or not isinstance(self.radio_failures, Iterable):
+            raise TypeError(f"faults.links.radio_failures must be a sequence of (agent, time_s) pairs, got "
+                            f"{type(self.radio_failures).__name__}")
         failures = []
         for entry in self.radio_failures:
             try:

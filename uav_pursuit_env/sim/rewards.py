@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..checks import real
+from ..checks import number, real, shown
 from ..compiled import kernel
 
 
@@ -45,11 +45,10 @@ class RewardConfig:
         for name in ("distance_weight", "effort_weight", "collision_penalty", "ground_penalty"):
             value = real(f"reward.{name}", getattr(self, name))
             if not np.isfinite(value) or value < 0:
-                raise ValueError(f"reward.{name} must be finite and non-negative, got {value!r}")
+                raise ValueError(f"reward.{name} must be finite and non-negative, got {shown(value)}")
         if not (np.isfinite(real("reward.distance_scale", self.distance_scale)) and self.distance_scale > 0):
-            raise ValueError(f"reward.distance_scale must be positive, got {self.distance_scale!r}")
-        if not 0 <= real("reward.team_weight", self.team_weight) <= 1:
-            raise ValueError(f"reward.team_weight must lie in [0, 1], got {self.team_weight!r}")
+            raise ValueError(f"reward.distance_scale must be finite and positive, got {shown(self.distance_scale)}")
+        number("reward.team_weight", self.team_weight, 0.0, 1.0)
         if not isinstance(self.terminal_charge, (bool, np.bool_)):
             raise TypeError(f"reward.terminal_charge must be a bool, got {type(self.terminal_charge).__name__}")
 

@@ -41,6 +41,7 @@ import numpy as np
 from ..checks import Choice, finite_tuple
 from ..checks import vectors as _vectors
 from ..compiled import inline, kernel
+from .dynamics import MAX_SPEED
 from .state import CHI, CONTROL_PERIOD, STATE_DIM, X, Z, mod_2pi, wrap, wrap_angle
 
 #: Components of a seeker measurement.
@@ -638,6 +639,19 @@ class NoiseKind(Choice):
 #: The noise kinds of a GPS+IMU unit (its noise does not depend on a range).
 GPS_NOISE_KINDS = (NoiseKind.WHITE, NoiseKind.COLORED)
 
+#: The largest noise variances a configuration may set, by what the noise is on: a position or a
+#: range (m^2) up to a sigma of 1,000 km; a speed ((m/s)^2) up to a sigma of MAX_SPEED; an angle
+#: (rad^2) up to a sigma of pi, beyond which (half a turn) its noise carries no information. Far
+#: beyond them the filters' covariances lose all conditioning (their updates fail).
+MAX_POSITION_VARIANCE = 1e12
+MAX_SPEED_VARIANCE = MAX_SPEED**2
+MAX_ANGLE_VARIANCE = float(np.pi**2)
+#: Bounds of Eqs. 3.37-3.38's ``(a0, a1, a2, alpha_phi, alpha_theta)``: the sweet spot's variance a
+#: position variance, its range within 1,000 km, the growth ``a2`` at most 1 (the range's sigma grows
+#: at most as fast as the range) and the angles' ``alpha`` at most 1 rad^2 per m^2 (an angle sigma of
+#: a radian at the dissertation's 1 m^2 sweet spot).
+RANGE_COEFFICIENT_BOUNDS = (MAX_POSITION_VARIANCE, 1e6, 1.0, 1.0, 1.0)
+
 
 @dataclass(frozen=True)
 class NoiseConfig:
@@ -652,7 +666,9 @@ class NoiseConfig:
     gps: ``"white"`` or ``"colored"`` (:data:`GPS_NOISE_KINDS`); gps_variance of [x, y, z, v, gamma,
     chi]; gps_bandwidth.
     process_variance: continuous-time densities on the truth's [v, gamma, chi] channels (Eq. 3.19's
-    Q), applied to target and chasers; zeros for a deterministic truth.
+    Q, per second), applied to target and chasers; zeros for a deterministic truth.
+    Variances (and densities) are bounded by what they are on (:data:`MAX_POSITION_VARIANCE`,
+    :data:`MAX_SPEED_VARIANCE`, :data:`MAX_ANGLE_VARIANCE`, :data:`RANGE_COEFFICIENT_BOUNDS`).
     """
 
     seeker: NoiseKind = NoiseKind.WHITE
@@ -667,12 +683,21 @@ class NoiseConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "seeker", NoiseKind.parse("noise.seeker", self.seeker))
         object.__setattr__(self, "gps", NoiseKind.parse("noise.gps", self.gps, GPS_NOISE_KINDS))
-        for name, n in (("seeker_variance", 3), ("seeker_bandwidth", 3), ("range_coefficients", 5),
-                        ("gps_variance", 6), ("gps_bandwidth", 6), ("process_variance", 3)):
-            values = finite_tuple(getattr(self, name), n, f"noise.{name}")
+        position, speed, angle = MAX_POSITION_VARIANCE, MAX_SPEED_VARIANCE, MAX_ANGLE_VARIANCE
+        for name, bounds in (("seeker_variance", (position, angle, angle)), ("seeker_bandwidth", (np.inf,) * 3),
+                             ("range_coefficients", RANGE_COEFFICIENT_BOUNDS),
+                             ("gps_variance", (position,) * 3 + (speed, angle, angle)),
+                             ("gps_bandwidth", (np.inf,) * 6), ("process_variance", (speed, angle, angle))):
+            values = finite_tuple(getattr(self, name), len(bounds), f"noise.{name}")
             if min(values) < 0 or (name.endswith("bandwidth") and min(values) <= 0):
                 raise ValueError(f"noise.{name} must be {'positive' if 'band' in name else 'non-negative'}, got {values!r}")
+            if any(value > bound for value, bound in zip(values, bounds)):
+                raise ValueError(f"noise.{name} must be at most {bounds!r} component by component, got {values!r}")
             object.__setattr__(self, name, values)
+        a0, _, _, alpha_phi, alpha_theta = self.range_coefficients
+        if min(a0, alpha_phi, alpha_theta) <= 0:
+            raise ValueError(f"noise.range_coefficients: a0, alpha_phi and alpha_theta must be positive, got "
+                             f"{self.range_coefficients!r}")
 
     def seeker_noise(self, dt: float) -> NoiseProcess:
         """The seeker's noise process (Sections 3.2, 3.3, 3.4)."""

@@ -34,6 +34,11 @@ from .gps_outage import GpsOutage
 from .latency import SeekerLatency
 
 
+#: Longest seeker latency (control periods): the latency stage keeps ``seeker_latency + 1`` readings
+#: per chaser for every episode, so the latency bounds its memory.
+MAX_SEEKER_LATENCY = 200
+
+
 @dataclass(frozen=True)
 class SensorFaults:
     """Faults of the seekers and GPS receivers (beyond the thesis's Gaussian sensors).
@@ -49,7 +54,7 @@ class SensorFaults:
       with :data:`GLINT_DOF` degrees of freedom (infinite variance);
     * ``bias``: constant bias added to [range (m), azimuth, elevation (rad)];
     * ``seeker_latency``: every reading arrives this many control periods after it was taken
-      (none at all before the first has arrived).
+      (none at all before the first has arrived), at most :data:`MAX_SEEKER_LATENCY`.
 
     A missing reading is all zeros in ``measurement`` observations and flagged by
     ``target.measured = 0``.
@@ -89,6 +94,9 @@ class SensorFaults:
         if isinstance(latency, bool) or not isinstance(latency, (int, np.integer)) or latency < 0:
             raise ValueError(f"faults.sensors.seeker_latency must be a non-negative integer number of control "
                              f"periods, got {latency!r}")
+        if latency > MAX_SEEKER_LATENCY:
+            raise ValueError(f"faults.sensors.seeker_latency must be at most {MAX_SEEKER_LATENCY} control periods (the "
+                             f"stage holds seeker_latency + 1 readings per chaser), got {latency:,}")
         object.__setattr__(self, "seeker_latency", int(latency))
 
 

@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..checks import check_keywords, positive_int
+from ..checks import check_keywords
 from ..sim import topology as topo
 from ..sim.actions import ActionLimits
 from ..sim.links import LinkFaults
@@ -20,7 +20,7 @@ from ..sim.rewards import RewardConfig
 from ..sim.sensor_faults import SensorFaults
 from ..sim.sensors import NoiseConfig
 from ..sim.targets import RandomTarget
-from .config import OBS_MODES, EstimationConfig, FaultConfig, InitialConditions, Scenario, scenario_fields
+from .config import OBS_MODES, EstimationConfig, FaultConfig, InitialConditions, Scenario, scenario_fields, team_size
 from .tasks import cooperative, pursuit, ring_offsets
 from .thesis import THESIS_CASES, THESIS_PRIORS, EstimatorPrior
 
@@ -58,7 +58,7 @@ def make_scenario(scenario: str | Scenario = DEFAULT_SCENARIO, **overrides) -> S
         raise TypeError(f"scenario must be a preset name or a Scenario, got {type(scenario).__name__}")
     n = overrides.pop("n_chasers", None)
     if n is not None:
-        n = positive_int("n_chasers", n)
+        n = team_size("n_chasers", n)
         if n != base.n_chasers:
             overrides = _resize_team(base, n, overrides)
     return base.replace(**overrides) if overrides else base

@@ -22,14 +22,15 @@ import numpy as np
 from ..checks import check_keywords, finite_array, finite_tuple, positive_int, real, shown
 from ..sim import topology as topo
 from ..sim.actions import ActionLimits
-from ..sim.dynamics import Model, VehicleModel, target_model
+from ..sim.dynamics import MAX_SPEED, RK4_STABILITY, Model, VehicleModel, target_model
 from ..sim.formation import FormationFrame
 from ..sim.links import LinkFaults
-from ..sim.observations import ObsMode
+from ..sim.observations import ObservationLayout, ObsMode
 from ..sim.rewards import RewardConfig
 from ..sim.sensor_faults import SensorFaults
 from ..sim.sensors import GpsImu, NoiseConfig, Seeker, SeekerMode
 from ..sim.state import CONTROL_PERIOD
+from ..sim.target_estimate import ESTIMATE_PACKET_DIM, TRACK_DIM
 from ..sim.targets import TARGET_PROGRAMS, THESIS_INPUT, TargetProgram, as_program
 
 #: The observation modes' values (command-line choices): :class:`~uav_pursuit_env.sim.observations.ObsMode`.
@@ -49,14 +50,39 @@ DT_RANGE = (1e-3, 1.0)
 MAX_STEPS = 1_000_000
 #: Length of a chaser's broadcast message (the observation holds one per neighbour).
 MAX_MESSAGE_DIM = 256
-#: Speeds (m/s) a scenario may command or start with; Mach 3 is far beyond any UAV modelled here.
-MAX_SPEED = 1_000.0
-#: Distance from the origin (m) of the initial positions.
+#: Distance (m) from the origin of the initial positions and the seeker's ground site, and from
+#: the target of a formation slot.
 MAX_POSITION = 1e6
 #: Distance (m) up to which a step's reward, terminal charge included, must stay finite.
 REWARD_DISTANCE = 1e7
+#: Chasers in a team: every observation holds a slot per other chaser and fusion a covariance per
+#: pair, so a team's arrays and a step's work grow with the square of its size.
+MAX_CHASERS = 256
+#: Memory (bytes) one episode's arrays may take, estimated before they are allocated
+#: (:meth:`Scenario.episode_memory`): 1 GiB, beyond which a batch of a few episodes no longer fits a
+#: laptop's memory (a batch of B episodes holds B times as much).
+MAX_EPISODE_MEMORY = 2**30
+
+#: How often :meth:`Scenario.episode_memory` counts each large array: the observation (world, kernel
+#: output, the env's copy in its dtype and its per-agent rows), the per-agent infos (each holds the
+#: graph; the reset's and a step's), the link channel's packets per pair (held, a step's candidates
+#: and the copy it edits), the fused covariances per pair (gathered, propagated over their age) and
+#: the target program's state (drawn, stacked, stored, and a margin).
+OBSERVATION_COPIES, INFO_COPIES, LINK_COPIES, FUSION_COPIES, PROGRAM_COPIES = 4, 2, 3, 3, 4
+#: Bytes of an episode's small arrays and objects, whatever its parameters (a margin over the 30 kB
+#: a 3-chaser episode holds).
+EPISODE_OVERHEAD = 2**20
 
 TopologyLike = Union[topo.Topology, topo.SwitchingTopology]
+
+
+def team_size(name: str, n: object) -> int:
+    """A number of chasers, from 1 to :data:`MAX_CHASERS`, or an error naming ``name``."""
+    n = positive_int(name, n)
+    if n > MAX_CHASERS:
+        raise ValueError(f"{name} must be at most {MAX_CHASERS} (observations and fusion grow with the square of "
+                         f"the team), got {n:,}")
+    return n
 
 
 @dataclass(frozen=True)
@@ -191,7 +217,7 @@ class Scenario:
             raise TypeError(
                 f"topology must be a Topology or SwitchingTopology, got {type(self.topology).__name__}"
             )
-        n = len(self.initial.chasers)
+        n = team_size("initial.chasers (the number of chasers)", len(self.initial.chasers))
         if self.topology.n_agents != n:
             raise ValueError(f"topology has {self.topology.n_agents} agents but initial.chasers has {n}")
         offsets = np.zeros((n, 3)) if self.offsets is None else finite_array(self.offsets, (n, 3), "offsets")
@@ -199,6 +225,7 @@ class Scenario:
         object.__setattr__(self, "obs_mode", ObsMode.parse("obs_mode", self.obs_mode))
         object.__setattr__(self, "seeker", SeekerMode.parse("seeker", self.seeker))
         object.__setattr__(self, "seeker_site", finite_tuple(self.seeker_site, 3, "seeker_site"))
+        self._check_reach(offsets)
         if isinstance(self.dt, bool) or not (isinstance(self.dt, (int, float)) and np.isfinite(self.dt) and self.dt > 0):
             raise ValueError(f"dt must be a finite positive number of seconds, got {shown(self.dt)}")
         if not DT_RANGE[0] <= self.dt <= DT_RANGE[1]:
@@ -230,7 +257,10 @@ class Scenario:
         if program.model is not None and self.target.model is not program.model:
             what = "[v_c, a_h, a_v]: the target must be an acceleration-model vehicle (Eq. 2.6)" \
                 if program.model is Model.ACCELERATION else "[v_c, gamma_c, chi_c]: the target must be an autopilot vehicle (Eq. 2.1)"
-            raise ValueError(f"{type(program).__name__} commands {what}, got {self.target.model.value!r}")
+            raise ValueError(f"target_program {type(program).__name__} commands {what}, got target.model "
+                             f"{self.target.model.value!r}")
+        self._check_integration()
+        self._check_target_filter()
         self._check_speed()
         self._check_reward()
         self._check_faults(n)
@@ -238,6 +268,91 @@ class Scenario:
         if self.estimation.fuses and self.obs_mode.takes_readings and not np.any(self.topology.union().pinning > 0):
             raise ValueError("estimation.fusion needs at least one pinned agent (a chaser that measures the target); "
                              "the topology pins none: pin one, or use fusion='none'")
+        self._check_memory()
+
+    def _check_reach(self, offsets: np.ndarray) -> None:
+        """The formation slots ``offsets`` ``(N, 3)`` and the ground site lie within :data:`MAX_POSITION`."""
+        farthest = np.abs(offsets).max()
+        if farthest > MAX_POSITION:
+            raise ValueError(f"offsets must lie within {MAX_POSITION:g} m of the target, got {farthest:g} m")
+        if max(map(abs, self.seeker_site)) > MAX_POSITION:
+            raise ValueError(f"seeker_site must lie within {MAX_POSITION:g} m of the origin, got {self.seeker_site!r}")
+
+    def _check_integration(self) -> None:
+        """RK4 integrates an acceleration-model vehicle's speed lag (Eq. 2.6) stably:
+        ``c1 dt / substeps`` within :data:`~uav_pursuit_env.sim.dynamics.RK4_STABILITY`."""
+        for name in ("chaser", "target"):
+            vehicle = getattr(self, name)
+            if vehicle.model is Model.ACCELERATION and vehicle.gains[0] * self.dt / vehicle.substeps > RK4_STABILITY:
+                raise ValueError(
+                    f"{name}.gains[0] * dt / {name}.substeps must be at most {RK4_STABILITY:g} (RK4 is unstable on "
+                    f"Eq. 2.6's speed lag beyond it), got {vehicle.gains[0]:g} * {self.dt:g} / {vehicle.substeps}: "
+                    f"raise {name}.substeps")
+
+    def _check_target_filter(self) -> None:
+        """In ``estimate`` mode the Cartesian target filter moves its model (the target's speed lag
+        ``c1``, the program's input time constant) by one RK4 step a period: both rates times ``dt``
+        within :data:`~uav_pursuit_env.sim.dynamics.RK4_STABILITY`."""
+        if not (self.obs_mode.runs_filters and self.estimation.target_filter == "cartesian"):
+            return
+        fix = "use a shorter dt, or estimation.target_filter='literal'"
+        if self.target.model is Model.ACCELERATION and self.target.gains[0] * self.dt > RK4_STABILITY:
+            raise ValueError(f"target.gains[0] * dt must be at most {RK4_STABILITY:g} in estimate mode (the cartesian "
+                             f"target filter moves the target one RK4 step a period), got {self.target.gains[0]:g} * "
+                             f"{self.dt:g}: {fix}")
+        tau = self.target_program.maneuver_statistics().time_constant
+        if tau is not None and self.dt / tau > RK4_STABILITY:
+            raise ValueError(f"target_program {type(self.target_program).__name__} maneuvers on a time constant of "
+                             f"{tau:g} s; dt / time constant must be at most {RK4_STABILITY:g} in estimate mode (the "
+                             f"cartesian target filter moves its input one RK4 step a period), got {self.dt / tau:g}: "
+                             f"{fix}")
+
+    def episode_memory(self) -> int:
+        """An upper estimate of the bytes one episode's arrays take in the world and the envs, before
+        any is allocated: the sum of :meth:`memory_parts`."""
+        return sum(self.memory_parts().values())
+
+    def memory_parts(self) -> dict[str, int]:
+        """Bytes of the large parts of an episode, each named with the parameters that size it: the
+        observations (one row of the layout per chaser), the graphs' tables and the per-agent infos
+        (each holds the adjacency), the link channel's packets (one per pair and per period of
+        delay), the fused estimates (a track's covariance per pair), the seeker's latency buffer and
+        the target program's state -- each counted with its copies and temporaries within a step."""
+        n, program = self.n_chasers, self.target_program
+        horizon = self.max_steps * self.dt
+        members = len(getattr(self.topology, "topologies", (self.topology,)))
+        floats = {
+            f"observations (n_chasers {n}, message_dim {self.message_dim})":
+                OBSERVATION_COPIES * n * ObservationLayout.for_scenario(self).size,
+            f"graphs and per-agent infos (n_chasers {n})": 2 * (members + 1) * n * n + INFO_COPIES * n**3,
+            f"target_program state ({type(program).__name__} over max_steps * dt = {horizon:g} s)":
+                PROGRAM_COPIES * program.state_size(horizon),
+        }
+        fusing = self.obs_mode.runs_filters and self.estimation.fuses and n > 1
+        links = self.link_faults
+        if links is not None and n > 1:
+            packet = 6 + self.message_dim + (ESTIMATE_PACKET_DIM if fusing else 0)
+            part = f"link packets (n_chasers {n}, message_dim {self.message_dim}, faults.links.delay {links.delay})"
+            floats[part] = ((links.delay + 1) * n + LINK_COPIES * n * (n - 1)) * packet
+        if fusing:
+            floats[f"fused estimates (n_chasers {n}, estimation.fusion)"] = \
+                FUSION_COPIES * n * (n - 1) * TRACK_DIM * (TRACK_DIM + 1)
+        if self.sensor_faults is not None:
+            latency = self.sensor_faults.seeker_latency
+            floats[f"seeker readings in flight (faults.sensors.seeker_latency {latency})"] = (latency + 1) * n * 4
+        return {"small arrays and objects": EPISODE_OVERHEAD, **{part: 8 * int(k) for part, k in floats.items()}}
+
+    def _check_memory(self) -> None:
+        """One episode's arrays fit in :data:`MAX_EPISODE_MEMORY` (:meth:`episode_memory`)."""
+        parts = self.memory_parts()
+        need = sum(parts.values())
+        if need > MAX_EPISODE_MEMORY:
+            largest = [(part, size) for part, size in sorted(parts.items(), key=lambda item: -item[1])
+                       if size >= need / 10]
+            raise ValueError(
+                f"one episode of this scenario needs about {need / 2**20:,.0f} MiB, more than the "
+                f"{MAX_EPISODE_MEMORY / 2**20:,.0f} MiB an episode may take: "
+                + ", ".join(f"{part} {size / 2**20:,.0f} MiB" for part, size in largest))
 
     def _check_speed(self) -> None:
         """The fastest speed command of the action map, after the chaser's own saturation, is physical."""

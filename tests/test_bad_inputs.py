@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 
 import numpy as np
 import pytest
 
 import uav_pursuit_env
 from uav_pursuit_env.sim import topology as topo
+from uav_pursuit_env.sim.dynamics import VehicleModel
 from uav_pursuit_env.scenarios import ActionLimits, FaultConfig, InitialConditions, LinkFaults, NoiseConfig, RandomTarget, RewardConfig, SensorFaults
 from uav_pursuit_env.control.config import ControllerConfig
 from uav_pursuit_env.sim.targets.evasive import EvasiveTarget
@@ -311,3 +313,108 @@ def test_non_finite_config_values_are_named_non_finite(overrides, message):
 def test_non_finite_constructor_values_are_named_non_finite(factory, kwargs):
     with pytest.raises(ValueError, match="non-finite"):
         factory(**kwargs)
+
+
+# ---------------------------------------------------------------------------------------------
+# every user-settable parameter: bounds, types and the checks of user code (tests/test_fuzz.py
+# draws them at random; these are the cases that broke reset or step, or raised raw text)
+# ---------------------------------------------------------------------------------------------
+LINKED = FaultConfig(links=LinkFaults(delay=200))
+
+
+@pytest.mark.parametrize("build, message", [
+    (lambda: RandomTarget(segment=1e-12), r"RandomTarget.segment must lie in \[0.001, inf\]"),
+    (lambda: make_scenario("cooperative", target_program=RandomTarget(segment=1e-3), max_steps=10**6, dt=1.0),
+     r"needs about [0-9,]+ MiB, more than the 1,024 MiB an episode may take: target_program state \(RandomTarget"),
+    (lambda: RandomTarget(speed_range=(9.0, 1e300)), r"speed_range .* <= 1000 m/s"),
+    (lambda: EvasiveTarget(dash_speed=1e300), r"EvasiveTarget.dash_speed must lie in \(0, 1000\]"),
+    (lambda: SingerTarget(speed=1e300), r"SingerTarget.speed must lie in \(0, 1000\]"),
+    (lambda: RandomTarget(max_a_h=1e300), r"RandomTarget.max_a_h must lie in \[0, 1000\]"),
+    (lambda: uav_pursuit_env.sim.targets.ConstantInput((1e300, 0.0, 0.0)), "speed commands must be at most 1000 m/s"),
+    (lambda: VehicleModel(gains=(1e6, 10.0, 10.0)), r"gains must be .* at most 1000 1/s"),
+    (lambda: VehicleModel(gains=(1e300,) * 3), r"gains must be .* at most 1000 1/s"),
+    (lambda: VehicleModel(substeps=10**9), r"substeps must lie in \[1, 1000\]"),
+    (lambda: VehicleModel(speed_limits=(1e300, INF)), r"v_min must lie in \(0, 1000\]"),
+    (lambda: make_scenario("cooperative", chaser=VehicleModel("acceleration", gains=(200.0,) * 3, substeps=1)),
+     r"chaser.gains\[0\] \* dt / chaser.substeps must be at most 2.785"),
+    (lambda: make_scenario("cooperative", n_chasers=10**9), "n_chasers must be at most 256"),
+    (lambda: make_scenario("cooperative", n_chasers=1000), "n_chasers must be at most 256"),
+    (lambda: make_scenario("cooperative", n_chasers=250, message_dim=256, faults=LINKED),
+     r"needs about [0-9,]+ MiB, .*observations \(n_chasers 250, message_dim 256\)"),
+    (lambda: make_scenario("cooperative", offsets=((1e300, 0.0, 0.0),) * 3), "offsets must lie within 1e\\+06 m"),
+    (lambda: make_scenario("cooperative", seeker_site=(1e300, 0.0, 0.0)), "seeker_site must lie within 1e\\+06 m"),
+    (lambda: LinkFaults(comm_range=1e300), r"comm_range must be None or a finite positive number and at most 1e\+07"),
+    (lambda: EvasiveTarget(threat_range=1e300), r"threat_range must lie in \(0, 1e\+07\]"),
+    (lambda: NoiseConfig(process_variance=(1e300, 0.0, 0.0)), r"process_variance must be at most \(1000000.0, 9.8"),
+    (lambda: NoiseConfig(gps_variance=(1e300,) + (1.0,) * 5), r"gps_variance must be at most \(1000000000000.0"),
+    (lambda: NoiseConfig(seeker_variance=(1.0, 1e-4, 1e16)), r"seeker_variance must be at most"),
+    (lambda: SensorFaults(seeker_latency=10**9), "seeker_latency must be at most 200 control periods"),
+    (lambda: make_scenario("cooperative", obs_mode="estimate", target_program=SingerTarget(tau=0.01)),
+     "dt / time constant must be at most 2.785 in estimate mode"),
+    (lambda: make_scenario("cooperative", obs_mode="estimate", dt=0.5,
+                           target=VehicleModel("acceleration", gains=(100.0, 1.0, 1.0), substeps=100)),
+     r"target.gains\[0\] \* dt must be at most 2.785 in estimate mode"),
+    (lambda: uav_pursuit_env.sim.targets.WeaveTarget(period=5e-324), r"WeaveTarget.period must lie in \[0.001, inf\]"),
+    (lambda: EvasiveTarget(turn_gain=5e-324), r"EvasiveTarget.turn_gain must lie in \[1e-06, 1000\]"),
+    (lambda: uav_pursuit_env.sim.targets.circle(1000.0, 1e-300), "circle: the turn's acceleration"),
+], ids=lambda x: repr(x)[:24] if isinstance(x, str) else None)
+def test_every_value_beyond_its_bound_is_refused_at_construction_naming_the_bound(build, message):
+    with pytest.raises(ValueError, match=message):
+        build()
+
+
+@pytest.mark.parametrize("build, name, error", [
+    (lambda: VehicleModel(gains="abc"), "gains", TypeError),
+    (lambda: VehicleModel(speed_limits=None), "speed_limits", TypeError),
+    (lambda: VehicleModel(speed_limits=(74.2,)), "speed_limits", ValueError),
+    (lambda: VehicleModel(gamma_limit="x"), "gamma_limit", TypeError),
+    (lambda: VehicleModel(command_low=(NAN, 0.0, 0.0)), "command_low must be .* non-finite", ValueError),
+    (lambda: VehicleModel(command_low=(5.0, 0.0, 0.0), command_high=(1.0, 1.0, 1.0)), "command_low must not exceed",
+     ValueError),
+    (lambda: VehicleModel(substeps=2.5), "substeps", TypeError),
+    (lambda: SingerTarget(sigma="abc"), "SingerTarget.sigma", TypeError),
+    (lambda: LinkFaults(radio_failures=None), "radio_failures", TypeError),
+    (lambda: uav_pursuit_env.sim.targets.AutopilotHold("fast", 0.0, 0.0), "AutopilotHold.speed", TypeError),
+    (lambda: uav_pursuit_env.sim.targets.AutopilotHold(10.0, NAN, 0.0), "AutopilotHold.gamma .* non-finite",
+     ValueError),
+    (lambda: uav_pursuit_env.sim.targets.PiecewiseConstant(((12.0, 0.0, 0.0),), gamma_soft_limit="abc"),
+     "PiecewiseConstant.gamma_soft_limit", TypeError),
+    (lambda: uav_pursuit_env.sim.targets.circle("abc", 10.0), "circle: speed", TypeError),
+    (lambda: uav_pursuit_env.sim.targets.random_maneuver(seed=2.5), "random_maneuver: seed", TypeError),
+    (lambda: uav_pursuit_env.sim.targets.random_maneuver(seed=0, segment=1e-3, horizon=1e9),
+     "random_maneuver: horizon / segment must be at most 1,000,000 segments", ValueError),
+    (lambda: NoiseConfig(range_coefficients=(0.0, 1.0, 0.0024, 1e-5, 1e-5)), "range_coefficients", ValueError),
+    (lambda: make_scenario("cooperative", target_program=RandomTarget), "class RandomTarget itself", TypeError),
+    (lambda: make_scenario("thesis_3_1_case2", target_program="evasive"), "target_program EvasiveTarget commands",
+     ValueError),
+    (lambda: RewardConfig(team_weight=NAN), "team_weight must be finite, got non-finite", ValueError),
+    (lambda: ActionLimits(a_h=NAN), "a_h must be finite, got non-finite", ValueError),
+], ids=lambda x: x if isinstance(x, str) else None)
+def test_wrong_types_and_non_finite_values_name_the_parameter(build, name, error):
+    with pytest.raises(error, match=name):
+        build()
+
+
+def test_negative_zero_is_zero():
+    env = uav_pursuit_env.parallel_env(target_program=RandomTarget(max_a_v=-0.0))
+    assert math.copysign(1.0, env.scenario.target_program.max_a_v) == 1.0
+    env.reset(seed=0)
+    _, rewards, *_ = env.step({a: np.zeros(env.action_space(a).shape) for a in env.agents})
+    assert all(np.isfinite(list(rewards.values())))
+
+
+@pytest.mark.parametrize("bad, message", [
+    (np.array([NAN, 0.0, 0.0]), "returned non-finite commands"),
+    (np.array([1e300, 0.0, 0.0]), "returned a speed command of 1e\\+300 m/s"),
+    ("fly", "must return real commands"),
+    (np.zeros(2), r"must return commands of shape \(1, 3\)"),
+], ids=["nan", "fast", "str", "shape"])
+def test_a_callable_programs_commands_are_checked_at_every_call(bad, message):
+    def program(t, state):  # a good command at the start, a bad one after the first period
+        good = np.broadcast_to([12.0, 0.0, 0.0], np.shape(state)[:-1] + (3,))
+        return bad if np.max(t) > 0.0 else good
+
+    env = uav_pursuit_env.parallel_env(target_program=program, obs_mode="truth")
+    env.reset(seed=0)
+    with pytest.raises((ValueError, TypeError), match="target_program <function .*program.* " + message):
+        env.step({a: np.zeros(env.action_space(a).shape) for a in env.agents})

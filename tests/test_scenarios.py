@@ -6,6 +6,7 @@ checked as the choices the preset docstrings state.
 """
 
 import dataclasses
+import tracemalloc
 
 import gymnasium
 import numpy as np
@@ -250,3 +251,26 @@ def test_thesis_lambda_matches_the_thesis_law_per_period():
     fraction = -np.expm1(-c * T) / (c * T)
     assert control_config.thesis_lambda() == pytest.approx(50.0 * fraction)
     assert isinstance(scenarios.make_scenario("thesis_3_1_case1").target_program, ConstantInput)
+
+
+@pytest.mark.parametrize("overrides", [
+    {"n_chasers": 120, "message_dim": 0},
+    {"n_chasers": 60, "message_dim": 256, "faults": scenarios.FaultConfig(links=scenarios.LinkFaults(delay=50))},
+    {"n_chasers": 60, "obs_mode": "estimate"},
+    {"target_program": scenarios.RandomTarget(segment=1e-3), "max_steps": 20_000},
+    {"n_chasers": 20, "faults": scenarios.FaultConfig(sensors=scenarios.SensorFaults(seeker_latency=200))},
+], ids=["infos", "link_packets", "fusion", "program_state", "seeker_latency"])
+def test_the_episode_memory_estimate_bounds_what_an_episode_allocates(overrides):
+    """Building the env, a reset and two steps allocate (NumPy's arrays are traced) no more than the
+    scenario's estimate, and the estimate is within a few times of it."""
+    tracemalloc.start()
+    try:
+        env = uav_pursuit_env.parallel_env("cooperative", **overrides)
+        env.reset(seed=0)
+        for _ in range(2):
+            env.step({a: np.zeros(env.action_space(a).shape) for a in env.agents})
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    estimate = env.scenario.episode_memory()
+    assert peak <= estimate <= 4 * peak + 2**20, (peak, env.scenario.memory_parts())

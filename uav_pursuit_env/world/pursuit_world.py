@@ -32,7 +32,7 @@ from ..scenarios.config import Scenario
 from ..sim.actions import COMMAND_DIM, check_actions, clip_actions, commands
 from ..sim.dynamics import NO_NOISE, NO_NORMALS, Model, VehicleModel, vehicle_step
 from ..sim.formation import FormationFrame, heading_offsets
-from ..sim.links import LinkChannel
+from ..sim.links import PACKET_MESSAGE_START, PACKET_POSITION, PACKET_VELOCITY, LinkChannel
 from ..sim.observations import OBS_BOUND, ObservationLayout, observe, others_index
 from ..sim.rewards import rewards
 from ..sim.sensor_faults import SensorFaultProcess
@@ -44,13 +44,6 @@ from ..sim.topology import TopologySchedule
 #: Stand-in for the seeker readings passed to :data:`~uav_pursuit_env.sim.observations.observe` outside measurement mode.
 _NO_READINGS = np.zeros((0, 0, 3))
 _NO_TARGET, _NO_COMMAND = np.zeros((0, STATE_DIM)), np.zeros((0, 3))
-
-
-#: A chaser's link packet (link faults): its position and inertial velocity, then its message
-#: (``message_dim`` components), then, fusing, its target estimate
-#: (:data:`~uav_pursuit_env.sim.target_estimate.ESTIMATE_PACKET_DIM`).
-PACKET_POSITION, PACKET_VELOCITY = slice(0, 3), slice(3, 6)
-PACKET_MESSAGE_START = PACKET_VELOCITY.stop
 
 
 def _decay_rates(vehicle: VehicleModel, relative_course: bool) -> np.ndarray:

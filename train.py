@@ -40,22 +40,25 @@ seed, status, start and end times, timesteps; :mod:`baselines.rundir`). Every fi
 atomically (a temporary file, then a rename).
 
 Run directories never lose data. A ``--logdir`` that exists and is not empty is refused, unless
-``--resume`` (alone: continue the run it holds, from its final model if it was interrupted, else
-from its latest checkpoint, to the timesteps it was started with, with the arguments it was
-started with; SB3 runs only) or ``--overwrite`` (remove that run's outputs first; a directory
-holding anything train.py did not write is refused). The first line printed says which: a new
-run, a replaced one, or a resumed one. ``--resume MODEL`` starts a new run from a saved model
-instead (SB3 ``.zip``, TorchRL ``.pt``).
+``--resume`` (alone: continue the run it holds, from the most trained of its final model and its
+checkpoints, to the timesteps it was started with, with the arguments it was started with; SB3
+runs only) or ``--overwrite`` (remove that run's outputs first; a directory holding anything
+train.py did not write is refused). The first line printed says which: a new run, a replaced one,
+or a resumed one. ``--resume MODEL`` starts a new run from a saved model instead (SB3 ``.zip``,
+TorchRL ``.pt``; RLlib runs cannot be resumed, and say why). A run holds the logdir's lock file
+``run.lock`` while it runs: a second run into it is refused naming the holder, even one started
+at the same moment into the same empty directory (:mod:`baselines.rundir`).
 
 Ctrl-C stops training at the next step (TorchRL: after the current iteration): the final model and
 the evaluation curve so far are saved, the manifest says ``interrupted`` and the command that
-resumes the run (or trains on from its model) is printed (exit status 130); a second Ctrl-C exits
-at once (manifest ``aborted``). An RLlib run is interrupted at once.
+resumes the run (or trains on from its model) is printed, quoted for the shell (exit status 130);
+a second Ctrl-C exits at once (manifest ``aborted``). An RLlib run is interrupted at once.
 
 Every argument is checked before any work -- before the logdir is created and before the first
 episode: algorithm, scenario, hyperparameters (``--hp``: against the algorithm's signature and
 ranges), a ``--resume`` model (loaded whole: a damaged file is refused, one of another algorithm
-named), the device (``cuda`` without CUDA is refused), the logdir (a run in it, writability).
+named), the memory of the rollout or replay buffer the hyperparameters size (at most half of the
+machine's), the device (``cuda`` without CUDA is refused), the logdir (a run in it, writability).
 ``--timesteps`` is honest: a learner trains in whole rollouts or iterations, so the count is
 rounded up to them and the header says so; more than ``baselines.options.MAX_TIMESTEPS`` are
 refused. A number of timesteps may be written ``3e6``.
@@ -175,6 +178,8 @@ def resolve(args: argparse.Namespace, rest: Sequence[str], argv: Sequence[str],
     run; nothing is created or written. ``continuing`` is the plan of a run a bare ``--resume``
     continues (:func:`resume_args`)."""
     learner = learners.find(args.algo, args.backend)
+    if args.resume is not None and learner.not_resumable:
+        raise ValueError(f"--resume: {learners.resume_refused(learner)}")
     opts = learner_options(args, rest, argv, learner)
     choice("--scenario", args.scenario, PRESETS)
     choice("--obs-mode", args.obs_mode, [m.value for m in ObsMode])
@@ -238,7 +243,10 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     except KeyboardInterrupt:
         print("[train] interrupted before training started; nothing was written", file=sys.stderr)
         raise SystemExit(rundir.INTERRUPTED_EXIT) from None
-    return train(learner, prepared, recorded, eval_episodes, progress_bar="--no-progress-bar" not in argv)
+    try:
+        return train(learner, prepared, recorded, eval_episodes, progress_bar="--no-progress-bar" not in argv)
+    except rundir.Refused as exc:  # another run holds the logdir, or wrote into it since it was checked
+        parser.error(str(exc))
 
 
 if __name__ == "__main__":

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from uav_pursuit_env.checks import output_file, positive_int
+from uav_pursuit_env.checks import atomic_path, atomic_write, output_file, positive_int
 from uav_pursuit_env.control.scripted import ScriptedPolicy
 from uav_pursuit_env.experiments.backends import BACKENDS, init_ray, run_tasks
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS, Scenario, make_scenario
@@ -46,7 +46,6 @@ from uav_pursuit_env.sim.observations import ObsMode
 from . import learners
 from .episodes import CAPTURE_RADIUS, TEST_SEED, Evaluation, evaluate
 from .policy import BatchPolicy
-from .rundir import atomic_path, atomic_write
 
 #: (key, column header, format); the order of the table's columns.
 METRICS: tuple[tuple[str, str, str], ...] = (

@@ -1,5 +1,5 @@
 """Command-line options a learner declares as the fields of its options dataclass, and the
-timestep counts they share.
+bounds their values share: timestep counts and the memory of a rollout or replay buffer.
 
 A learner's own options (``--vec`` of the Stable-Baselines3 learner, ``--address`` of the RLlib
 one) are the fields of a frozen dataclass, each made with :func:`option`, which carries the help
@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
 from collections.abc import Callable, Collection
 from typing import Any
 
@@ -22,6 +23,12 @@ from uav_pursuit_env.checks import positive_int
 #: The most agent timesteps a run may ask for: weeks of training at the throughputs the README
 #: measures; more cannot finish, and its validations and checkpoints would never come.
 MAX_TIMESTEPS = 10**10
+#: The most memory a run's rollout or replay buffer may take, as a fraction of this machine's
+#: physical memory. The learning libraries allocate a buffer whole when they build the model, and
+#: the system hands out its pages as it fills: one beyond the machine's memory fails at once with a
+#: ``MemoryError``, one just below it fails hours in, when it fills (or the run is killed); the rest
+#: is for the envs, the networks, the copies an update makes of the buffer and the machine's other work.
+MEMORY_FRACTION = 0.5
 
 
 def option(default: Any = None, help: str = "", *, type: Callable[[str], Any] | None = None, flag: bool = False,
@@ -87,3 +94,30 @@ def timesteps(name: str, value: Any) -> int:
 def whole_rollouts(value: int, rollout: int) -> int:
     """``value`` rounded up to whole rollouts of ``rollout`` (at least one)."""
     return max(1, -(-value // rollout)) * rollout
+
+
+def physical_memory() -> int:
+    """Bytes of this machine's physical memory (``os.sysconf``)."""
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+
+
+def check_memory(source: str, what: str, estimate: int) -> int:
+    """``estimate`` (bytes of ``what``, a buffer the options ``source`` size) if it is within
+    :data:`MEMORY_FRACTION` of :func:`physical_memory`, else a ``ValueError`` naming the options,
+    the estimate and the bound."""
+    total = physical_memory()
+    bound = int(MEMORY_FRACTION * total)
+    if estimate > bound:
+        raise ValueError(f"{source}: {what} would take {_size(estimate)}, more than the bound of {_size(bound)} "
+                         f"({MEMORY_FRACTION:.0%} of this machine's {_size(total)} of memory, "
+                         f"baselines.options.MEMORY_FRACTION: a larger buffer fails with a MemoryError, or hours in "
+                         f"as it fills); pass a smaller value")
+    return estimate
+
+
+def _size(count: float) -> str:
+    """A number of bytes in the unit that keeps it below 1000 (``12.6 GB``)."""
+    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
+        if count < 1000 or unit == "PB":
+            return f"{count:.3g} {unit}"
+        count /= 1000

@@ -15,6 +15,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from uav_pursuit_env.checks import atomic_write
+
 from . import rundir
 from .episodes import TEST_SEED, evaluate
 from .evaluate import format_table, load, plot_learning_curves
@@ -51,7 +53,7 @@ def report(logdir: Path, label: str, backend: str, scenario: str, overrides: Map
                f"min (total {total_seconds / 60:.1f} min); evaluation: {episodes} episodes, seed {TEST_SEED}")
     summary = (f"return gap closed: {100 * gap:.1f} % of random -> scripted; "
                f"last-quarter distance: {lq_ratio:.2f} x scripted's")
-    rundir.atomic_write(logdir / "results.md", f"{heading}\n\n{table}\n\n{summary}\n")
+    atomic_write(logdir / "results.md", f"{heading}\n\n{table}\n\n{summary}\n")
     if (logdir / CURVE).is_file():
         plot_learning_curves([logdir], logdir / "learning_curve.png", [random_ev, scripted_ev])
     print(f"\n{heading}\n{table}\n{summary}\nwrote {model}, {logdir / 'results.md'}", flush=True)

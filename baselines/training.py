@@ -6,11 +6,14 @@ manifest, hands the learner a :class:`~baselines.learners.Session`, then evaluat
 polls for it to stop at its next step -- the final model and the curve so far are kept, the run
 is marked ``interrupted`` and what to do next is printed (exit status 130) -- and a second exits at
 once (``aborted``); a learner that does not poll is interrupted at once. An error marks it ``failed``.
+The run holds its logdir's lock (:class:`baselines.rundir.Lock`) from opening it to its end, however
+it ends.
 """
 
 from __future__ import annotations
 
 import contextlib
+import shlex
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -46,14 +49,16 @@ def train(learner: learners.Learner, prepared: learners.Prepared, argv: Sequence
 
 
 def _open(learner: learners.Learner, prepared: learners.Prepared, argv: Sequence[str]) -> rundir.RunDirectory:
-    """Create the logdir as the plan says, write the manifest (status ``running``), print the headline."""
+    """Take the logdir's lock, create the logdir as the plan says, write the manifest (status
+    ``running``), print the headline; :class:`baselines.rundir.Refused` if another run holds the
+    logdir or wrote into it since the plan was made."""
     import uav_pursuit_env
 
     versions = {"uav_pursuit_env": uav_pursuit_env.__version__, **prepared.versions}
     timesteps = {"requested": prepared.requested, "target": prepared.target, "done": prepared.start}
     run = rundir.RunDirectory.open(prepared.plan, argv, learner.backend, prepared.config, prepared.seed, versions,
                                    timesteps)
-    print(prepared.plan.headline(), flush=True)
+    print(run.headline(), flush=True)
     for note in prepared.notes:
         print(f"[train] {note}", flush=True)
     return run
@@ -81,17 +86,26 @@ def _interrupted(run: rundir.RunDirectory, learner: learners.Learner) -> None:
         print(f"[train] interrupted; {learner.family} runs do not resume (checkpoints: {run.path / 'checkpoints'})",
               flush=True)
         raise SystemExit(rundir.INTERRUPTED_EXIT)
-    final = run.path / learner.final_model
-    kept = [str(path) for path in (final, run.path / CURVE) if path.is_file()]
+    kept = [str(path) for path in (run.path / learner.final_model, run.path / CURVE) if path.is_file()]
     print(f"[train] interrupted at {t['done']:,} of {t['target']:,} agent timesteps; kept "
           f"{', '.join(kept) or 'no model yet'}. ", end="", flush=True)
-    if learner.continue_from is None:  # a new run from the model, with the run's own arguments
-        print(f"{learner.family} runs do not continue in place; train on from the model with:\n    "
-              f"{run.manifest['command']} --resume {final} --logdir NEW_DIR --timesteps {t['target'] - t['done']}",
-              flush=True)
+    if learner.continue_from is None:
+        print(f"{learner.family} runs do not continue in place; train on from the model with:", flush=True)
     else:
-        print(f"Resume with:\n    python train.py --logdir {run.path} --resume", flush=True)
+        print("Resume with:", flush=True)
+    print(f"    {next_command(run, learner)}", flush=True)
     raise SystemExit(rundir.INTERRUPTED_EXIT)
+
+
+def next_command(run: rundir.RunDirectory, learner: learners.Learner) -> str:
+    """The shell command (quoted: any logdir round-trips) that goes on from the interrupted ``run``:
+    a bare ``--resume`` of it, or, for a learner whose runs do not continue in place, the run's own
+    command line starting a new run from its final model with the timesteps left."""
+    if learner.continue_from is not None:
+        return shlex.join(["python", "train.py", "--logdir", str(run.path), "--resume"])
+    t = run.manifest["timesteps"]
+    return " ".join([run.manifest["command"], shlex.join(["--resume", str(run.path / learner.final_model), "--logdir",
+                                                          "NEW_DIR", "--timesteps", str(t["target"] - t["done"])])])
 
 
 def _stop_interrupted(run: rundir.RunDirectory, learner: learners.Learner) -> None:

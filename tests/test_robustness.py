@@ -1,20 +1,27 @@
-"""The tools around the env, used carelessly: run directories that never lose data, Ctrl-C and
-resuming, damaged checkpoints, every check before any work (hyperparameters, output paths,
-timesteps, the device), and the env's edge cases (render outside an episode, actions that are
+"""The tools around the env, used carelessly: run directories that never lose data (one run at a
+time in a logdir, Ctrl-C and resuming, shell-quoted commands, SAC's replay buffer, the models' hashes),
+damaged checkpoints, every check before any work (hyperparameters, their memory, output paths,
+timesteps, the device), outputs that are never half-written or silently replaced (videos,
+``reproduce --out``), and the env's edge cases (render outside an episode, actions that are
 tensors, config values beyond physical sense, messages that say "non-finite")."""
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import io
 import json
 import os
+import shlex
 import shutil
 import signal
+import socket
 import subprocess
 import sys
+import threading
 import time
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -33,8 +40,9 @@ import gymnasium
 import train
 import uav_pursuit_env
 from baselines import evaluate as evaluate_mod
-from baselines import options, rundir
+from baselines import learners, options, rundir, training
 from baselines.learners import sb3
+from uav_pursuit_env.checks import TEMP_PREFIX
 from uav_pursuit_env.envs.gym_env import PursuitEnv
 from uav_pursuit_env.experiments import reproduce as rp
 from uav_pursuit_env.scenarios import make_scenario
@@ -135,6 +143,83 @@ def test_a_non_empty_directory_is_refused_and_overwrite_replaces_only_a_run(smal
 
 
 # ---------------------------------------------------------------------------------------------
+# two runs started into one empty logdir at the same moment
+# ---------------------------------------------------------------------------------------------
+def open_run(logdir: Path) -> rundir.RunDirectory:
+    """A run directory opened as train.py opens one (a manifest of nothing in particular)."""
+    return rundir.RunDirectory.open(rundir.plan(logdir), [], "sb3", {}, 0, {}, {"requested": 1, "target": 1, "done": 0})
+
+
+def test_two_runs_started_into_one_empty_logdir_at_once_the_second_is_refused(tmp_path):
+    logdir = tmp_path / "run"
+    argv = ["--timesteps", "2000", "--logdir", str(logdir), *SMALL]
+    learner, first, recorded, episodes = train.prepare(argv)
+    _, second, _, _ = train.prepare(argv)
+    assert first.plan.mode == second.plan.mode == "new"  # both found the logdir empty
+    refusals = []
+
+    def learn_while_the_second_starts(job, session):
+        with pytest.raises(rundir.Refused) as exc:
+            training.train(learner, second, recorded, episodes, progress_bar=False)
+        refusals.append(str(exc.value))
+        return learner.learn(job, session)
+
+    training.train(dataclasses.replace(learner, learn=learn_while_the_second_starts), first, recorded, episodes,
+                   progress_bar=False)
+    assert refusals[0].startswith(f"logdir {str(logdir)!r} is in use by another run (pid {os.getpid()} on host "
+                                  f"{socket.gethostname()!r}, since ")
+    assert json.loads((logdir / "run.json").read_text())["status"] == "completed"
+    before = tree_digest(logdir)
+    with pytest.raises(rundir.Refused, match=r"already holds a run \(completed"):  # it checked before the first wrote
+        training.train(learner, second, recorded, episodes, progress_bar=False)
+    assert tree_digest(logdir) == before and not (logdir / rundir.LOCK).exists()
+    second.job.venv.close()
+
+
+def test_a_logdir_in_use_is_refused_before_any_work_and_its_lock_goes_when_the_run_ends(tmp_path, capsys):
+    logdir = tmp_path / "run"
+    run = open_run(logdir)
+    assert json.loads((logdir / rundir.LOCK).read_text())["pid"] == os.getpid()
+    (logdir / "run.json").unlink()  # the moment after the lock is taken, before the manifest is written
+    err = usage_error(capsys, ["--logdir", str(logdir), *SMALL])
+    assert f"is in use by another run (pid {os.getpid()}" in err and str(logdir / rundir.LOCK) in err
+    run.finish("aborted")  # a second Ctrl-C
+    assert not (logdir / rundir.LOCK).exists()
+    crashing = tmp_path / "crash"
+    learner, prepared, recorded, episodes = train.prepare(["--timesteps", "2000", "--logdir", str(crashing), *SMALL])
+
+    def crash(job, session):
+        raise RuntimeError("out of disk")
+
+    with pytest.raises(RuntimeError, match="out of disk"):
+        training.train(dataclasses.replace(learner, learn=crash), prepared, recorded, episodes, progress_bar=False)
+    assert json.loads((crashing / "run.json").read_text())["status"] == "failed"
+    assert not (crashing / rundir.LOCK).exists()
+    prepared.job.venv.close()
+
+
+def test_the_stale_lock_of_a_dead_process_is_taken_over_and_one_from_another_host_is_not(tmp_path, capsys):
+    finished = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead = int(finished.stdout)
+    logdir = tmp_path / "run"
+    logdir.mkdir()
+    stale = {"pid": dead, "host": socket.gethostname(), "started": "2020-01-01T00:00:00+00:00"}
+    (logdir / rundir.LOCK).write_text(json.dumps(stale))
+    assert rundir.plan(logdir).mode == "new"  # a directory holding only a stale lock is empty
+    run = open_run(logdir)
+    err = capsys.readouterr().err
+    assert f"taking over the lock of pid {dead} on host {socket.gethostname()!r}" in err and "no longer runs" in err
+    assert json.loads((logdir / rundir.LOCK).read_text())["pid"] == os.getpid()
+    run.finish("completed")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / rundir.LOCK).write_text(json.dumps({**stale, "pid": 1, "host": "another-machine"}))
+    with pytest.raises(rundir.Refused, match="pid 1 on host 'another-machine'.*remove it"):
+        open_run(elsewhere)
+    assert json.loads((elsewhere / rundir.LOCK).read_text())["host"] == "another-machine"
+
+
+# ---------------------------------------------------------------------------------------------
 # Ctrl-C during model.learn
 # ---------------------------------------------------------------------------------------------
 def start_training(logdir: Path) -> subprocess.Popen:
@@ -176,7 +261,7 @@ def test_ctrl_c_saves_the_model_and_the_curve_and_the_run_resumes(tmp_path, caps
     assert manifest["sessions"][1]["from_timesteps"] == done
     curve = json.loads((logdir / "evaluations.json").read_text())
     assert curve["timesteps"][-1] == 7680 and curve["timesteps"] == sorted(set(curve["timesteps"]))
-    assert (logdir / "results.md").is_file() and not list(logdir.glob(rundir.TEMP_PREFIX + "*"))
+    assert (logdir / "results.md").is_file() and not list(logdir.glob(TEMP_PREFIX + "*"))
 
 
 def test_a_second_ctrl_c_exits_at_once(tmp_path):
@@ -189,6 +274,74 @@ def test_a_second_ctrl_c_exits_at_once(tmp_path):
     out, err = process.communicate(timeout=60)
     assert process.returncode == rundir.INTERRUPTED_EXIT and "second Ctrl-C" in err
     assert json.loads((logdir / "run.json").read_text())["status"] == "aborted"
+    assert not (logdir / rundir.LOCK).exists()  # released on the way out
+
+
+def press_ctrl_c_at(monkeypatch, timesteps: int) -> None:
+    """Send this process a SIGINT (a user's Ctrl-C) at the first rollout that starts at or after
+    ``timesteps``, while ``monkeypatch`` holds."""
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("Ctrl-C is handled in the main thread only")
+    rollout_start = sb3.Progress._on_rollout_start
+
+    def pressing(progress):
+        rollout_start(progress)
+        if progress.num_timesteps >= timesteps and not progress.stop():
+            os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setattr(sb3.Progress, "_on_rollout_start", pressing)
+
+
+def exit_raising(status: int) -> None:
+    """``os._exit`` as an exception pytest can catch."""
+    raise SystemExit(status)
+
+
+def test_a_bare_resume_after_a_second_ctrl_c_once_the_final_model_was_saved_continues_from_it(tmp_path,
+                                                                                            monkeypatch):
+    logdir = tmp_path / "run"
+    with monkeypatch.context() as patch:
+        press_ctrl_c_at(patch, 768)
+        # the second Ctrl-C while the interrupted run plots its curve: its final model is saved
+        patch.setattr(training, "plot_learning_curves", lambda *args: os.kill(os.getpid(), signal.SIGINT))
+        patch.setattr(os, "_exit", exit_raising)
+        with pytest.raises(SystemExit) as exc:
+            train.main([*LONG, "--checkpoint-freq", "7680", "--logdir", str(logdir)])
+    assert exc.value.code == rundir.INTERRUPTED_EXIT
+    final = logdir / "final_model.zip"
+    done = sb3.load_model(final)[0].num_timesteps
+    assert json.loads((logdir / "run.json").read_text())["status"] == "aborted"
+    assert done == 768 and not list(logdir.glob("checkpoints/*"))  # only the final model holds the training
+    _, prepared, _, _ = train.prepare(["--logdir", str(logdir), "--resume", "--no-progress-bar"])
+    assert prepared.job.config.train["resume"] == str(final) and prepared.start == done
+    prepared.job.venv.close()
+
+
+def test_the_printed_resume_command_is_shell_quoted_and_resumes_the_run(tmp_path, monkeypatch, capsys):
+    logdir = tmp_path / "Bob's run dir"
+    argv = [*LONG, "--timesteps", "1536", "--logdir", str(logdir)]
+    with monkeypatch.context() as patch:
+        press_ctrl_c_at(patch, 768)
+        with pytest.raises(SystemExit) as exc:
+            train.main(argv)
+    assert exc.value.code == rundir.INTERRUPTED_EXIT
+    command = capsys.readouterr().out.strip().splitlines()[-1].strip()
+    assert shlex.split(command) == ["python", "train.py", "--logdir", str(logdir), "--resume"], command
+    assert shlex.split(json.loads((logdir / "run.json").read_text())["command"]) == ["python", "train.py", *argv]
+    results = train.main([*shlex.split(command)[2:], "--no-progress-bar"])
+    assert results["timesteps"] == 1536 and json.loads((logdir / "run.json").read_text())["status"] == "completed"
+
+
+def test_the_command_that_trains_on_from_a_model_is_shell_quoted(tmp_path):
+    logdir = tmp_path / "Bob's \"run\""
+    started = ["python", "train.py", "--algo", "mappo", "--logdir", str(logdir)]
+    run = rundir.RunDirectory(rundir.Plan(logdir, "new"), {"command": shlex.join(started),
+                                                           "timesteps": {"done": 768, "target": 3072}})
+    torchrl_like = dataclasses.replace(learners.find("ppo"), final_model="final_model.pt", continue_from=None)
+    assert shlex.split(training.next_command(run, torchrl_like)) == [
+        *started, "--resume", str(logdir / "final_model.pt"), "--logdir", "NEW_DIR", "--timesteps", "2304"]
+    assert shlex.split(training.next_command(run, learners.find("ppo"))) == [
+        "python", "train.py", "--logdir", str(logdir), "--resume"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -233,6 +386,85 @@ def test_a_damaged_checkpoint_is_refused_before_the_logdir_exists(small_run, tmp
 
 
 # ---------------------------------------------------------------------------------------------
+# a resumed SAC run, a resumed RLlib run
+# ---------------------------------------------------------------------------------------------
+#: SAC on 3 sub-envs (one episode of 3 chasers), a small network and buffer: 3 agent timesteps a rollout.
+SAC_TINY = ["--algo", "sac", "--n-envs", "1", "--max-steps", "50", "--obs-mode", "truth", "--timesteps", "1500",
+            "--hp", "learning_starts=60", "--hp", "batch_size=32", "--hp", "gradient_steps=1",
+            "--hp", "buffer_size=3000", "--hp", 'policy_kwargs={"net_arch":[32,32]}', "--checkpoint-freq", "300",
+            "--eval-freq", "1500", "--val-episodes", "1", "--eval-episodes", "1", "--no-progress-bar"]
+
+
+def test_a_resumed_sac_run_keeps_its_replay_buffer_and_its_reward_statistics(tmp_path, monkeypatch):
+    logdir = tmp_path / "sac"
+    kept = {}
+    save_policy = sb3.save_policy
+
+    def saving(model, path, config):
+        kept.update(buffer=model.replay_buffer.size(), rewards=model.get_env().ret_rms.count)
+        return save_policy(model, path, config)
+
+    with monkeypatch.context() as patch:
+        press_ctrl_c_at(patch, 600)
+        patch.setattr(sb3, "save_policy", saving)
+        with pytest.raises(SystemExit):
+            train.main([*SAC_TINY, "--logdir", str(logdir)])
+    manifest = json.loads((logdir / "run.json").read_text())
+    record = manifest["replay_buffer"]
+    assert record["timesteps"] == manifest["timesteps"]["done"] >= 600 and kept["buffer"] > 0
+    assert record["sha256"] == hashlib.sha256((logdir / record["path"]).read_bytes()).hexdigest()
+    _, prepared, _, _ = train.prepare(["--logdir", str(logdir), "--resume"])
+    model, venv = prepared.job.model, prepared.job.venv
+    assert model.replay_buffer.size() == kept["buffer"] and venv.ret_rms.count == kept["rewards"] > 1
+    venv.close()
+    (logdir / record["path"]).write_bytes(b"edited")  # a buffer that is not the one the run saved is not unpickled
+    _, prepared, _, _ = train.prepare(["--logdir", str(logdir), "--resume"])
+    assert prepared.job.model.replay_buffer.size() == 0
+    assert any("starts with an empty replay buffer" in note and "sha256" in note for note in prepared.notes)
+    prepared.job.venv.close()
+
+
+def test_rllib_runs_refuse_resume_with_the_reason(tmp_path, capsys):
+    with pytest.raises(ValueError, match="RLlib runs cannot be resumed: "):
+        train.prepare(["--backend", "rllib", "--resume", str(tmp_path / "checkpoint"), "--logdir", str(tmp_path / "b")])
+    logdir = tmp_path / "a"
+    logdir.mkdir()
+    manifest = {"status": "interrupted", "argv": ["--backend", "rllib", "--logdir", str(logdir)],
+                "timesteps": {"requested": 1, "target": 1, "done": 0}}
+    (logdir / "run.json").write_text(json.dumps(manifest))
+    assert "RLlib runs cannot be resumed: " in usage_error(capsys, ["--logdir", str(logdir), "--resume"])
+    assert not (tmp_path / "b").exists()
+
+
+# ---------------------------------------------------------------------------------------------
+# a model file swapped or edited after its run
+# ---------------------------------------------------------------------------------------------
+def test_the_manifest_records_every_model_with_its_sha256_and_an_unrecorded_model_warns(small_run, tmp_path):
+    logdir = small_run[0]
+    models = json.loads((logdir / "run.json").read_text())["models"]
+    written = [logdir / "final_model.zip", logdir / "best_model.zip", *(logdir / "checkpoints").glob("*.zip")]
+    assert sorted(models) == sorted(str(path.relative_to(logdir)) for path in written)
+    for name, record in models.items():
+        assert record["sha256"] == hashlib.sha256((logdir / name).read_bytes()).hexdigest()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a model its run records loads without a word
+        for path in written:
+            sb3.load_model(path)
+    copy = tmp_path / "elsewhere" / "final_model.zip"
+    copy.parent.mkdir()
+    shutil.copy(logdir / "final_model.zip", copy)
+    with pytest.warns(UserWarning, match=r"no run\.json beside it records its sha256") as caught:
+        sb3.load_model(copy)
+    assert len(caught) == 1 and "\n" not in str(caught[0].message)
+    edited = tmp_path / "edited"
+    shutil.copytree(logdir, edited)
+    with zipfile.ZipFile(edited / "checkpoints" / f"model_{ROLLOUT}_steps.zip", "a") as archive:
+        archive.comment = b"edited after the run"
+    with pytest.warns(UserWarning, match="not the file its run wrote"):
+        sb3.load_model(edited / "checkpoints" / f"model_{ROLLOUT}_steps.zip")
+
+
+# ---------------------------------------------------------------------------------------------
 # --hp learning_rate=abc, --hp foo=1, --hp n_steps=0
 # ---------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("hp, message", [
@@ -250,6 +482,34 @@ def test_bad_hyperparameters_are_refused_before_the_logdir_exists(tmp_path, caps
     err = usage_error(capsys, ["--hp", hp, "--timesteps", "2000", "--logdir", str(logdir), *SMALL[:6]])
     assert message in err, err
     assert not logdir.exists()
+
+
+@pytest.mark.parametrize("argv, key", [
+    (["--hp", "n_steps=1000000000"], "--hp n_steps"),
+    (["--algo", "sac", "--hp", "buffer_size=1000000000000"], "--hp buffer_size"),
+    (["--algo", "mappo", "--hp", "rollout_steps=1000000000"], "--hp rollout_steps"),
+])
+def test_a_buffer_larger_than_the_memory_bound_is_refused_before_the_logdir_exists(tmp_path, argv, key):
+    if "mappo" in argv:
+        pytest.importorskip("torchrl")
+    logdir = tmp_path / "run"
+    with pytest.raises(ValueError) as exc:
+        train.prepare([*argv, "--logdir", str(logdir)])
+    message = str(exc.value)
+    assert message.startswith(key) and "more than the bound of" in message and "of this machine's" in message, message
+    assert not logdir.exists()
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_the_memory_estimate_is_what_stable_baselines3_allocates(tmp_path, algo):
+    _, prepared, _, _ = train.prepare(["--algo", algo, "--timesteps", "200000", "--logdir", str(tmp_path / "run"),
+                                       *SMALL[:6]])
+    model = prepared.job.model
+    buffer = model.rollout_buffer if algo == "ppo" else model.replay_buffer
+    allocated = sum(value.nbytes for value in vars(buffer).values() if isinstance(value, np.ndarray))
+    assert sb3.buffer_bytes(algo, prepared.job.config.hyperparameters, model.get_env().num_envs,
+                            model.observation_space.shape[0], model.action_space.shape[0]) == allocated
+    prepared.job.venv.close()
 
 
 def test_sac_hyperparameters_and_its_learning_start_are_checked(tmp_path, capsys):
@@ -300,6 +560,24 @@ def test_record_episode_checks_its_path_before_the_episode(tmp_path):
     assert not calls and not (tmp_path / "missing").exists()
 
 
+def test_a_failed_video_rewrite_leaves_the_previous_video_whole(tmp_path, monkeypatch):
+    iio = pytest.importorskip("imageio.v3")
+    from uav_pursuit_env.envs.render import save_episode
+
+    frames = [np.full((24, 32, 3), 60 * k, np.uint8) for k in range(4)]
+    path = save_episode(frames, tmp_path / "episode.gif")
+    before = path.read_bytes()
+
+    def disk_full(target, *args, **kwargs):
+        Path(target).write_bytes(before[:10])  # the first bytes, then the disk fills up
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(iio, "imwrite", disk_full)
+    with pytest.raises(OSError, match="No space left"):
+        save_episode(frames[::-1], path)
+    assert path.read_bytes() == before and [p.name for p in tmp_path.iterdir()] == ["episode.gif"]
+
+
 # ---------------------------------------------------------------------------------------------
 # reproduce --out into a read-only directory or onto a file
 # ---------------------------------------------------------------------------------------------
@@ -314,6 +592,27 @@ def test_reproduce_checks_out_before_any_task(read_only_dir, tmp_path, monkeypat
         with pytest.raises(SystemExit) as exc:
             rp.main(["--case", "thesis_3_1_case1", "--runs", "1", "--out", str(out), "--no-progress", "--jobs", "1"])
         assert f"--out {str(out)!r}" in str(exc.value) and message in str(exc.value)
+
+
+def test_reproduce_refuses_to_replace_a_previous_run_unless_overwrite(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "results.md").write_text("# the table, edited by hand\n")
+    (out / "thesis_4_2_topology1_trajectory.png").write_bytes(b"a figure of an earlier run")
+    (out / "notes.txt").write_text("mine")
+    argv = ["--case", "thesis_3_1_case1", "--runs", "1", "--out", str(out), "--no-progress", "--jobs", "1"]
+    with monkeypatch.context() as patch:
+        patch.setattr(rp, "run_tasks", lambda *args, **kwargs: pytest.fail("a task ran before --out was checked"))
+        with pytest.raises(SystemExit) as exc:
+            rp.main(argv)
+    message = str(exc.value)
+    assert message.startswith(f"--out {str(out)!r} already holds the outputs of a reproduce run (results.md, "
+                              f"thesis_4_2_topology1_trajectory.png)") and "pass --overwrite" in message, message
+    assert (out / "results.md").read_text() == "# the table, edited by hand\n"
+    assert rp.main([*argv, "--overwrite"]) == 0
+    assert "| thesis_3_1_case1 | 3.1 | improved |" in (out / "results.md").read_text()
+    assert not (out / "thesis_4_2_topology1_trajectory.png").exists()  # the earlier run's outputs went first
+    assert (out / "notes.txt").read_text() == "mine" and (out / "thesis_3_1_case1_trajectory.png").is_file()
 
 
 # ---------------------------------------------------------------------------------------------

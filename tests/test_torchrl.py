@@ -322,6 +322,19 @@ def test_mappo_refuses_an_env_without_a_state():
     torchrl_learner.check_state_available("ippo", env)
 
 
+@pytest.mark.parametrize("algo", ["mappo", "ippo"])
+def test_the_rollout_memory_estimate_is_about_what_a_collected_batch_takes(algo, tmp_path):
+    from baselines.learners import torchrl as torchrl_learner
+
+    run = torchrl_learner.resolve(algo, "cooperative", TINY, timesteps=96, n_envs=2, logdir=tmp_path,
+                                  hyperparameters={"rollout_steps": 16, "minibatch_frames": 16})
+    parts = torchrl_learner._setup(run)
+    batch = next(iter(parts.collector))
+    parts.collector.shutdown()
+    # the estimate counts the batch three times over: itself, the replay buffer's copy, the update's
+    assert torchrl_learner.rollout_bytes(run.config, 2) / 3 == pytest.approx(batch.bytes(), rel=0.05)
+
+
 def test_running_norm_merges_batches_into_the_overall_statistics():
     from baselines.learners.torchrl import RunningNorm
 
@@ -372,6 +385,9 @@ def test_train_py_trains_mappo_and_ippo_into_a_run_directory(train_py_runs, algo
                  "results.md"):
         assert (logdir / name).is_file(), name
     assert len(list((logdir / "checkpoints").glob("model_*_steps.pt"))) == rundir.CHECKPOINTS
+    written = [logdir / "final_model.pt", logdir / "best_model.pt", *(logdir / "checkpoints").glob("*.pt")]
+    assert {name: record["sha256"] for name, record in manifest["models"].items()} == {
+        str(path.relative_to(logdir)): rundir.sha256(path) for path in written}  # every model file, with its hash
     assert list((logdir / "tb").rglob("events.out.tfevents.*"))
     recorded = {p["name"]: p["summary"] for p in json.loads((logdir / "results.json").read_text())["policies"]}
     assert list(recorded) == ["random", "scripted", algo.upper()] and "return_gap_fraction" in results

@@ -1,15 +1,17 @@
 """Argument checks shared by every layer: each returns the value in canonical form or raises a
 ``TypeError`` / ``ValueError`` that names the argument and says what was expected. A message about
 a NaN or an infinity says "non-finite". The output-path checks (:func:`output_file`,
-:func:`output_dir`) run before any work and create nothing."""
+:func:`output_dir`) run before any work and create nothing; the outputs themselves are written
+whole or not at all (:func:`atomic_path`, :func:`atomic_write`)."""
 
 from __future__ import annotations
 
+import contextlib
 import enum
 import os
 import tempfile
 from pathlib import Path
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from typing import Any, TypeVar
 
 import numpy as np
@@ -238,4 +240,40 @@ def output_dir(name: str, path: Any) -> Path:
     if not ancestor.is_dir():
         raise ValueError(f"{name} {str(path)!r} is not writable: {str(ancestor)!r} is not a directory")
     _probe(name, ancestor, path)
+    return path
+
+
+#: Prefix of the temporary files of :func:`atomic_path` (a killed process may leave one behind).
+TEMP_PREFIX = ".tmp-"
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """A temporary path beside ``path`` (same suffix, so writers that go by the suffix work) to
+    write into; on success it replaces ``path`` in one rename, on an exception it is removed. A
+    reader, a crash or a failed write sees the old file or the new one, never half of one."""
+    path = Path(path)
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f"{TEMP_PREFIX}{path.stem}-", suffix=path.suffix)
+    os.close(fd)
+    temp = Path(name)
+    try:
+        yield temp
+        os.chmod(temp, 0o666 & ~_umask())  # mkstemp's 0600 -> what open() would have given
+        os.replace(temp, path)
+    except BaseException:
+        temp.unlink(missing_ok=True)
+        raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def atomic_write(path: str | os.PathLike, data: str | bytes) -> Path:
+    """Write ``data`` (text as UTF-8) to ``path`` atomically (:func:`atomic_path`); returns ``path``."""
+    path = Path(path)
+    with atomic_path(path) as temp:
+        temp.write_bytes(data.encode() if isinstance(data, str) else data)
     return path

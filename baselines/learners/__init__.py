@@ -39,6 +39,7 @@ tables what it saved. Learner modules import the shared pieces (:mod:`baselines.
 from __future__ import annotations
 
 import importlib
+import shlex
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -148,9 +149,10 @@ class Learner:
     module docstring). ``family`` names its library in messages; ``saves`` what it writes, in
     words; ``final_model`` the file its runs end with (None: its runs cannot be trained on from a
     model); ``continue_from`` (None: its runs do not continue in place) the model a bare
-    ``--resume`` continues an unfinished run from; ``stops_on_request`` whether ``learn`` polls
-    ``session.stop`` (else Ctrl-C interrupts it at once); ``note`` is said when options it does not
-    take are refused."""
+    ``--resume`` continues an unfinished run from; ``not_resumable`` why its runs can neither
+    continue in place nor start from a model (``""``: they can one way or the other; its options
+    then take ``resume``); ``stops_on_request`` whether ``learn`` polls ``session.stop`` (else
+    Ctrl-C interrupts it at once); ``note`` is said when options it does not take are refused."""
 
     algo: str
     backend: str
@@ -164,6 +166,7 @@ class Learner:
     saves: str
     final_model: str | None = None
     continue_from: Callable[[rundir.Plan], Path] | None = None
+    not_resumable: str = ""
     stops_on_request: bool = True
     note: str = ""
 
@@ -272,11 +275,18 @@ def refuse_options(learner: Learner, given: Sequence[str]) -> None:
 
 def continuation_refused(learner: Learner, logdir: Path) -> str:
     """Why a bare ``--resume`` of ``learner``'s run in ``logdir`` is refused, and what to do instead."""
+    if learner.not_resumable:
+        return f"--resume: the run in {str(logdir)!r} is a {learner.backend} run; {resume_refused(learner)}"
     families = " and ".join(sorted({other.family for other in available() if other.continue_from is not None})) or "no"
     hint = ""
     if learner.final_model is not None:
-        hint = (f"; start a new run from one of its models instead: --resume {str(logdir / learner.final_model)!r} "
-                f"(or a checkpoint) --logdir NEW_DIR with the run's own arguments (run.json: command)")
+        model = shlex.quote(str(logdir / learner.final_model))
+        hint = (f"; start a new run from one of its models instead: --resume {model} (or a checkpoint) --logdir "
+                f"NEW_DIR with the run's own arguments (run.json: command)")
     return (f"--resume: the run in {str(logdir)!r} is a {learner.backend} run; only {families} runs continue in place "
             f"(its checkpoints are in {str(logdir / 'checkpoints')!r}){hint}")
 
+
+def resume_refused(learner: Learner) -> str:
+    """Why ``learner``'s runs cannot be resumed at all (its :attr:`Learner.not_resumable`)."""
+    return f"{learner.family} runs cannot be resumed: {learner.not_resumable}"

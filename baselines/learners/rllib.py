@@ -16,7 +16,8 @@ samples env steps, each of N agent steps), ``--num-env-runners`` sampling actors
 Ray cluster (``--address``; a local instance otherwise) and ``--checkpoint-freq`` (default: a
 quarter of the run) put checkpoints into ``<logdir>/checkpoints``, the final one into
 ``<logdir>/checkpoint``; the run ends with the same evaluation table as the others. Such a run
-neither continues in place nor starts from a model, and Ctrl-C interrupts it at once.
+neither continues in place nor starts from a model (``--resume`` is refused, saying why:
+:data:`NOT_RESUMABLE`), and Ctrl-C interrupts it at once.
 """
 
 from __future__ import annotations
@@ -51,6 +52,11 @@ ENV_NAME = "uav_pursuit_env"
 CONFIG_FILE = "uav_pursuit_rllib.json"
 #: Agent timesteps of a run (PPO sampling the ParallelEnv, one episode per env runner).
 DEFAULT_TIMESTEPS = 150_000
+#: Why ``--resume`` is refused for an RLlib run.
+NOT_RESUMABLE = ("train_rllib builds a new RLlib Algorithm for every run and restores no checkpoint into it (the "
+                 "module's weights alone would not do: its optimiser, the env runners' state and the sampled-steps "
+                 "count come back only through RLlib's Algorithm.restore, which this learner does not use); start a "
+                 "new run")
 
 
 def _ppo_config():
@@ -319,4 +325,4 @@ def learn(job: RLlibJob, session: Session) -> Trained:
 
 PPO = Learner("ppo", "rllib", "RLlib", RLlibOptions, prepare, learn, load_policy,
               lambda path: (path / CONFIG_FILE).is_file(), _inspect, "RLlib checkpoint directory",
-              stops_on_request=False)
+              not_resumable=NOT_RESUMABLE, stops_on_request=False)

@@ -24,8 +24,14 @@ so; checkpoints and validations fall on rollout boundaries too (at most one each
 by default every quarter and every tenth of the run; ``--checkpoint-freq``, ``--eval-freq``). The
 callback (:class:`Progress`) validates on held-out seeds (``evaluations.json``, ``best_model.zip``),
 checkpoints into ``checkpoints/`` and stops training at the next step once Ctrl-C asked. An
-interrupted or crashed run continues in place (a bare ``--resume``: from its final model if it was
-interrupted, else from its latest checkpoint); ``--resume MODEL.zip`` starts a new run from a model.
+interrupted or crashed run continues in place (a bare ``--resume``: from the most trained of its
+final model and its checkpoints); ``--resume MODEL.zip`` starts a new run from a model. Either way
+the model brings its observation and reward normalisation statistics, and a SAC model the replay
+buffer its run saved beside it (``replay_buffer.pkl``, rewritten with every checkpoint and the final
+model and recorded in the manifest with its sha256 and timesteps; one that is missing, of other
+timesteps or not the file its run wrote is not loaded, and the run says it starts with an empty
+buffer). A run is refused before any work when its rollout or replay buffer would not fit in the
+bound of :func:`baselines.options.check_memory` (:func:`buffer_bytes`).
 
 A saved model is an SB3 ``.zip`` with one extra entry, ``uav_pursuit_config.json``: the
 :class:`~baselines.policy_config.PolicyConfig` that made it -- algorithm, scenario and overrides,
@@ -35,7 +41,9 @@ further, and a model trained for another observation layout is refused with a cl
 
 A model file is a pickle inside a zip (SB3's format): loading one runs code. Load only models you
 trust. :func:`read_config` checks every entry of the archive against its CRC and
-:func:`load_model` loads all of it, so a damaged file is refused with a ``ValueError`` naming it.
+:func:`load_model` loads all of it, so a damaged file is refused with a ``ValueError`` naming it;
+a file that no ``run.json`` beside it records with its sha256 (:func:`baselines.rundir.unrecorded`)
+is loaded with a warning.
 """
 
 from __future__ import annotations
@@ -47,6 +55,7 @@ import io
 import json
 import platform
 import time
+import warnings
 import zipfile
 import zlib
 from collections.abc import Callable, Mapping
@@ -60,6 +69,7 @@ import stable_baselines3
 import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import (
     VecEnv,
@@ -70,7 +80,7 @@ from stable_baselines3.common.vec_env import (
 )
 
 import uav_pursuit_env
-from uav_pursuit_env.checks import number, positive_int
+from uav_pursuit_env.checks import atomic_path, atomic_write, number, positive_int
 from uav_pursuit_env.envs.wrappers import ResidualController, ResidualParallelEnv, ResidualVecEnv
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
 from uav_pursuit_env.sim.agents import agent_names
@@ -81,7 +91,7 @@ from ..checks import choice
 from ..devices import torch_device
 from ..features import FEATURES, egocentric_features
 from ..normalisation import CLIP, Statistics
-from ..options import count, option, timesteps, whole_rollouts
+from ..options import check_memory, count, option, timesteps, whole_rollouts
 from ..policy import BatchPolicy, one_torch_thread
 from ..policy_config import PolicyConfig, check_layout
 from ..residual import ResidualOptions
@@ -92,6 +102,8 @@ from . import Learner, Prepared, Request, SavedModel, Session, Trained
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": stable_baselines3.PPO, "sac": stable_baselines3.SAC}
 VEC_BACKENDS = ("native", "supersuit")
 CONFIG_ENTRY = "uav_pursuit_config.json"
+#: The zip entry of the reward-normalisation statistics a model was trained with (a training state, for resuming).
+REWARD_STATISTICS_ENTRY = "uav_pursuit_reward_statistics.json"
 #: Agent timesteps per algorithm (each chaser's step counts once); their run times: measured in the README.
 DEFAULT_TIMESTEPS = {"ppo": 3_000_000, "sac": 400_000}
 DEFAULT_N_ENVS = {"ppo": 16, "sac": 8}
@@ -253,16 +265,28 @@ def make_vec_env(scenario: str = DEFAULT_SCENARIO, n_envs: int = 8, seed: int | 
     return venv
 
 
-def normalize(venv: VecEnv, gamma: float, obs_norm: Mapping[str, Any] | None = None) -> VecNormalize:
-    """``VecNormalize`` (observations and rewards) around ``venv``; ``obs_norm`` restores saved statistics."""
+def normalize(venv: VecEnv, gamma: float, obs_norm: Mapping[str, Any] | None = None,
+              reward_norm: Mapping[str, Any] | None = None) -> VecNormalize:
+    """``VecNormalize`` (observations and rewards) around ``venv``; ``obs_norm`` and ``reward_norm``
+    restore saved statistics (:class:`~baselines.normalisation.Statistics` as dicts)."""
     norm = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=gamma, clip_obs=CLIP)
-    if obs_norm is not None:
-        saved, rms = Statistics.from_dict(obs_norm), norm.obs_rms
-        rms.mean, rms.var, rms.count = saved.mean, saved.var, saved.count
-        if rms.mean.shape != venv.observation_space.shape:
-            raise ValueError(f"saved observation statistics have shape {rms.mean.shape}, the env's "
-                             f"observations {venv.observation_space.shape}")
+    for what, saved, rms in (("observation", obs_norm, norm.obs_rms), ("reward", reward_norm, norm.ret_rms)):
+        if saved is not None:
+            statistics = Statistics.from_dict(saved)
+            if statistics.mean.shape != rms.mean.shape:
+                raise ValueError(f"saved {what} statistics have shape {statistics.mean.shape}, the env's "
+                                 f"{rms.mean.shape}")
+            rms.mean, rms.var, rms.count = statistics.mean, statistics.var, statistics.count
     return norm
+
+
+def read_reward_statistics(path: str | Path) -> dict[str, Any] | None:
+    """The reward-normalisation statistics a model saved by :func:`save_policy` was trained with
+    (None for a model saved without them)."""
+    with zipfile.ZipFile(path) as archive:
+        if REWARD_STATISTICS_ENTRY not in archive.namelist():
+            return None
+        return json.loads(archive.read(REWARD_STATISTICS_ENTRY))
 
 
 
@@ -416,6 +440,35 @@ def rollout_timesteps(algo: str, hyperparameters: Mapping[str, Any], sub_envs: i
     return int(steps) * sub_envs
 
 
+def buffer_bytes(algo: str, hyperparameters: Mapping[str, Any], sub_envs: int, input_dim: int, action_dim: int) -> int:
+    """Bytes of the buffer SB3 allocates whole when it builds the model (float32 throughout): PPO's
+    rollout buffer, ``n_steps`` x sub-envs of the network input, the action and six numbers
+    (reward, return, episode start, value, log-probability, advantage); SAC's replay buffer,
+    ``buffer_size`` transitions (in whole rows of sub-envs) of the input twice (next observations
+    too, unless ``optimize_memory_usage``), the action and three numbers (reward, done, timeout)."""
+    if algo == "ppo":
+        return int(hyperparameters.get("n_steps", 2048)) * sub_envs * 4 * (input_dim + action_dim + 6)
+    rows = max(int(hyperparameters.get("buffer_size", 1_000_000)) // sub_envs, 1)
+    observations = 1 if hyperparameters.get("optimize_memory_usage") else 2
+    return rows * sub_envs * 4 * (observations * input_dim + action_dim + 3)
+
+
+def _check_buffer_memory(config: PolicyConfig, sub_envs: int, n_envs: int) -> None:
+    """Refuse, naming the key, a rollout or replay buffer beyond :func:`~baselines.options.check_memory`'s bound."""
+    hyper, layout = config.hyperparameters, config.layout
+    input_dim = config.network_input(np.zeros((1, layout["observation_dim"]))).shape[-1]
+    estimate = buffer_bytes(config.algo, hyper, sub_envs, input_dim, layout["action_dim"])
+    if config.algo == "ppo":
+        source = (f"--hp n_steps={hyper.get('n_steps', 2048)} x {sub_envs} sub-envs (--n-envs {n_envs} x "
+                  f"{layout['n_chasers']} chasers)")
+        what = f"PPO's rollout buffer ({input_dim} inputs, {layout['action_dim']} actions, 6 numbers a step, float32)"
+    else:
+        source = f"--hp buffer_size={hyper.get('buffer_size', 1_000_000)}"
+        what = (f"SAC's replay buffer ({input_dim} inputs twice, {layout['action_dim']} actions, 3 numbers a "
+                f"transition, float32)")
+    check_memory(source, what, estimate)
+
+
 def build_model(algo: str, venv: VecEnv, hyperparameters: Mapping[str, Any], seed: int | None = 0,
                 device: str = "cpu", tensorboard_log: str | None = None) -> BaseAlgorithm:
     """A fresh SB3 model (``"MlpPolicy"``) on ``venv`` (see :func:`default_hyperparameters` for the extra keys)."""
@@ -436,27 +489,34 @@ def build_model(algo: str, venv: VecEnv, hyperparameters: Mapping[str, Any], see
 
 
 
-def _obs_norm_of(model: BaseAlgorithm) -> dict[str, Any] | None:
+def _statistics_of(model: BaseAlgorithm) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:
+    """The observation and reward statistics of the ``VecNormalize`` ``model`` trains on (None: not normalised)."""
     norm = unwrap_vec_normalize(model.get_env()) if model.get_env() is not None else None
-    if norm is None or not norm.norm_obs:
-        return None
-    return Statistics(norm.obs_rms.mean, norm.obs_rms.var, norm.obs_rms.count, norm.epsilon, norm.clip_obs).to_dict()
+    if norm is None:
+        return None, None
+    obs = Statistics(norm.obs_rms.mean, norm.obs_rms.var, norm.obs_rms.count, norm.epsilon, norm.clip_obs)
+    reward = Statistics(norm.ret_rms.mean, norm.ret_rms.var, norm.ret_rms.count, norm.epsilon, norm.clip_reward)
+    return obs.to_dict() if norm.norm_obs else None, reward.to_dict() if norm.norm_reward else None
 
 
 def save_policy(model: BaseAlgorithm, path: str | Path, config: PolicyConfig) -> Path:
     """Save ``model`` to ``path`` (``.zip``) with ``config`` and the observation statistics of the
-    ``VecNormalize`` it trains on (if any) embedded; returns the path written. The file is written
-    atomically: an earlier file at ``path`` stays whole until the new one replaces it."""
+    ``VecNormalize`` it trains on (if any) embedded, and its reward statistics (for resuming);
+    returns the path written. The file is written atomically: an earlier file at ``path`` stays
+    whole until the new one replaces it."""
     path = Path(path)
     if path.suffix != ".zip":
         raise ValueError(f"path must end with .zip, got {str(path)!r}")
     path.parent.mkdir(parents=True, exist_ok=True)
     buffer = io.BytesIO()
     model.save(buffer)
-    config = dataclasses.replace(config, obs_norm=_obs_norm_of(model))
+    obs_norm, reward_norm = _statistics_of(model)
+    config = dataclasses.replace(config, obs_norm=obs_norm)
     with zipfile.ZipFile(buffer, "a") as archive:
         archive.writestr(CONFIG_ENTRY, config.to_json())
-    return rundir.atomic_write(path, buffer.getvalue())
+        if reward_norm is not None:
+            archive.writestr(REWARD_STATISTICS_ENTRY, json.dumps(reward_norm))
+    return atomic_write(path, buffer.getvalue())
 
 
 def load_model(path: str | Path, device: str = "cpu", env: VecEnv | None = None) -> tuple[BaseAlgorithm, PolicyConfig]:
@@ -464,8 +524,13 @@ def load_model(path: str | Path, device: str = "cpu", env: VecEnv | None = None)
 
     The whole model is loaded: a damaged file (an entry that fails its CRC, a policy that does not
     deserialise) raises a ``ValueError`` naming it. Loading runs the pickles in the file: load only
-    what you trust."""
+    what you trust; a file no ``run.json`` beside it records with its sha256 is loaded with a
+    ``UserWarning`` (:func:`baselines.rundir.unrecorded`)."""
     config = read_config(path)
+    unrecorded = rundir.unrecorded(path)
+    if unrecorded is not None:
+        warnings.warn(f"model file {str(path)!r}: {unrecorded}, so it may have been swapped or edited since its run; "
+                      f"loading it runs the code pickled in it", UserWarning)  # said once per file and process
     cls = ALGORITHMS[choice(f"{path}: algo", config.algo, ALGORITHMS)]
     try:
         return cls.load(path, device=device, env=env), config
@@ -638,11 +703,13 @@ def prepare(request: Request, options: SB3Options) -> Prepared:
              "resume": None if options.resume is None else str(options.resume), "eval_freq": schedule["eval_freq"],
              "checkpoint_freq": schedule["checkpoint_freq"], "val_episodes": options.val_episodes}
     config = make_config(algo, request.scenario, request.overrides, hyper, train, options.features, options.scale)
+    _check_buffer_memory(config, sub_envs, n_envs)
     label = f"{algo.upper()}{' residual' if options.residual else ''}"
     venv, model = _build(config)
+    notes = [*schedule["notes"], *_restore_replay_buffer(model, config.train["resume"])]
     return Prepared(plan, label, config.scenario, config.overrides, json.loads(config.to_json()), request.seed,
                     config.versions, requested, start, start + schedule["timesteps"], SB3Job(config, venv, model, label, start),
-                    tuple(schedule["notes"]))
+                    tuple(notes))
 
 
 def _check_resume_model(options: SB3Options, scenario: Scenario) -> int:
@@ -696,7 +763,7 @@ def _build(config: PolicyConfig) -> tuple[VecNormalize, BaseAlgorithm]:
         venv = PotentialShaping(venv, gamma, tr["shaping_scale"])
     try:
         if tr["resume"] is not None:
-            venv = normalize(venv, gamma, read_config(tr["resume"]).obs_norm)
+            venv = normalize(venv, gamma, read_config(tr["resume"]).obs_norm, read_reward_statistics(tr["resume"]))
             model, _ = load_model(tr["resume"], device=tr["device"], env=venv)
         else:
             venv = normalize(venv, gamma)
@@ -707,6 +774,57 @@ def _build(config: PolicyConfig) -> tuple[VecNormalize, BaseAlgorithm]:
             raise
         raise ValueError(f"--hp: Stable-Baselines3 refused the hyperparameters: {type(exc).__name__}: {exc}") from None
     return venv, model
+
+
+def _restore_replay_buffer(model: BaseAlgorithm, source: str | None) -> list[str]:
+    """Load into an off-policy ``model`` built from the model file ``source`` the replay buffer its
+    run saved beside it; the note to print when there is none to load (the model then starts with
+    an empty buffer)."""
+    if source is None or not isinstance(model, OffPolicyAlgorithm):
+        return []
+    path, reason = _replay_buffer_of(Path(source), int(model.num_timesteps))
+    if path is not None:
+        fresh = model.replay_buffer
+        model.load_replay_buffer(path)
+        loaded = model.replay_buffer
+        if (loaded.n_envs, loaded.obs_shape) == (fresh.n_envs, fresh.obs_shape):
+            return []
+        model.replay_buffer = fresh
+        reason = f"{str(path)!r} holds transitions of {loaded.n_envs} sub-envs, this run steps {fresh.n_envs}"
+    return [f"{type(model).__name__} starts with an empty replay buffer: {reason}"]
+
+
+def _replay_buffer_of(model: Path, timesteps: int) -> tuple[Path | None, str]:
+    """The replay buffer the run of the model file ``model`` saved with it (trained for
+    ``timesteps``), verified against its manifest record; else None and why not."""
+    found = rundir.run_of(model)
+    record = None if found is None else found[1].get("replay_buffer")
+    if record is None:
+        return None, f"no run.json beside {str(model)!r} records a replay buffer"
+    if record["timesteps"] != timesteps:
+        return None, (f"the replay buffer its run recorded is of {record['timesteps']:,} agent timesteps, the model of "
+                      f"{timesteps:,}")
+    path = found[0] / record["path"]
+    if not path.is_file() or rundir.sha256(path) != record["sha256"]:
+        return None, (f"{str(path)!r} is not the replay buffer its run saved (missing, or its sha256 differs from the "
+                      f"one run.json records), so it is not unpickled")
+    return path, ""
+
+
+def _save_resumable(model: BaseAlgorithm, path: Path, config: PolicyConfig, run: rundir.RunDirectory,
+                    timesteps: int) -> Path:
+    """Save a model its run may continue from (a checkpoint, the final model): the file, recorded
+    in the manifest with its sha256, the timesteps done, and an off-policy model's replay buffer
+    beside it (one per run, of its latest such model)."""
+    save_policy(model, path, config)
+    run.record_model(path, timesteps)
+    run.progress(timesteps)
+    if isinstance(model, OffPolicyAlgorithm):
+        buffer = run.path / rundir.REPLAY_BUFFER
+        with atomic_path(buffer) as temp:
+            model.save_replay_buffer(temp)
+        run.record_replay_buffer(buffer, timesteps)
+    return path
 
 
 class Progress(BaseCallback):
@@ -740,8 +858,8 @@ class Progress(BaseCallback):
         self.boundary = timesteps
         every_checkpoint, every_validation = self.config.train["checkpoint_freq"], self.config.train["eval_freq"]
         if timesteps // every_checkpoint > self.last // every_checkpoint:
-            save_policy(self.model, self.run.path / "checkpoints" / f"model_{timesteps}_steps.zip", self.config)
-            self.run.progress(timesteps)
+            _save_resumable(self.model, self.run.path / "checkpoints" / f"model_{timesteps}_steps.zip", self.config,
+                            self.run, timesteps)
         if timesteps // every_validation > self.last // every_validation or (final and self.validation.last != timesteps):
             self._validate()
         self.last = timesteps
@@ -749,11 +867,14 @@ class Progress(BaseCallback):
     def _validate(self) -> None:
         norm = unwrap_vec_normalize(self.training_env)
         policy = SB3Policy(self.model, self.config, obs_rms=norm.obs_rms if norm is not None else None)
-        best = self.run.path / "best_model.zip"
-        summary = self.validation(policy, self.boundary, lambda: save_policy(self.model, best, self.config))
+        summary = self.validation(policy, self.boundary, self._save_best)
         for key, (mean, _) in summary.items():
             self.logger.record(f"eval/{key}", mean)
         self.logger.dump(self.boundary)
+
+    def _save_best(self) -> None:
+        best = save_policy(self.model, self.run.path / "best_model.zip", self.config)
+        self.run.record_model(best, self.boundary)
 
 
 def learn(job: SB3Job, session: Session) -> Trained:
@@ -773,9 +894,8 @@ def learn(job: SB3Job, session: Session) -> Trained:
                     reset_num_timesteps=tr["resume"] is None)
     if session.stop():
         model.num_timesteps = progress.boundary  # the partial rollout was not trained on
-    final = save_policy(model, logdir / "final_model.zip", config)
     done = int(model.num_timesteps)
-    session.run.progress(done)
+    final = _save_resumable(model, logdir / "final_model.zip", config, session.run, done)
     venv.close()
     line = f"{done:,} agent timesteps, {tr['n_envs']} episodes x {config.layout['n_chasers']} chasers, seed {tr['seed']}"
     return Trained(str(final), done, line, time.time() - t0, {"config": json.loads(config.to_json()), "timesteps": done},
@@ -783,17 +903,27 @@ def learn(job: SB3Job, session: Session) -> Trained:
 
 
 def continue_from(plan: rundir.Plan) -> Path:
-    """The model an unfinished run continues from: its final model if it was interrupted, else its
-    latest checkpoint."""
-    model = plan.logdir / "final_model.zip"
-    if plan.manifest["status"] != "interrupted" or not model.is_file():
-        checkpoints = sorted((plan.logdir / "checkpoints").glob("model_*_steps.zip"),
-                             key=lambda p: int(p.stem.split("_")[1]))
-        if not checkpoints:
-            raise ValueError(f"--resume: the run in {str(plan.logdir)!r} ({plan.manifest['status']}) has no saved "
-                             f"model to continue from (no final_model.zip, no checkpoints)")
-        model = checkpoints[-1]
-    return model
+    """The model an unfinished run continues from: the most trained of its final model and its
+    checkpoints (the final model of equal timesteps), whatever ended the run -- a Ctrl-C, a second
+    one after the final model was saved, a crash after or before it."""
+    checkpoints = (plan.logdir / "checkpoints").glob("model_*_steps.zip")
+    saved = [(int(path.stem.split("_")[1]), 0, path) for path in checkpoints]
+    final = plan.logdir / "final_model.zip"
+    if final.is_file():
+        saved.append((_trained_timesteps(final), 1, final))
+    if not saved:
+        raise ValueError(f"--resume: the run in {str(plan.logdir)!r} ({plan.manifest['status']}) has no saved "
+                         f"model to continue from (no final_model.zip, no checkpoints)")
+    return max(saved)[2]
+
+
+def _trained_timesteps(path: Path) -> int:
+    """The agent timesteps the SB3 model file ``path`` was trained for (-1 if it does not say)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return int(json.loads(archive.read("data"))["num_timesteps"])
+    except (OSError, KeyError, ValueError, TypeError, zipfile.BadZipFile):
+        return -1
 
 
 def _inspect(path: Path) -> SavedModel:

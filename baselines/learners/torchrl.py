@@ -30,9 +30,10 @@ observation layout. :func:`train` checks every argument before anything runs (:f
 creates nothing; :func:`train_run` creates the logdir and trains).
 
 In ``train.py`` (:func:`prepare`, :func:`learn`), ``--timesteps`` is rounded up to whole
-iterations (``n_envs x rollout_steps x chasers`` agent timesteps); validations and checkpoints
-fall at 1/10 and 1/4 of the run; Ctrl-C stops after the current iteration and saves
-``final_model.pt``. Such a run does not continue in place (a bare ``--resume`` is refused);
+iterations (``n_envs x rollout_steps x chasers`` agent timesteps) and a rollout beyond the memory
+bound of :func:`baselines.options.check_memory` is refused (:func:`rollout_bytes`); validations
+and checkpoints fall at 1/10 and 1/4 of the run, every model file recorded in the run's manifest
+with its sha256; Ctrl-C stops after the current iteration and saves ``final_model.pt``. Such a run does not continue in place (a bare ``--resume`` is refused);
 ``--resume MODEL.pt`` starts a new run from the model's networks, normalisers and optimiser (the
 learning-rate schedule and the reward scale start afresh).
 """
@@ -70,17 +71,17 @@ except ImportError as _error:  # the optional "torchrl" extra
     raise ImportError("baselines.learners.torchrl needs TorchRL: pip install 'uav-pursuit-env[torchrl]'") from _error
 
 import uav_pursuit_env
-from uav_pursuit_env.checks import output_dir, positive_int
+from uav_pursuit_env.checks import atomic_path, output_dir, positive_int
 from uav_pursuit_env.envs.torchrl import GROUP, PursuitTorchRLEnv, check_device
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO
 from uav_pursuit_env.sim.agents import agent_names
-from uav_pursuit_env.sim.observations import ObsMode
+from uav_pursuit_env.sim.observations import ObservationLayout, ObsMode
 
 from .. import rundir
 from ..checks import choice
 from ..devices import torch_device
 from ..normalisation import CLIP, EPSILON, Statistics
-from ..options import option, timesteps as checked_timesteps, whole_rollouts
+from ..options import check_memory, option, timesteps as checked_timesteps, whole_rollouts
 from ..policy import BatchPolicy, one_torch_thread
 from ..policy_config import PolicyConfig, check_layout
 from ..shaping import SHAPINGS, potential, shaped_reward
@@ -421,7 +422,7 @@ def save_checkpoint(path: str | Path, modules: Modules, config: PolicyConfig,
                "timesteps": int(timesteps), "actor": modules.actor_net.state_dict(),
                "critic": modules.critic_net.state_dict(),
                "optimizer": optimizer.state_dict() if optimizer is not None else None}
-    with rundir.atomic_path(path) as temp:  # a reader never sees half a checkpoint
+    with atomic_path(path) as temp:  # a reader never sees half a checkpoint
         torch.save(payload, temp)
     return path
 
@@ -635,9 +636,10 @@ class _Monitor:
     best model; TensorBoard) and checkpoints, at 1/10 and 1/4 of the run."""
 
     def __init__(self, run: TrainingRun, modules: Modules, writer: Any, label: str, t0: float,
-                 on_checkpoint: Callable[[int], None] | None = None) -> None:
+                 on_checkpoint: Callable[[int], None] | None = None,
+                 on_save: Callable[[Path, int], None] | None = None) -> None:
         self.run, self.modules, self.writer = run, modules, writer
-        self.on_checkpoint = on_checkpoint
+        self.on_checkpoint, self.on_save = on_checkpoint, on_save
         self.validation = Validation(run.logdir, label, run.config.scenario, run.config.overrides, run.val_episodes, t0)
         self.eval_freq = max(1, run.timesteps // VALIDATIONS)
         self.checkpoint_freq = max(1, run.timesteps // rundir.CHECKPOINTS)
@@ -649,7 +651,7 @@ class _Monitor:
         run = self.run
         best = run.logdir / "best_model.pt"
         summary = self.validation(TorchRLPolicy(self.modules.actor, run.config), timesteps,
-                                  lambda: save_checkpoint(best, self.modules, run.config, optimizer, timesteps))
+                                  lambda: self.save(best, optimizer, timesteps))
         for key, (mean, _) in summary.items():
             self.writer.add_scalar(f"eval/{key}", mean, timesteps)
         return summary
@@ -658,10 +660,16 @@ class _Monitor:
         if self.due(before, now, self.eval_freq):
             self.validate(now, optimizer)
         if self.due(before, now, self.checkpoint_freq):
-            save_checkpoint(self.run.logdir / "checkpoints" / f"model_{now}_steps.pt", self.modules, self.run.config,
-                            optimizer, now)
+            self.save(self.run.logdir / "checkpoints" / f"model_{now}_steps.pt", optimizer, now)
             if self.on_checkpoint is not None:
                 self.on_checkpoint(now)
+
+    def save(self, path: Path, optimizer: torch.optim.Optimizer, timesteps: int) -> Path:
+        """Write the checkpoint ``path`` of the networks trained for ``timesteps``, then tell ``on_save``."""
+        save_checkpoint(path, self.modules, self.run.config, optimizer, timesteps)
+        if self.on_save is not None:
+            self.on_save(path, timesteps)
+        return path
 
 
 def _start(run: TrainingRun) -> tuple[TransformedEnv, Modules, torch.optim.Optimizer, int]:
@@ -719,6 +727,20 @@ def train(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides: Mapp
     run = resolve(algo, scenario, overrides, timesteps, n_envs, seed, device, logdir, hyperparameters, val_episodes,
                   resume, threads)
     return train_run(run, progress)
+
+
+def rollout_bytes(config: PolicyConfig, n_envs: int) -> int:
+    """About the bytes an iteration's rollout takes (float32): the collector's batch of ``n_envs x
+    rollout_steps`` env frames -- per agent the observation and the features of this step and the
+    next, the action with the distribution's location and scale, and a few numbers (reward, log-
+    probability, value, done flags, step diagnostics); MAPPO's global state of both steps too --
+    three times over (the batch, the replay buffer's copy of it, the value targets and minibatches
+    of the update)."""
+    layout = config.layout
+    per_agent = 2 * (layout["observation_dim"] + EgocentricFeatures(config).size) + 3 * layout["action_dim"] + 8
+    state = 2 * ObservationLayout.for_scenario(config.make_scenario()).state.width if config.algo == "mappo" else 0
+    frames = int(n_envs) * int(config.hyperparameters["rollout_steps"])
+    return 3 * frames * 4 * (int(layout["n_chasers"]) * per_agent + state)
 
 
 def iteration_timesteps(config: PolicyConfig, n_envs: int) -> int:
@@ -790,12 +812,15 @@ def _iterate(run: TrainingRun, parts: _Training, monitor: _Monitor, writer: Any,
 
 
 def train_run(run: TrainingRun, progress: bool = True, *, stop: Callable[[], bool] | None = None,
-              on_checkpoint: Callable[[int], None] | None = None) -> dict[str, Any]:
+              on_checkpoint: Callable[[int], None] | None = None,
+              on_save: Callable[[Path, int], None] | None = None) -> dict[str, Any]:
     """Train a resolved ``run`` (:func:`resolve`), creating its logdir; returns what :func:`train` does.
 
     ``stop`` is asked after every iteration: when it says True, training ends there (the networks
     have trained on every timestep counted), ``final_model.pt`` is saved without a last validation
-    and the summary says ``interrupted``. ``on_checkpoint(timesteps)`` runs after each checkpoint.
+    and the summary says ``interrupted``. ``on_checkpoint(timesteps)`` runs after each checkpoint,
+    ``on_save(path, timesteps)`` after every model file is written (checkpoints, the best and the
+    final model).
     """
     from torch.utils.tensorboard import SummaryWriter
     from tqdm.auto import tqdm
@@ -806,12 +831,12 @@ def train_run(run: TrainingRun, progress: bool = True, *, stop: Callable[[], boo
     run.logdir.mkdir(parents=True, exist_ok=True)
     parts = _setup(run)
     writer = SummaryWriter(str(run.logdir / "tb"))
-    monitor = _Monitor(run, parts.modules, writer, run.config.algo.upper(), t0, on_checkpoint)
+    monitor = _Monitor(run, parts.modules, writer, run.config.algo.upper(), t0, on_checkpoint, on_save)
     bar = tqdm(total=parts.iterations * parts.frames_per_batch * int(run.config.layout["n_chasers"]),
                disable=not progress, unit="agent steps", desc=f"{run.config.algo} {run.config.scenario}")
     try:
         steps, interrupted = _iterate(run, parts, monitor, writer, bar, stop)
-        final = save_checkpoint(run.logdir / "final_model.pt", parts.modules, run.config, parts.optimizer, steps)
+        final = monitor.save(run.logdir / "final_model.pt", parts.optimizer, steps)
     finally:
         bar.close()
         parts.collector.shutdown()
@@ -852,6 +877,9 @@ def prepare(request: Request, options: TorchRLOptions) -> Prepared:
     except (TypeError, ValueError) as exc:
         raise ValueError(f"--hp: {exc}") from None
     config = make_config(algo, request.scenario, request.overrides, hyper)
+    check_memory(f"--hp rollout_steps={hyper['rollout_steps']} x {n_envs} episodes (--n-envs)",
+                 f"{algo.upper()}'s rollout ({config.layout['n_chasers']} agents a frame, and its copies in an update)",
+                 rollout_bytes(config, n_envs))
     rollout = iteration_timesteps(config, n_envs)
     total = whole_rollouts(requested, rollout)
     notes = () if total == requested else (
@@ -872,7 +900,8 @@ def learn(run: TrainingRun, session: Session) -> Trained:
     print(f"[train] {config.algo.upper()} on {config.scenario!r} ({config.overrides}), {run.timesteps:,} agent "
           f"timesteps from {run.start:,}, {run.n_envs} episodes x {n} chasers (TorchRL), device {run.device}, "
           f"logdir {session.run.path}", flush=True)
-    summary = train_run(run, session.progress_bar, stop=session.stop, on_checkpoint=session.run.progress)
+    summary = train_run(run, session.progress_bar, stop=session.stop, on_checkpoint=session.run.progress,
+                        on_save=session.run.record_model)
     session.run.progress(summary["timesteps"])
     line = f"{summary['timesteps']:,} agent timesteps, {run.n_envs} episodes x {n} chasers, seed {run.seed}"
     return Trained(summary["checkpoint"], summary["timesteps"], line, summary["train_seconds"],

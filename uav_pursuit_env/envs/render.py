@@ -33,7 +33,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..checks import output_file, positive_int
+from ..checks import atomic_path, output_file, positive_int
 from ..sim import topology as topo
 from ..sim.agents import agent_names
 from ..scenarios.config import Scenario
@@ -360,20 +360,23 @@ def save_episode(frames: Sequence[np.ndarray], path: str | os.PathLike, fps: flo
 
     GIF goes through imageio's Pillow plugin (which merges consecutive identical frames into one
     longer frame); MP4 needs the ``imageio-ffmpeg`` package. ``path`` is checked first
-    (:func:`video_path`). Returns the path written.
+    (:func:`video_path`). The video is written to a temporary file beside ``path`` and renamed
+    over it (:func:`~uav_pursuit_env.checks.atomic_path`): a failed write leaves an earlier video
+    at ``path`` whole. Returns the path written.
     """
     path = video_path(path)
     if isinstance(fps, bool) or not isinstance(fps, (int, float, np.number)) or not (math.isfinite(fps) and fps > 0):
         raise ValueError(f"fps must be a finite positive number, got {fps!r}")
     stack = _frame_stack(frames)
-    if path.suffix.lower() == ".gif":
-        import imageio.v3 as iio
+    with atomic_path(path) as temp:
+        if path.suffix.lower() == ".gif":
+            import imageio.v3 as iio
 
-        iio.imwrite(path, stack, extension=".gif", plugin="pillow", duration=1000.0 / fps, loop=0)
-    else:
-        import imageio.v2 as imageio
+            iio.imwrite(temp, stack, extension=".gif", plugin="pillow", duration=1000.0 / fps, loop=0)
+        else:
+            import imageio.v2 as imageio
 
-        imageio.mimwrite(path, list(stack), format="FFMPEG", fps=fps)
+            imageio.mimwrite(temp, list(stack), format="FFMPEG", fps=fps)
     return path
 
 

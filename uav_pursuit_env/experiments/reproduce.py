@@ -2,8 +2,14 @@
 
 Usage::
 
-    python -m uav_pursuit_env.reproduce --all [--runs K] [--out DIR] [--jobs J] [--seed S] [--backend ray [--address A]]
+    python -m uav_pursuit_env.reproduce --all [--runs K] [--out DIR [--overwrite]] [--jobs J] [--seed S]
+                                        [--backend ray [--address A]]
     python -m uav_pursuit_env.reproduce --case thesis_3_2_white --case thesis_4_3_fixed
+
+``--out`` (default ``reproduce_out``) receives the figures (``<case>_<figure>.png``),
+``results.json`` and ``results.md``, each written whole or not at all (a temporary file renamed
+over it). An ``--out`` that holds such outputs of an earlier run is refused before any work,
+unless ``--overwrite`` (they are removed first; other files stay).
 
 Every case is a preset of :mod:`uav_pursuit_env.scenarios` (``THESIS_CASES``), run end to end
 through the package's own machinery: a :class:`~uav_pursuit_env.world.PursuitWorld` of B
@@ -38,6 +44,7 @@ import argparse
 import dataclasses
 import json
 import os
+import shlex
 import sys
 import time
 import zlib
@@ -47,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from ..checks import output_dir, positive_int
+from ..checks import atomic_path, atomic_write, output_dir, positive_int
 from ..control.config import ControllerConfig, controller_for
 from ..control.scripted import ScriptedPolicy
 from ..estimation.consistency import chi2_band, nees, standard_deviations
@@ -403,7 +410,8 @@ def _pyplot():
 
 def _save(fig, path: Path) -> str:
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
+    with atomic_path(path) as temp:
+        fig.savefig(temp, dpi=DPI)
     _pyplot().close(fig)
     return path.name
 
@@ -691,8 +699,7 @@ def write_tables(results: dict[str, Any], out: str | os.PathLike) -> tuple[Path,
     """Write ``results.json`` and ``results.md`` (see the README section) into ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    json_path = out / "results.json"
-    json_path.write_text(json.dumps(results, indent=1, sort_keys=False))
+    json_path = atomic_write(out / "results.json", json.dumps(results, indent=1, sort_keys=False))
     meta = results["meta"]
     lines = [
         "# Dissertation cases: results",
@@ -762,8 +769,7 @@ def write_tables(results: dict[str, Any], out: str | os.PathLike) -> tuple[Path,
         for name, d in derivative.items():
             for quantity, unit in (("velocity", "m/s"), ("acceleration", "m/s^2")):
                 lines.append(f"| {name} | {quantity} ({unit}) | " + " | ".join(_fmt(d[quantity][lb]) for lb in labels) + " |")
-    md_path = out / "results.md"
-    md_path.write_text("\n".join(lines) + "\n")
+    md_path = atomic_write(out / "results.md", "\n".join(lines) + "\n")
     return json_path, md_path
 
 
@@ -825,6 +831,29 @@ def reproduce(names: list[str], runs: int, out: str | os.PathLike, seed: int = 0
     return results
 
 
+def previous_outputs(out: str | os.PathLike) -> list[Path]:
+    """The files in ``out`` that a run writes (its tables, the figures of every case), sorted."""
+    out = Path(out)
+    if not out.is_dir():
+        return []
+    names = {"results.json", "results.md"}
+    return sorted(p for p in out.iterdir() if p.is_file() and (p.name in names or (
+        p.suffix == ".png" and any(p.name.startswith(f"{case}_") for case in CASES))))
+
+
+def clear_out(out: str | os.PathLike, overwrite: bool) -> None:
+    """Refuse an ``--out`` holding an earlier run's outputs (:func:`previous_outputs`) -- or, with
+    ``overwrite``, remove them -- before any work; a ``ValueError`` names them."""
+    previous = previous_outputs(out)
+    if previous and not overwrite:
+        names = [p.name for p in previous]
+        shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+        raise ValueError(f"--out {str(out)!r} already holds the outputs of a reproduce run ({shown}); pass --overwrite "
+                         f"to replace them (they are removed first), or another --out")
+    for path in previous:
+        path.unlink()
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m uav_pursuit_env.reproduce", description=__doc__.splitlines()[0])
     which = p.add_mutually_exclusive_group(required=True)
@@ -833,6 +862,8 @@ def _parser() -> argparse.ArgumentParser:
     which.add_argument("--all", action="store_true", help="run every thesis preset")
     p.add_argument("--runs", type=int, default=50, help="Monte Carlo runs of the estimation cases (default 50)")
     p.add_argument("--out", default="reproduce_out", help="output directory (default ./reproduce_out)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the outputs of an earlier run in --out (they are removed first)")
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="worker processes (default min(2, cores))")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -851,10 +882,11 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("--jobs must be a positive integer")
     try:
         output_dir("--out", args.out)  # before any task: a worker would fail late and raw
+        clear_out(args.out, args.overwrite)
     except (TypeError, ValueError) as exc:
         raise SystemExit(str(exc)) from None
     names = list(CASES) if args.all else list(dict.fromkeys(args.case))
-    argv_text = " ".join(sys.argv[1:] if argv is None else argv)
+    argv_text = shlex.join(sys.argv[1:] if argv is None else argv)
     results = reproduce(names, args.runs, args.out, args.seed, args.jobs, not args.no_progress, argv_text,
                         backend=args.backend, address=args.address)
     print(f"wrote {len(names)} case(s) to {Path(args.out).resolve()} in {results['meta']['wall_time_s']:.0f} s")

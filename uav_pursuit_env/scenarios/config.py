@@ -374,7 +374,7 @@ class Scenario:
                              f"neighbour), got {self.message_dim:,}")
         need = self.estimate_message_dim()
         if self.message_dim < need:
-            raise ValueError(f"estimation.fusion in measurement mode sends each chaser's target estimate over its "
+            raise ValueError(f"estimation.fusion with obs_mode='measurement' sends each chaser's target estimate over its "
                              f"broadcast: the scenario needs message_dim >= {need} (None, the default, sizes it so), "
                              f"got {self.message_dim}; or use estimation=EstimationConfig(fusion='none')")
 

@@ -16,6 +16,10 @@ from .base import GAMMA_SOFT_LIMIT, ManeuverStatistics, TargetProgram, speed
 MIN_TURN_GAIN = 1e-6
 
 
+#: Smallest acceleration limit, m/s^2: its square, the maneuver variance the tracker assumes, stays positive.
+MIN_EVASIVE_ACCELERATION = 1e-6
+
+
 @dataclass(frozen=True)
 class EvasiveTarget(TargetProgram):
     """A target that steers away from the nearest chasers within its own limits (acceleration model, Eq. 2.6).
@@ -50,8 +54,8 @@ class EvasiveTarget(TargetProgram):
         for name in ("cruise_speed", "dash_speed"):
             object.__setattr__(self, name, speed(f"EvasiveTarget.{name}", getattr(self, name)))
         for name in ("max_a_h", "max_a_v"):
-            object.__setattr__(self, name, number(f"EvasiveTarget.{name}", getattr(self, name), 0.0, MAX_ACCELERATION,
-                                                  low_open=True))
+            object.__setattr__(self, name, number(f"EvasiveTarget.{name}", getattr(self, name), MIN_EVASIVE_ACCELERATION,
+                                                  MAX_ACCELERATION, why="its square is the tracker's maneuver variance"))
         object.__setattr__(self, "threat_range", number("EvasiveTarget.threat_range", self.threat_range, 0.0,
                                                         MAX_RANGE, low_open=True, why="metres"))
         object.__setattr__(self, "turn_gain", number("EvasiveTarget.turn_gain", self.turn_gain, MIN_TURN_GAIN, MAX_GAIN,

@@ -18,9 +18,10 @@ model brings its own env settings (its episode length); its observation layout m
 evaluated scenario.
 
 Monte Carlo over many episodes: ``--chunk-size K`` splits each policy's episodes into batches of
-``K`` (chunk ``k`` seeded ``seed + k``), run as independent tasks on ``--backend local`` (``--jobs``
-processes) or ``--backend ray`` (Ray tasks; ``--address`` joins a cluster). The numbers depend on
-``(seed, episodes, chunk size)`` only, never on the backend or the number of workers.
+``K``, run as independent tasks on ``--backend local`` (``--jobs`` processes) or ``--backend ray``
+(Ray tasks; ``--address`` joins a cluster). Episode ``j`` is seeded ``seed + j`` however the
+episodes are split, so the numbers never depend on the backend or the number of workers, and the
+scripted policy's not on the chunk size either.
 """
 
 from __future__ import annotations
@@ -164,14 +165,18 @@ def evaluate_many(specs: Sequence[str], scenario: str = DEFAULT_SCENARIO, episod
     """:func:`evaluate` every policy of ``specs`` (names or saved-model paths, see :func:`load`) as
     independent tasks on ``backend`` (see :func:`uav_pursuit_env.experiments.backends.run_tasks`).
 
-    Each policy's ``episodes`` are split into batches of ``chunk_size``; batch ``k`` is seeded
-    ``seed + k`` (with one batch, the episodes are those of ``evaluate(policy, ..., seed)``). The
-    results depend on ``(seed, episodes, chunk_size)`` only, not on the backend or ``jobs``.
+    Each policy's ``episodes`` are split into batches of ``chunk_size``; the batch that starts at
+    episode ``j`` is seeded ``seed + j``, so episode ``j`` is the episode ``evaluate(policy, ...,
+    seed)`` runs at ``j`` however they are split (docs/dissertation.md#seeding). The results never
+    depend on the backend or ``jobs``; a policy that acts on each episode alone (the scripted one)
+    gives the same numbers for any ``chunk_size``, while a random policy's draws and a network's
+    batched arithmetic follow the batch.
     Saved models are loaded inside the tasks: on a cluster, their paths must be readable by the workers.
     """
     sizes = chunks(episodes, chunk_size)
-    tasks = [(spec, scenario, n, seed + k, capture_radius, device, dict(overrides))
-             for spec in specs for k, n in enumerate(sizes)]
+    starts = np.cumsum([0] + sizes[:-1])
+    tasks = [(spec, scenario, n, seed + int(start), capture_radius, device, dict(overrides))
+             for spec in specs for start, n in zip(starts, sizes)]
     if backend == "ray":
         init_ray(address, num_cpus=jobs, py_modules=[Path(__file__).resolve().parent])
     parts = run_tasks(_evaluate_chunk, tasks, backend, jobs, address)
@@ -298,7 +303,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--capture-radius", type=float, default=CAPTURE_RADIUS)
     p.add_argument("--device", default="cpu")
     p.add_argument("--chunk-size", type=int, default=None,
-                   help="episodes per task (default: all of a policy's episodes in one batch); chunk k is seeded seed+k")
+                   help="episodes per task (default: all of a policy's episodes in one batch); episode j is seeded seed+j")
     p.add_argument("--backend", choices=BACKENDS, default="local",
                    help="where the tasks run: local processes or Ray tasks (the ray extra)")
     p.add_argument("--jobs", type=int, default=None,

@@ -185,7 +185,7 @@ def snapshot(world: PursuitWorld) -> dict:
             if part == "filters":
                 state[part].update(own=(obj.own.state.copy(), obj.own.covariance.copy()),
                                    target=(obj.target.state.copy(), obj.target.covariance.copy()))
-    state["rng"] = json.dumps(world.rng.bit_generator.state, sort_keys=True)
+    state["draws"] = json.dumps([world.episode_seeds.drawn, world.episode_seeds.episode.tolist()])
     return state
 
 

@@ -225,13 +225,13 @@ def test_rejected_step_leaves_state_unchanged():
     A = env.action_space("chaser_0").shape[0]
     env.reset(seed=0)
     snapshot = (env.world.chasers.copy(), env.world.target.copy(), env.world.steps.copy(), env.state().copy())
-    rng_state = env.world.rng.bit_generator.state
+    drawn = env.world.episode_seeds.drawn
     with pytest.raises(ValueError):
         env.step({"chaser_0": np.zeros(A), "chaser_1": np.zeros(A), "chaser_2": np.r_[0, np.nan, np.zeros(A - 2)]})
     np.testing.assert_array_equal(snapshot[0], env.world.chasers)
     np.testing.assert_array_equal(snapshot[1], env.world.target)
     np.testing.assert_array_equal(snapshot[2], env.world.steps)
-    assert env.world.rng.bit_generator.state == rng_state
+    assert env.world.episode_seeds.drawn == drawn
 
 
 def test_out_of_range_actions_are_clipped_and_flagged():

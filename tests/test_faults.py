@@ -46,8 +46,8 @@ def random_actions(world, rng):
     return rng.uniform(-1, 1, (world.batch_size, world.n, world.action_dim))
 
 
-def rng_state(world):
-    return json.dumps(world.rng.bit_generator.state, sort_keys=True)
+def draws_made(world):
+    return world.episode_seeds.drawn
 
 
 # -- the switch is really off ----------------------------------------------------------------
@@ -62,7 +62,7 @@ def test_empty_fault_config_is_the_fault_free_scenario(mode):
         obs_b, rb, *_ = b.step(actions)
     np.testing.assert_array_equal(obs_a, obs_b)
     np.testing.assert_array_equal(ra, rb)
-    assert rng_state(a) == rng_state(b)
+    assert draws_made(a) == draws_made(b)
 
 
 @pytest.mark.parametrize("mode", ["truth", "measurement"])
@@ -83,7 +83,7 @@ def test_perfect_links_change_only_the_layout_and_draw_nothing(mode):
     keep[[lay.neighbor_start(k) + lay.age_index for k in range(lay.n_neighbors)]] = False
     np.testing.assert_array_equal(obs_b[..., keep], obs_a)
     np.testing.assert_array_equal(info.delivered, info.adjacency > 0)
-    assert rng_state(a) == rng_state(b)
+    assert draws_made(a) == draws_made(b)
 
 
 # -- link faults ------------------------------------------------------------------------------
@@ -272,7 +272,7 @@ def test_seeker_latency_delivers_each_reading_k_periods_late():
         for _ in range(steps):
             world.step(np.zeros((2, 3, world.action_dim)))
             readings.append((world.sensors.seeker.copy(), world.sensor_faults.seeker_valid.copy()))
-        runs[latency] = (readings, world.rng.bit_generator.state, world.chasers.copy())
+        runs[latency] = (readings, world.episode_seeds.drawn, world.chasers.copy())
     prompt, late = runs[0][0], runs[k][0]
     for t in range(k):
         assert not late[t][1].any() and not late[t][0].any()  # nothing has arrived yet

@@ -108,10 +108,16 @@ def test_reset_infos_have_the_step_infos_keys_with_the_initial_states_values(ove
             np.linalg.norm(world.chasers[0, i, :3] - world.target[0, :3]), rel=1e-12)
         assert info["pinned"] == bool(world.topology_at(world.time)[1][0, i] > 0)
         assert info["effort"] == 0.0 and not info["action_clipped"] and not info["command_saturated"]
+    held_at_reset = world.filters.target_started[0].copy() if world.filters is not None else None
     _, _, _, _, step_infos = env.step(zero)
-    for agent in env.possible_agents:
-        assert set(reset_infos[agent]) == set(step_infos[agent]), agent
-        assert {k: type(v) for k, v in reset_infos[agent].items()} == {k: type(v) for k, v in step_infos[agent].items()}
+    held_after_step = world.filters.target_started[0] if world.filters is not None else None
+    estimate_keys = {"target_estimation_error", "target_nees"}  # only agents holding a target estimate
+    for i, agent in enumerate(env.possible_agents):
+        for infos, held in ((reset_infos, held_at_reset), (step_infos, held_after_step)):
+            assert (estimate_keys <= set(infos[agent])) == (held is not None and bool(held[i])), agent
+        assert set(reset_infos[agent]) - estimate_keys == set(step_infos[agent]) - estimate_keys, agent
+        common = set(reset_infos[agent]) & set(step_infos[agent])
+        assert {k: type(reset_infos[agent][k]) for k in common} == {k: type(step_infos[agent][k]) for k in common}
     gym = gymnasium.make(uav_pursuit_env.GYM_ID)
     _, info = gym.reset(seed=0)
     assert set(info) == set(gym.step(gym.action_space.sample())[4])

@@ -13,7 +13,7 @@ from uav_pursuit_env import compiled
 from uav_pursuit_env.estimation import consistency, ekf, fusion, kalman, kinematics, linalg, models, track_kernels
 from uav_pursuit_env.estimation.literal import ThesisTargetFilter
 from uav_pursuit_env.scenarios import ActionLimits, FaultConfig, LinkFaults, RewardConfig, SensorFaults, make_scenario
-from uav_pursuit_env.sim import actions, rewards, sensors
+from uav_pursuit_env.sim import actions, rewards, sensors, streams
 from uav_pursuit_env.sim import dynamics as dyn
 from uav_pursuit_env.sim import state as st
 from uav_pursuit_env.sim.observations import ObservationLayout
@@ -212,7 +212,8 @@ def test_sensor_suite_matches_seeker_and_gps_measure_with_the_same_draws(path, n
     target = random_vehicles(rng, B, 1)[:, 0]
     chasers = random_vehicles(rng, B, N)
     chasers[0, 0, :3] = target[0, :3] + [0.0, 0.0, 5.0]  # straight below the target: elevation pi/2
-    suite = sensors.SensorSuite(seeker, gps_sensor, B, N, rng)
+    suite = sensors.SensorSuite(seeker, gps_sensor, B, N)
+    suite.reset(np.arange(B), rng)
     seed = 7
     gps_ref = gps_sensor.measure(chasers, np.random.default_rng(seed), suite.gps_noise)
     ref_rng = np.random.default_rng(seed)
@@ -415,7 +416,7 @@ def test_an_episode_on_the_reference_path_equals_the_compiled_one(name):
             for _ in range(40):
                 obs, reward, *_ = world.step(rng.uniform(-1.05, 1.05, (3, world.n, world.action_dim)))
                 trace += [obs, reward]
-            runs.append((trace, world.rng.bit_generator.state))
+            runs.append((trace, world.episode_seeds.drawn))
     (compiled_trace, state_c), (reference_trace, state_r) = runs
     assert state_c == state_r  # the same random draws
     for a, b in zip(compiled_trace, reference_trace):
@@ -730,3 +731,16 @@ def test_a_first_compile_says_so_once_and_a_cached_run_is_silent(tmp_path):
     runs = [subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True)
             for _ in range(2)]
     assert [r.stderr.count(compiled.COMPILE_NOTICE) for r in runs] == [1, 0]
+
+
+# -- random numbers -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("kind", list(streams.Kind))
+@pytest.mark.parametrize("m, n", [(1, 1), (3, 7), (600, 4)])  # 600 rows: the threaded build
+def test_draw_compiled_matches_reference(kind, m, n):
+    rng = np.random.default_rng(m * n)
+    keys = rng.integers(0, 2**32, (m, 2), dtype=np.uint32)
+    words = rng.integers(0, 2**32, (m, 3), dtype=np.uint32)
+    out = assert_same(streams.draw, keys, words, 5, int(kind), np.empty((m, n)),
+                      rtol=1e-15 if kind is streams.Kind.NORMAL else 0.0)[-1]
+    assert np.all(np.isfinite(out))

@@ -1,9 +1,9 @@
 """Behaviour is pinned: seeded episodes of the default scenarios replay as recorded.
 
 ``tests/data/fault_free_traces.npz`` holds episodes written by :func:`record` (``python
-tests/test_regression.py --record``): observations, rewards, diagnostics and the generator's final
-state (compared exactly, so that a part which draws while switched off -- a fault, a noise
-process -- fails here). The traces are re-recorded only for an intended change of behaviour, once
+tests/test_regression.py --record``): observations, rewards, diagnostics, the number of random
+blocks drawn and every slot's episode count (compared exactly, so that a part which draws while
+switched off -- a fault, a noise process -- fails here). The traces are re-recorded only for an intended change of behaviour, once
 per change, named in the commit (git log tests/data).
 
 Two promises, tested apart:
@@ -96,10 +96,9 @@ def trace(name: str) -> dict[str, np.ndarray]:
         done = terminated | truncated
         if np.any(done):
             obs = world.reset(done)
-    rng_state = json.dumps(world.rng.bit_generator.state, sort_keys=True)
     out = {
         "obs": np.array(observations), "rewards": np.array(rewards), "distances": np.array(distances),
-        "rng_state": np.frombuffer(rng_state.encode(), dtype=np.uint8),
+        "draws": np.array([world.episode_seeds.drawn, *world.episode_seeds.episode]),
     }
     if nees:
         out["nees"] = np.array(nees)
@@ -162,7 +161,7 @@ def recording_install(pinned) -> bool:
 def test_fault_free_episode_replays_pinned_trace(pinned, replayed, name):
     now = {k.split("/", 1)[1]: v for k, v in replayed.items() if k.startswith(name + "/")}
     assert set(now) == {k.split("/", 1)[1] for k in pinned if k.startswith(name + "/")}
-    assert bytes(now["rng_state"]) == bytes(pinned[f"{name}/rng_state"]), "a different number of random draws"
+    assert np.array_equal(now["draws"], pinned[f"{name}/draws"]), "a different number of random draws or episodes"
     for key in FLOATS:
         if key in now:
             if recording_install(pinned):

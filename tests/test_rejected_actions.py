@@ -19,9 +19,9 @@ BAD = {
 
 
 def world_snapshot(world) -> tuple:
-    """Everything a step moves: the vehicles, the step counters and the generator."""
+    """Everything a step moves: the vehicles, the step counters and the random draws."""
     return (world.chasers.copy(), world.target.copy(), world.steps.copy(), world.state().copy(),
-            str(world.rng.bit_generator.state))
+            str(world.episode_seeds.drawn))
 
 
 def assert_same_world(snapshot, world):

@@ -16,7 +16,7 @@ TIME = 14  # index of the elapsed-fraction entry of the observation (Observation
 Z = 2  # altitude / L
 
 
-@pytest.mark.parametrize("mode, ground", [("truth", None), ("measurement", None), ("measurement", 135.0)])
+@pytest.mark.parametrize("mode, ground", [("truth", None), ("measurement", None), ("measurement", 142.0)])
 def test_one_episode_batch_matches_parallel_env_step_for_step(mode, ground):
     overrides = dict(obs_mode=mode, max_steps=7, ground_altitude=ground)
     par = PursuitParallelEnv("cooperative", **overrides)
@@ -45,7 +45,7 @@ def test_one_episode_batch_matches_parallel_env_step_for_step(mode, ground):
             assert all("terminal_observation" not in info for info in infos)
     assert len(endings) >= 3  # crossed several auto-reset boundaries
     if ground is not None:
-        assert "terminated" in endings  # some chaser started below 135 m or flew into it
+        assert "terminated" in endings  # some chaser started below 142 m or flew into it (3 episodes in 4 do)
 
 
 def test_batch_of_64_auto_resets_exactly_the_finished_episodes():
@@ -98,7 +98,7 @@ def test_same_seed_same_batch_bit_for_bit():
         if reseed is not None:
             venv.reset()
             venv.step(np.zeros((venv.num_envs, A)))
-            assert venv.seed(reseed) == [reseed] * venv.num_envs
+            assert venv.seed(reseed) == [reseed + k // venv.n_agents for k in range(venv.num_envs)]
         out = [venv.reset()]
         rng = np.random.default_rng(2)
         for _ in range(30):  # two auto-resets of every episode

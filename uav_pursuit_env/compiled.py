@@ -11,8 +11,9 @@ The switch: ``UAV_PURSUIT_KERNELS=reference`` in the environment, or :func:`use`
 :func:`using` at run time, sends every kernel call to its reference -- useful to debug a
 kernel and to check a change of the physics against plain NumPy. The default is ``compiled``.
 numba is a dependency either way (this module imports it to build the bodies); on the reference
-path nothing is compiled. The switch only chooses an implementation; random numbers are drawn by
-the callers, never inside a kernel, so both paths draw the same numbers.
+path nothing is compiled. The switch only chooses an implementation; random numbers come from a
+kernel of their own (:func:`.sim.streams.draw`: integer Philox rounds, the same uniforms on both
+paths) and reach the other kernels as arrays.
 
 Conventions of the compiled bodies: float64 C-contiguous arrays only (one compiled signature each,
 cached on disk, ``cache=True``); outputs are written into arrays the caller owns.

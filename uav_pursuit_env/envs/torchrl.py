@@ -26,8 +26,10 @@ An episode ends for all its agents together, so the per-agent flags repeat the e
 Finished episodes stay frozen until they are reset: TorchRL's collectors and
 ``rollout(..., break_when_any_done=False)`` reset them through :meth:`reset` with the ``"_reset"``
 masks (root ``(B, 1)`` or per agent ``("chasers", "_reset")``), which start exactly the masked
-episodes, the others untouched. ``set_seed(s)`` re-seeds the world's one generator: the same seed
-and actions give the same episodes, bit for bit, as the world itself.
+episodes, the others untouched. ``set_seed(s)`` seeds episode ``k`` of the batch with ``s + k``
+(Gymnasium's vector convention; docs/dissertation.md#seeding): it is then bit for bit the episode
+``parallel_env(...).reset(seed=s + k)`` runs alone, and the episodes a ``"_reset"`` mask starts
+continue their slot's own stream.
 
 Importing this module needs TorchRL (the ``torchrl`` extra); ``import uav_pursuit_env`` does not
 import it.
@@ -115,7 +117,7 @@ class PursuitTorchRLEnv(EnvBase):
         Floating dtype of observations, actions, rewards, state and float infos: ``torch.float32``
         (default) or ``torch.float64`` (the world's own precision).
     seed:
-        Seeds the world's generator now (``set_seed`` later); ``None`` leaves it unseeded.
+        Seeds the batch now (episode ``k``: ``seed + k``; ``set_seed`` later); ``None`` draws OS entropy.
     state:
         Whether to hand out the world's global state under ``"state"`` (for centralised critics;
         building it is work every step, which decentralised learners can save).

@@ -30,6 +30,7 @@ from ..checks import observation_dtype, positive_int
 from ..scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
 from ..sim.actions import check_actions
 from ..sim.observations import OBS_BOUND, ObservationLayout
+from ..sim.streams import check_seed
 from ..world import PursuitWorld, StepInfo
 
 try:
@@ -190,9 +191,10 @@ class PursuitVecEnv(_Views, _SB3VecEnv):
     ``VecMonitor`` (which overwrites ``"episode"`` with its own, timed version) and ``VecNormalize``
     works too. Infos carry nothing else; the per-step diagnostics are :attr:`last_info`.
 
-    Seeding: the sub-envs share one generator. ``seed(s)`` (or ``seed=s`` here) re-seeds it at the
-    next :meth:`reset` (SB3 convention), after which the batch of episodes -- auto-resets included --
-    is the same bit for bit for the same seed and actions. ``get_attr``/``set_attr``/``env_method``
+    Seeding: ``seed(s)`` (or ``seed=s`` here) seeds episode ``b`` of the batch with ``s + b`` at the
+    next :meth:`reset` (SB3 convention): it is then bit for bit the episode
+    ``parallel_env(...).reset(seed=s + b)`` runs alone, and the episodes an auto-reset starts
+    continue slot ``b``'s own stream (docs/dissertation.md#seeding). ``get_attr``/``set_attr``/``env_method``
     act on this one object (every sub-env sees the same value); ``set_attr``/``env_method`` take all
     indices only, as the sub-envs cannot differ.
     """
@@ -233,10 +235,14 @@ class PursuitVecEnv(_Views, _SB3VecEnv):
         return tr.obs, tr.rewards.astype(np.float32), tr.terminated | tr.truncated, infos
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
-        """Re-seed the shared generator at the next :meth:`reset` (``None``: OS entropy); returns
-        the seed once per sub-env."""
+        """Seed episode ``b`` with ``seed + b`` at the next :meth:`reset` (``None``: OS entropy);
+        returns each sub-env's episode seed (sub-env ``k = b * N + i``: ``seed + b``)."""
+        if seed is not None:
+            check_seed("seed", seed)
         self._next_seed = seed
-        return [seed] * self.num_envs
+        if seed is None:
+            return [None] * self.num_envs
+        return [seed + b for b in range(self._core.num_episodes) for _ in range(self.n_agents)]
 
     def close(self) -> None:
         self._actions = None
@@ -279,7 +285,7 @@ class PursuitGymVectorEnv(_Views, gymnasium.vector.VectorEnv):
     returns the new observation and puts the last one in ``infos["final_obs"]`` (object array,
     mask ``infos["_final_obs"]``). Infos carry nothing else (wrap in
     ``gymnasium.wrappers.vector.RecordEpisodeStatistics`` for episode statistics); diagnostics are
-    in :attr:`last_info`. ``reset(seed=s)`` re-seeds the one shared generator.
+    in :attr:`last_info`. ``reset(seed=s)`` seeds episode ``b`` with ``s + b``, as :class:`PursuitVecEnv` does.
     """
 
     def __init__(self, scenario: str | Scenario = DEFAULT_SCENARIO, num_episodes: int = 1,

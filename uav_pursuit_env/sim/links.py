@@ -20,6 +20,7 @@ import numpy as np
 from ..checks import optional_positive, probability, shown
 from .dynamics import MAX_RANGE
 from .observations import others_index
+from .streams import Draws
 
 #: Longest delivery delay (control periods): the channel keeps ``delay + 1`` packets per sender
 #: for every episode, so the delay bounds its memory.
@@ -151,7 +152,7 @@ class LinkChannel:
         for agent, time in faults.radio_failures:
             self._scheduled[agent] = min(self._scheduled[agent], time)
 
-    def reset(self, idx: np.ndarray, rng: np.random.Generator, horizon: float) -> None:
+    def reset(self, idx: np.ndarray, rng: Draws, horizon: float) -> None:
         """Empty the channel of episodes ``idx``; draw random radio failures within ``horizon`` s."""
         self._history_stamp[idx] = NO_PACKET
         self.held_stamp[idx] = NO_PACKET
@@ -166,7 +167,7 @@ class LinkChannel:
             failure = np.where(fails, np.minimum(failure, when), failure)
         self.failure_time[idx] = failure
 
-    def transmit(self, idx: np.ndarray, rng: np.random.Generator, steps: np.ndarray, packets: np.ndarray,
+    def transmit(self, idx: np.ndarray, rng: Draws, steps: np.ndarray, packets: np.ndarray,
                  stamps: np.ndarray, adjacency: np.ndarray, positions: np.ndarray) -> None:
         """One period of episodes ``idx`` at periods ``steps`` ``(m,)``: every chaser sends
         ``packets`` ``(m, N, P)`` stamped ``stamps`` ``(m, N)`` (the period they were produced), and the packet of

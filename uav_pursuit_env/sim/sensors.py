@@ -43,6 +43,7 @@ from ..checks import vectors as _vectors
 from ..compiled import inline, kernel
 from .dynamics import MAX_SPEED
 from .state import CHI, CONTROL_PERIOD, STATE_DIM, X, Z, mod_2pi, wrap, wrap_angle
+from .streams import Draws, EpisodeDraws
 
 #: Components of a seeker measurement.
 RANGE, AZIMUTH, ELEVATION = range(3)
@@ -155,12 +156,12 @@ def fold_elevation(elevation: np.ndarray) -> np.ndarray:
 
 
 # -- validation helpers ----------------------------------------------------------------------
-def _generator(rng: np.random.Generator | int) -> np.random.Generator:
-    if isinstance(rng, np.random.Generator):
+def _generator(rng: Draws | int) -> Draws:
+    if isinstance(rng, (np.random.Generator, EpisodeDraws)):
         return rng
     if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
         return np.random.default_rng(int(rng))
-    raise TypeError(f"rng must be a numpy.random.Generator or an int seed, got {type(rng).__name__}")
+    raise TypeError(f"rng must be a numpy.random.Generator, an EpisodeDraws or an int seed, got {type(rng).__name__}")
 
 
 def _shape_prefix(shape_prefix: tuple[int, ...] | int) -> tuple[int, ...]:
@@ -196,7 +197,7 @@ def _positive_scalar(name: str, value: object, *, allow_zero: bool = False) -> f
     return v
 
 
-def _gaussian(rng: np.random.Generator, shape: tuple[int, ...], variance: np.ndarray) -> np.ndarray:
+def _gaussian(rng: Draws, shape: tuple[int, ...], variance: np.ndarray) -> np.ndarray:
     return _generator(rng).standard_normal(shape) * np.sqrt(variance)
 
 
@@ -219,20 +220,20 @@ class NoiseProcess(ABC):
         """Length of the state's last axis (0 for memoryless processes)."""
         return 0
 
-    def initial_state(self, rng: np.random.Generator | int, shape_prefix: tuple[int, ...] | int = ()) -> np.ndarray:
+    def initial_state(self, rng: Draws | int, shape_prefix: tuple[int, ...] | int = ()) -> np.ndarray:
         """A state ``(*shape_prefix, state_dim)`` drawn from the stationary distribution."""
         _generator(rng)
         return np.zeros(_shape_prefix(shape_prefix) + (0,))
 
-    def step(self, rng: np.random.Generator | int, state: np.ndarray) -> np.ndarray:
+    def step(self, rng: Draws | int, state: np.ndarray) -> np.ndarray:
         """The state one sampling period later (a new array)."""
         return self._check_state(state).copy()
 
     @abstractmethod
-    def draw(self, rng: np.random.Generator | int, state: np.ndarray, range: np.ndarray | None = None) -> np.ndarray:
+    def draw(self, rng: Draws | int, state: np.ndarray, range: np.ndarray | None = None) -> np.ndarray:
         """The noise ``(..., k)`` to add at the current sample; ``range`` is used by range-dependent noise."""
 
-    def draw_scaled(self, rng: np.random.Generator | int, state: np.ndarray,
+    def draw_scaled(self, rng: Draws | int, state: np.ndarray,
                     range: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`draw` as a product ``(values (..., k), scale (k,))`` for compiled consumers
         (:mod:`.kernels`), drawing the same random numbers: white noise returns its standard normals
@@ -266,15 +267,15 @@ class WhiteNoise(NoiseProcess):
     def dim(self) -> int:
         return self.variance.size
 
-    def sample(self, rng: np.random.Generator | int, shape_prefix: tuple[int, ...] | int = ()) -> np.ndarray:
+    def sample(self, rng: Draws | int, shape_prefix: tuple[int, ...] | int = ()) -> np.ndarray:
         """Independent draws ``(*shape_prefix, k)``."""
         return _gaussian(rng, _shape_prefix(shape_prefix) + (self.dim,), self.variance)
 
-    def draw(self, rng: np.random.Generator | int, state: np.ndarray, range: np.ndarray | None = None) -> np.ndarray:
+    def draw(self, rng: Draws | int, state: np.ndarray, range: np.ndarray | None = None) -> np.ndarray:
         normals, std = self.draw_scaled(rng, state, range)
         return normals * std
 
-    def draw_scaled(self, rng: np.random.Generator | int, state: np.ndarray,
+    def draw_scaled(self, rng: Draws | int, state: np.ndarray,
                     range: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         return _generator(rng).standard_normal(self._check_state(state).shape[:-1] + (self.dim,)), self._std
 
@@ -325,12 +326,12 @@ class RangeDependentVariance(NoiseProcess):
         s2 = self.a2 * (r - self.a1) ** 2 + self.a0
         return np.stack((s2, self.alpha_phi * s2, self.alpha_theta * s2), axis=-1)
 
-    def sample(self, rng: np.random.Generator | int, range: np.ndarray | float) -> np.ndarray:
+    def sample(self, rng: Draws | int, range: np.ndarray | float) -> np.ndarray:
         """Independent draws ``(..., 3)`` with the variance at ``range`` ``(...)``."""
         var = self.variance(range)
         return _gaussian(rng, var.shape, var)
 
-    def draw(self, rng: np.random.Generator | int, state: np.ndarray, range: np.ndarray | None = None) -> np.ndarray:
+    def draw(self, rng: Draws | int, state: np.ndarray, range: np.ndarray | None = None) -> np.ndarray:
         if range is None:
             raise ValueError("range is required by RangeDependentVariance")
         prefix = self._check_state(state).shape[:-1]
@@ -413,14 +414,14 @@ class ColoredNoise(NoiseProcess):
         """Intensity ``A = 2 sigma^2`` ``(k,)`` of the driving white noise (the diagonal of Q_rf)."""
         return 2.0 * self.variance
 
-    def initial_state(self, rng: np.random.Generator | int, shape_prefix: tuple[int, ...] | int = ()) -> np.ndarray:
+    def initial_state(self, rng: Draws | int, shape_prefix: tuple[int, ...] | int = ()) -> np.ndarray:
         return _gaussian(rng, _shape_prefix(shape_prefix) + (self.dim,), self.variance)
 
-    def step(self, rng: np.random.Generator | int, state: np.ndarray) -> np.ndarray:
+    def step(self, rng: Draws | int, state: np.ndarray) -> np.ndarray:
         x = self._check_state(state)
         return self._phi * x + _gaussian(rng, x.shape, self._qd)
 
-    def draw(self, rng: np.random.Generator | int, state: np.ndarray, range: np.ndarray | None = None) -> np.ndarray:
+    def draw(self, rng: Draws | int, state: np.ndarray, range: np.ndarray | None = None) -> np.ndarray:
         return self._check_state(state).copy()
 
     def marginal_variance(self, range: np.ndarray | None = None) -> np.ndarray:
@@ -458,12 +459,12 @@ class _NoisySensor:
         self.noise = noise
 
     def initial_noise_state(
-        self, rng: np.random.Generator | int, shape_prefix: tuple[int, ...] | int = ()
+        self, rng: Draws | int, shape_prefix: tuple[int, ...] | int = ()
     ) -> np.ndarray:
         """The noise state ``(*shape_prefix, noise.state_dim)`` at the start of an episode."""
         return self.noise.initial_state(rng, shape_prefix)
 
-    def advance_noise(self, rng: np.random.Generator | int, noise_state: np.ndarray) -> np.ndarray:
+    def advance_noise(self, rng: Draws | int, noise_state: np.ndarray) -> np.ndarray:
         """The noise state one sampling period later (call once per measurement period)."""
         return self.noise.step(rng, noise_state)
 
@@ -481,7 +482,7 @@ class _NoisySensor:
 
     def _add_noise(
         self,
-        rng: np.random.Generator | int,
+        rng: Draws | int,
         clean: np.ndarray,
         noise_state: np.ndarray | None,
         range: np.ndarray | None,
@@ -574,7 +575,7 @@ class Seeker(_NoisySensor):
         self,
         target_state: np.ndarray,
         chaser_state: np.ndarray | None,
-        rng: np.random.Generator | int,
+        rng: Draws | int,
         noise_state: np.ndarray | None = None,
     ) -> np.ndarray:
         """Noisy ``[range, azimuth, elevation]`` ``(..., 3)`` (Eq. 2.8: ``h_r(X_r) + v_r``).
@@ -616,7 +617,7 @@ class GpsImu(_NoisySensor):
         return np.broadcast_to(np.eye(STATE_DIM), s.shape[:-1] + (STATE_DIM, STATE_DIM)).copy()
 
     def measure(
-        self, state: np.ndarray, rng: np.random.Generator | int, noise_state: np.ndarray | None = None
+        self, state: np.ndarray, rng: Draws | int, noise_state: np.ndarray | None = None
     ) -> np.ndarray:
         """Noisy state measurement ``(..., 6)`` (Eq. 2.10); ``noise_state`` as for :meth:`Seeker.measure`."""
         z = self._add_noise(rng, self.expected(state), noise_state, None)
@@ -719,24 +720,25 @@ class SensorSuite:
     """Every chaser's seeker and GPS+IMU unit in ``batch`` episodes: their noise states and the
     latest readings ``gps`` ``(B, N, 6)`` and ``seeker`` ``(B, N, 3)`` (range, azimuth, elevation).
 
-    Random numbers come from the caller's generator, GPS noise first, then seeker noise, in one
-    place (:meth:`measure`), whichever path the kernels take."""
+    Random numbers come from the caller's draws (:mod:`.streams`), GPS noise first, then seeker
+    noise, in one place (:meth:`measure`), whichever path the kernels take; the noise states are
+    drawn at :meth:`reset`."""
 
-    def __init__(self, seeker: Seeker, gps: GpsImu, batch: int, n: int, rng: np.random.Generator) -> None:
+    def __init__(self, seeker: Seeker, gps: GpsImu, batch: int, n: int) -> None:
         self.seeker_unit, self.gps_unit = seeker, gps
         self.n = n
-        self.seeker_noise = seeker.initial_noise_state(rng, (batch, n))
-        self.gps_noise = gps.initial_noise_state(rng, (batch, n))
+        self.seeker_noise = np.zeros((batch, n, seeker.noise.state_dim))
+        self.gps_noise = np.zeros((batch, n, gps.noise.state_dim))
         self.gps = np.zeros((batch, n, STATE_DIM))
         self.seeker = np.zeros((batch, n, 3))
 
-    def reset(self, idx: np.ndarray, rng: np.random.Generator) -> None:
+    def reset(self, idx: np.ndarray, rng: Draws) -> None:
         """Draw the noise states of episodes ``idx`` from their stationary distributions."""
         m = len(idx)
         self.seeker_noise[idx] = self.seeker_unit.initial_noise_state(rng, (m, self.n))
         self.gps_noise[idx] = self.gps_unit.initial_noise_state(rng, (m, self.n))
 
-    def advance(self, idx: np.ndarray, rng: np.random.Generator) -> None:
+    def advance(self, idx: np.ndarray, rng: Draws) -> None:
         """Move the colored-noise states of episodes ``idx`` one period on (white noise has none)."""
         if len(idx) == 0:
             return
@@ -745,7 +747,7 @@ class SensorSuite:
         if self.gps_unit.noise.state_dim:
             self.gps_noise[idx] = self.gps_unit.advance_noise(rng, self.gps_noise[idx])
 
-    def measure(self, idx: np.ndarray, rng: np.random.Generator, target: np.ndarray, chasers: np.ndarray) -> None:
+    def measure(self, idx: np.ndarray, rng: Draws, target: np.ndarray, chasers: np.ndarray) -> None:
         """Readings of episodes ``idx`` of the true ``target`` ``(m, 6)`` and ``chasers`` ``(m, N, 6)``
         with the current noise states (Eqs. 2.8-2.10); range-dependent seeker noise (Eqs.
         3.37-3.38) takes its variance at the true range."""

@@ -13,14 +13,18 @@ the order of one control period (``ARCHITECTURE.md``, "A step"):
    (:mod:`~uav_pursuit_env.sim.rewards`), infos, observations (:mod:`~uav_pursuit_env.sim.observations`).
 
 Observations ``(B, N, D)``, rewards ``(B, N)`` and termination flags ``(B,)`` come back; the
-PettingZoo env is this world with ``B = 1``, the vector envs use larger B. All randomness comes
-from one ``np.random.Generator`` owned by the world and seeded by :meth:`seed`, drawn in a fixed
-order by the parts that exist, so the same seed gives the same episodes, bit for bit; a part a
-scenario does not configure (a fault, colored noise) neither exists nor draws.
+PettingZoo env is this world with ``B = 1``, the vector envs use larger B. Every random number is
+drawn per episode from a counter-based stream (:mod:`~uav_pursuit_env.sim.streams`) keyed by the
+episode's seed, the part that draws and the period: :meth:`seed` with ``s`` gives slot ``k`` the
+seed ``s + k``, and episode ``k`` of the batch is then bit for bit the episode a world of one
+slot seeded ``s + k`` runs, in any batch size, position and thread count; a slot's later episodes
+(auto-resets) continue its own stream. A part a scenario does not configure (a fault, colored
+noise) neither exists nor draws.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +42,7 @@ from ..sim.rewards import rewards
 from ..sim.sensor_faults import SensorFaultProcess
 from ..sim.sensors import SensorSuite
 from ..sim.state import CHI, GAMMA, STATE_DIM, acceleration, velocity, wrap_angle
+from ..sim.streams import EpisodeDraws, EpisodeSeeds, Stream
 from ..sim.target_estimate import ESTIMATE_PACKET_DIM, TRACK_DIM, pack_estimates, unpack_estimates
 from ..sim.topology import TopologySchedule
 
@@ -114,7 +119,8 @@ class PursuitWorld:
         self.n = N = sc.n_chasers
         self.layout = ObservationLayout.for_scenario(sc)
         self.action_dim = COMMAND_DIM + sc.message_dim
-        self.rng = np.random.default_rng()
+        #: The slots' keys and episode counters (:mod:`~uav_pursuit_env.sim.streams`).
+        self.episode_seeds = EpisodeSeeds(B)
         self.topology = TopologySchedule(sc.topology, B)
         self._command_params = sc.action_limits.kernel_params(sc.chaser)
         self._reward_params = sc.reward.kernel_params(sc.ground_altitude, sc.collision_radius, sc.max_steps)
@@ -142,7 +148,7 @@ class PursuitWorld:
         sc, B, N = self.scenario, self.batch_size, self.n
         self.sensing = sc.obs_mode.takes_readings
         seeker = sc.make_seeker()
-        self.sensors = SensorSuite(seeker, sc.make_gps(), B, N, self.rng)
+        self.sensors = SensorSuite(seeker, sc.make_gps(), B, N)
         link_faults, sensor_faults = sc.link_faults, sc.sensor_faults
         #: estimate mode with fusion: chasers share their target estimates (estimation.fusion)
         self.fusing = sc.obs_mode.runs_filters and sc.estimation.fuses and N > 1
@@ -182,14 +188,14 @@ class PursuitWorld:
     # ------------------------------------------------------------------------------------------
     # reset
     # ------------------------------------------------------------------------------------------
-    def seed(self, seed: int | None) -> None:
-        """Re-seed the world's generator (``None``: fresh OS entropy)."""
-        if seed is not None:
-            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-                raise TypeError(f"seed must be None or a non-negative integer, got {type(seed).__name__}")
-            if seed < 0:
-                raise ValueError(f"seed must be None or a non-negative integer, got {seed!r}")
-        self.rng = np.random.default_rng(seed)
+    def seed(self, seed: int | Sequence[int] | None) -> None:
+        """Seed slot ``k`` with ``seed + k`` (a sequence: ``seed[k]``; ``None``: fresh OS entropy);
+        each slot's next :meth:`reset` starts its episode 0."""
+        self.episode_seeds.seed(seed)
+
+    def _draws(self, idx: np.ndarray, stream: Stream) -> EpisodeDraws:
+        """The draws of ``stream`` for episodes ``idx`` in their current periods."""
+        return self.episode_seeds.draws(idx, stream, self.steps[idx])
 
     def reset(self, mask: np.ndarray | None = None) -> np.ndarray:
         """Start new episodes where ``mask`` (B,) is true (all by default); returns all observations."""
@@ -203,6 +209,7 @@ class PursuitWorld:
             mask = mask.astype(bool)
         idx = np.flatnonzero(mask)
         if len(idx):
+            self.episode_seeds.start(idx)
             self._start_vehicles(idx)
             self._start_parts(idx)
         return self.observe()
@@ -210,30 +217,32 @@ class PursuitWorld:
     def _start_vehicles(self, idx: np.ndarray) -> None:
         """Initial truth of episodes ``idx``: nominal states plus the uniform spreads, projected,
         and the target program's state."""
-        sc, rng, m, N = self.scenario, self.rng, len(idx), self.n
+        sc, m, N = self.scenario, len(idx), self.n
+        self.steps[idx] = 0
         init = sc.initial
         target = np.broadcast_to(np.asarray(init.target), (m, STATE_DIM)).copy()
         chasers = np.broadcast_to(np.asarray(init.chasers), (m, N, STATE_DIM)).copy()
         spreads = np.array([init.position_spread] * 3 + [init.speed_spread, init.gamma_spread, init.chi_spread])
         if np.any(spreads > 0):
+            rng = self._draws(idx, Stream.INITIAL_SPREAD)
             target += rng.uniform(-1.0, 1.0, (m, STATE_DIM)) * spreads
             chasers += rng.uniform(-1.0, 1.0, (m, N, STATE_DIM)) * spreads
         sc.target.project(target)
         sc.chaser.project(chasers)
         self.target[idx] = target
         self.chasers[idx] = chasers
-        self.program_state[idx] = sc.target_program.initial_state(rng, m, sc.max_steps * sc.dt)
-        self.steps[idx] = 0
+        self.program_state[idx] = sc.target_program.initial_state(self._draws(idx, Stream.TARGET_START), m,
+                                                                  sc.max_steps * sc.dt)
         self.messages[idx] = 0.0
         self.last_action[idx] = 0.0
         self.done[idx] = False
 
     def _start_parts(self, idx: np.ndarray) -> None:
         """Sensors, faults, filters and links of episodes ``idx`` at their first period."""
-        sc, rng, B, N = self.scenario, self.rng, self.batch_size, self.n
+        sc, B, N = self.scenario, self.batch_size, self.n
         if self.sensing:
-            self.sensors.reset(idx, rng)
-            self.sensors.measure(idx, rng, self.target[idx], self.chasers[idx])
+            self.sensors.reset(idx, self._draws(idx, Stream.SENSOR_START))
+            self.sensors.measure(idx, self._draws(idx, Stream.SENSOR_READING), self.target[idx], self.chasers[idx])
         if self.sensor_faults is not None:
             self.sensor_faults.reset(idx, self.sensors.gps[idx])
             self._apply_sensor_faults(idx)
@@ -246,7 +255,7 @@ class PursuitWorld:
                 started &= self.sensor_faults.seeker_valid
             self.filters.start_target(started, self.sensors.seeker)
         if self.links is not None:
-            self.links.reset(idx, rng, sc.max_steps * sc.dt)
+            self.links.reset(idx, self._draws(idx, Stream.LINK_START), sc.max_steps * sc.dt)
             self._transmit(idx)
         if self.fusing:
             live = np.zeros(B, dtype=bool)
@@ -279,8 +288,9 @@ class PursuitWorld:
         self._advance_truth(saturated, applied, live)
         live_idx = np.flatnonzero(live)
         if self.sensing:
-            self.sensors.advance(live_idx, self.rng)
-            self.sensors.measure(live_idx, self.rng, self.target[live_idx], self.chasers[live_idx])
+            self.sensors.advance(live_idx, self._draws(live_idx, Stream.SENSOR_NOISE))
+            self.sensors.measure(live_idx, self._draws(live_idx, Stream.SENSOR_READING), self.target[live_idx],
+                                 self.chasers[live_idx])
         if self.sensor_faults is not None:
             self._apply_sensor_faults(live_idx)
         if self.filters is not None:
@@ -291,7 +301,8 @@ class PursuitWorld:
             self._fuse(live)
         program = self.scenario.target_program
         if program.evolves:
-            self.program_state[live_idx] = program.advance(self.rng, self.program_state[live_idx], self.scenario.dt)
+            self.program_state[live_idx] = program.advance(self._draws(live_idx, Stream.TARGET_PROGRAM),
+                                                           self.program_state[live_idx], self.scenario.dt)
         rewards_, terminated, truncated, info = self._score(applied, live, action_clipped, command_saturated)
         return self.observe(), rewards_, terminated, truncated, info
 
@@ -307,8 +318,9 @@ class PursuitWorld:
         else:
             # exact per-period increments of white noise of density Q on each channel
             target_std, chaser_std = self._process_std
-            target_normals = self.rng.standard_normal((B, 1, 3))
-            chaser_normals = self.rng.standard_normal((B, N, 3))
+            draws = self._draws(np.arange(B), Stream.PROCESS_NOISE)
+            target_normals = draws.standard_normal((B, 1, 3))
+            chaser_normals = draws.standard_normal((B, N, 3))
         vehicle_step(self.chasers, saturated, sc.chaser.kernel_params, sc.dt, live, chaser_std, chaser_normals)
         vehicle_step(self.target.reshape(B, 1, STATE_DIM), target_command.reshape(B, 1, 3),
                      sc.target.kernel_params, sc.dt, live, target_std, target_normals)
@@ -333,7 +345,7 @@ class PursuitWorld:
             return
         s = self.sensors
         s.seeker[idx], s.gps[idx] = self.sensor_faults.apply(
-            idx, self.rng, self.target[idx], self.chasers[idx], s.seeker[idx], s.gps[idx])
+            idx, self._draws(idx, Stream.SENSOR_FAULTS), self.target[idx], self.chasers[idx], s.seeker[idx], s.gps[idx])
 
     def _filter(self, saturated: np.ndarray, course_before: np.ndarray, live: np.ndarray) -> None:
         """The env's filters over the period that just ended: predict with the commands flown,
@@ -362,7 +374,7 @@ class PursuitWorld:
         steps = self.steps[idx]
         stamps = np.broadcast_to(steps[:, None], (len(idx), self.n))
         A, _ = self.topology_at(self.time[idx])
-        self.links.transmit(idx, self.rng, steps, packets, stamps, A, self.chasers[idx, :, :3])
+        self.links.transmit(idx, self._draws(idx, Stream.LINK_TRANSMIT), steps, packets, stamps, A, self.chasers[idx, :, :3])
 
     def _fuse(self, live: np.ndarray) -> None:
         """Estimate mode with fusion: every chaser covariance-intersects the target estimates it

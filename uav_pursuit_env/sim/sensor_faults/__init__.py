@@ -27,6 +27,7 @@ import numpy as np
 
 from ...checks import finite_tuple, optional_positive, probability
 from ..sensors import Seeker
+from ..streams import Draws
 from .base import FaultFrame, SensorFaultStage
 from .coverage import SeekerCoverage
 from .glint import GLINT_DOF, Glint
@@ -127,7 +128,7 @@ class SensorFaultProcess:
         for stage in self.stages:
             stage.reset(idx, gps)
 
-    def apply(self, idx: np.ndarray, rng: np.random.Generator, target: np.ndarray,
+    def apply(self, idx: np.ndarray, rng: Draws, target: np.ndarray,
               chasers: np.ndarray, seeker: np.ndarray, gps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Fault this period's readings of episodes ``idx``: true ``target`` ``(m, 6)`` and
         ``chasers`` ``(m, N, 6)``; ``seeker`` ``(m, N, 3)`` and ``gps`` ``(m, N, 6)`` readings.

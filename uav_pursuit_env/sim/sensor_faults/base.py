@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..sensors import Seeker
+from ..streams import Draws
 
 
 @dataclass
@@ -15,10 +16,10 @@ class FaultFrame:
     """One period's readings of episodes ``idx`` under faults, as the stages see them: the truth
     (``target`` ``(m, 6)``, ``chasers`` ``(m, N, 6)``), the readings (``seeker`` ``(m, N, 3)``,
     ``gps`` ``(m, N, 6)``) and their validity (``seeker_valid``, ``gps_valid`` ``(m, N)``; the GPS
-    flags start from the last period's), all edited in place; ``rng`` the world's generator."""
+    flags start from the last period's), all edited in place; ``rng`` the draws of this period (:mod:`..streams`)."""
 
     idx: np.ndarray
-    rng: np.random.Generator
+    rng: Draws
     target: np.ndarray
     chasers: np.ndarray
     seeker: np.ndarray

@@ -23,6 +23,7 @@ import numpy as np
 
 from ...checks import finite_array, finite_positive, finite_tuple, float_array, number, shown
 from ..dynamics import MAX_ACCELERATION, MAX_SPEED, Model
+from ..streams import Draws
 
 #: Default soft flight-path limit of the random targets: beyond it the vertical command is
 #: reversed when it points outwards, so the target never climbs or dives into its hard limit.
@@ -108,7 +109,7 @@ class TargetProgram:
         """Entries of the per-episode program state for episodes of ``horizon`` seconds (0: stateless)."""
         return 0
 
-    def initial_state(self, rng: np.random.Generator, batch: int, horizon: float) -> np.ndarray:
+    def initial_state(self, rng: Draws, batch: int, horizon: float) -> np.ndarray:
         """The program state ``(batch, state_size(horizon))`` of episodes starting now (``horizon``:
         their length, s). Draws from ``rng`` only if the program is random."""
         return np.zeros((batch, self.state_size(horizon)))
@@ -118,7 +119,7 @@ class TargetProgram:
         ``(B, state_size)``, the true target ``(B, 6)`` and the chasers ``(B, N, 6)``."""
         raise NotImplementedError
 
-    def advance(self, rng: np.random.Generator, state: np.ndarray, dt: float) -> np.ndarray:
+    def advance(self, rng: Draws, state: np.ndarray, dt: float) -> np.ndarray:
         """The program state one control period ``dt`` later (a new array)."""
         return state
 

@@ -10,6 +10,7 @@ import numpy as np
 from ...checks import finite_positive, float_array, number
 from ..dynamics import MAX_ACCELERATION, MAX_SPEED, Model
 from ..state import GAMMA
+from ..streams import Draws
 from .base import (CONSTANT_MANEUVERS, GAMMA_SOFT_LIMIT, InputProgram, ManeuverStatistics, broadcast, input_commands,
                    maneuver_time, soft_gamma_limit)
 
@@ -92,7 +93,7 @@ class AutopilotHold(InputProgram):
 
 
 def random_schedule(
-    rng: np.random.Generator,
+    rng: Draws,
     n_segments: int,
     speed_range: tuple[float, float] = (9.0, 14.0),
     max_a_h: float = 2.0,

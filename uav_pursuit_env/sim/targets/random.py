@@ -10,6 +10,7 @@ from ...checks import number
 from ...compiled import kernel
 from ..dynamics import MAX_ACCELERATION, Model
 from ..state import GAMMA
+from ..streams import Draws
 from .base import GAMMA_SOFT_LIMIT, ManeuverStatistics, TargetProgram, maneuver_time, speed_range
 from .inputs import PiecewiseConstant, random_schedule
 
@@ -53,7 +54,7 @@ class RandomTarget(TargetProgram):
     def state_size(self, horizon: float) -> int:
         return 3 * self.segments(horizon)
 
-    def initial_state(self, rng: np.random.Generator, batch: int, horizon: float) -> np.ndarray:
+    def initial_state(self, rng: Draws, batch: int, horizon: float) -> np.ndarray:
         schedule = random_schedule(rng, self.segments(horizon), self.speed_range, self.max_a_h, self.max_a_v,
                                    batch=(batch,))
         return schedule.reshape(batch, -1)

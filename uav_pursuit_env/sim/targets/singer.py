@@ -9,6 +9,7 @@ import numpy as np
 from ...checks import finite_array, finite_positive
 from ..dynamics import MAX_ACCELERATION, MAX_SPEED, Model
 from ..state import GAMMA
+from ..streams import Draws
 from .base import GAMMA_SOFT_LIMIT, ManeuverStatistics, TargetProgram, maneuver_time, soft_gamma_limit, speed
 
 
@@ -57,11 +58,11 @@ class SingerTarget(TargetProgram):
         return ManeuverStatistics(mean=(self.speed, 0.0, 0.0), variance=tuple(max(s * s, 1e-6) for s in self.sigma),
                                   time_constant=self.tau)
 
-    def initial_state(self, rng: np.random.Generator, batch: int, horizon: float) -> np.ndarray:
+    def initial_state(self, rng: Draws, batch: int, horizon: float) -> np.ndarray:
         """Stationary draws ``(batch, 3)`` of ``[dv, a_h, a_v]``."""
         return rng.standard_normal((batch, 3)) * np.asarray(self.sigma)
 
-    def advance(self, rng: np.random.Generator, state: np.ndarray, dt: float) -> np.ndarray:
+    def advance(self, rng: Draws, state: np.ndarray, dt: float) -> np.ndarray:
         """The state one period ``dt`` later (a new array)."""
         phi = np.exp(-dt / self.tau)
         return phi * state + rng.standard_normal(state.shape) * (np.asarray(self.sigma) * np.sqrt(-np.expm1(-2.0 * dt / self.tau)))

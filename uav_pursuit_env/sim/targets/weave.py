@@ -9,6 +9,7 @@ import numpy as np
 from ...checks import number
 from ..dynamics import MAX_ACCELERATION, Model
 from ..state import GAMMA
+from ..streams import Draws
 from .base import GAMMA_SOFT_LIMIT, ManeuverStatistics, TargetProgram, maneuver_time, soft_gamma_limit, speed
 
 
@@ -46,7 +47,7 @@ class WeaveTarget(TargetProgram):
         return ManeuverStatistics(mean=(self.speed, 0.0, 0.0), variance=(1e-2, 0.5 * self.amplitude**2, 1e-2),
                                   time_constant=self.period / (2.0 * np.pi))
 
-    def initial_state(self, rng: np.random.Generator, batch: int, horizon: float) -> np.ndarray:
+    def initial_state(self, rng: Draws, batch: int, horizon: float) -> np.ndarray:
         if self.random_phase:
             return rng.uniform(0.0, 2.0 * np.pi, (batch, 1))
         return np.full((batch, 1), float(self.phase))

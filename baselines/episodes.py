@@ -128,7 +128,7 @@ def evaluate(policy: Any, scenario: str | Scenario = DEFAULT_SCENARIO, episodes:
         "crashes": crashed.astype(float),
         "length": length,
     }
-    settings = {"scenario": sc.name, "obs_mode": ObsMode(sc.obs_mode).value,
+    settings = {"scenario": sc.name, "obs_mode": ObsMode(sc.obs_mode).value, "message_dim": sc.message_dim,
                 "residual": getattr(policy, "residual_scale", None) is not None, "episodes": episodes,
                 "seed": seed, "capture_radius": capture_radius, "max_steps": T}
     return Evaluation(name or type(policy).__name__, metrics, distance, settings)

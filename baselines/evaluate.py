@@ -116,8 +116,9 @@ def load(spec: str, scenario: str = DEFAULT_SCENARIO, seed: int = 0, device: str
     """``(name, policy, env_overrides)`` for ``"scripted"``, ``"random"`` or the path of a saved model.
 
     ``env_overrides`` are the scenario overrides to evaluate the policy with: ``overrides``, updated for a
-    saved model with those it was trained with (its episode length; its observation mode unless
-    ``overrides`` name one), and for the scripted policy with
+    saved model with those it was trained with (its episode length; its observation mode and
+    broadcast width, which shape its observations, unless ``overrides`` name them), and for the
+    scripted policy with
     the broadcast width its consensus needs where the scenario has none (``truth`` mode,
     ``fusion="none"``: the same physics, reward and episodes). A model whose observation layout
     differs from the scenario's raises ``ValueError``.
@@ -135,9 +136,12 @@ def load(spec: str, scenario: str = DEFAULT_SCENARIO, seed: int = 0, device: str
         learner = learners.reader(spec)
     except ValueError as exc:
         raise ValueError(f"policy must be 'scripted', 'random' or a saved model: {exc}") from None
-    if "obs_mode" not in overrides:  # a saved model is evaluated in the mode it was trained in
-        overrides = {**overrides, "obs_mode": ObsMode(learner.inspect(Path(spec)).scenario.obs_mode).value}
-        sc = make_scenario(scenario, **overrides)
+    trained = learner.inspect(Path(spec)).scenario  # evaluated in the mode and broadcast it was trained with
+    if "obs_mode" not in overrides:
+        overrides = {**overrides, "obs_mode": ObsMode(trained.obs_mode).value}
+    if "message_dim" not in overrides and make_scenario(scenario, **overrides).message_dim != trained.message_dim:
+        overrides = {**overrides, "message_dim": trained.message_dim}
+    sc = make_scenario(scenario, **overrides)
     policy = learner.load_policy(Path(spec), scenario=sc, device=device)
     return policy.name, policy, {**overrides, **policy.overrides}
 

@@ -114,6 +114,19 @@ def test_a_learner_of_one_file_and_one_line_trains_and_is_evaluated(toy, tmp_pat
     assert table.summary()["return"][0] == results["policies"][2]["summary"]["return"]["mean"]
 
 
+def test_a_saved_model_is_evaluated_with_the_broadcast_it_was_trained_with(toy, tmp_path):
+    """A model trained with --message-dim 54 observes its neighbours' 54 channels: evaluated
+    without naming the width, it flies with it (its observation layout), not the default task's 0."""
+    logdir = tmp_path / "run"
+    train.main(["--algo", "toy", "--message-dim", "54", "--max-steps", "20", "--eval-episodes", "1",
+                "--logdir", str(logdir), "--no-progress-bar"])
+    model = str(logdir / "final_model.toy")
+    _, _, env_overrides = load(model, "cooperative")
+    assert env_overrides == {"obs_mode": "estimate", "message_dim": 54, "max_steps": 20}
+    table = evaluate_main(["--policy", model, "--episodes", "1"])[0]
+    assert table.settings["message_dim"] == 54
+
+
 def test_a_learners_own_options_are_refused_for_the_others(toy, tmp_path, capsys):
     for argv, message in ((["--speed", "0.5"], "--speed does not apply to --algo ppo (--backend sb3): --speed only "
                                                "applies to --backend toy"),

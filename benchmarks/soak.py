@@ -1,7 +1,9 @@
 """Soak test: 10^6 agent-steps across random scenarios with faults.
 
 Run ``python benchmarks/soak.py`` (about 5-10 minutes on one core) or ``--agent-steps 100000`` for a
-shorter run; ``--json out.json`` writes the counts. Not a CI test.
+shorter run; ``--json out.json`` writes the counts. Not a CI test (tests/test_soak.py runs a small one).
+``--every-fault`` soaks the hardest case instead of random scenarios: the default task in estimate
+mode with every link and sensor fault on at once and bang-bang actions (every entry +-1).
 
 Each round draws a scenario from a seeded generator -- 1 to 4 chasers, a random reachable graph or
 a switching schedule of sparse members, truth / measurement / estimate mode, onboard or ground
@@ -15,9 +17,12 @@ actions in [-1.5, 1.5]), resetting episodes as they end. It counts:
 * ``resets`` -- episodes restarted (truncated or terminated);
 * ``repairs`` -- covariance repairs of any filter (env-run and policy-run), also split into
   ``repairs_scripted`` / ``repairs_random`` by who flew;
+* ``skipped_fusions`` -- covariance intersections that could not be computed and were skipped for
+  their period (the chaser kept its own estimate);
 * ``exceptions`` -- rounds that raised (the traceback is printed and the soak goes on).
 
-All but ``resets`` must be zero.
+``nan`` and ``exceptions`` must be zero; ``repairs`` and ``skipped_fusions`` are reported (a
+random scenario may be hard enough to need them).
 """
 
 from __future__ import annotations
@@ -95,6 +100,23 @@ def random_scenario(rng: np.random.Generator):
     )
 
 
+def every_fault_scenario(rng: np.random.Generator):
+    """The default task in estimate mode with every link and sensor fault on (a random draw of each)."""
+    n = 3
+    links = random_links(rng, n)
+    links = LinkFaults(loss=max(links.loss, 0.05), burst_start=0.02, burst_end=links.burst_end, burst_loss=links.burst_loss,
+                       delay=max(links.delay, 1), comm_range=float(rng.uniform(20, 200)),
+                       radio_failures=((int(rng.integers(n)), float(rng.uniform(0, 20))),),
+                       radio_failure_probability=0.3, max_age=links.max_age)
+    sensors = random_sensors(rng, onboard=True)
+    sensors = SensorFaults(dropout=max(sensors.dropout, 0.05), field_of_view=float(rng.uniform(0.3, np.pi)),
+                           max_range=float(rng.uniform(20, 200)), outlier=max(sensors.outlier, 0.01),
+                           outlier_scale=sensors.outlier_scale, bias=sensors.bias,
+                           gps_outage_start=max(sensors.gps_outage_start, 0.01), gps_outage_end=sensors.gps_outage_end)
+    return make_scenario("cooperative", obs_mode="estimate", seeker="onboard",
+                         max_steps=int(rng.integers(200, 600)), faults=FaultConfig(links=links, sensors=sensors))
+
+
 def finite_info(world: PursuitWorld, info) -> bool:
     for name, value in vars(info).items():
         if value is None:
@@ -106,15 +128,25 @@ def finite_info(world: PursuitWorld, info) -> bool:
     return True
 
 
-def soak_round(rng: np.random.Generator, batch: int, steps: int, scripted: bool) -> dict[str, int]:
-    scenario = random_scenario(rng)
+def soak_round(rng: np.random.Generator, batch: int, steps: int, scripted: bool,
+               every_fault: bool = False) -> dict[str, int]:
+    """One world of ``batch`` episodes for ``steps`` periods: a random scenario flown by the scripted
+    policy or by random actions in [-1.5, 1.5] -- or, ``every_fault``, :func:`every_fault_scenario`
+    under the scripted policy or bang-bang actions."""
+    scenario = every_fault_scenario(rng) if every_fault else random_scenario(rng)
     world = PursuitWorld(scenario, batch)
     world.seed(int(rng.integers(2**32)))
     policy = ScriptedPolicy(scenario) if scripted else None
     obs = world.reset()
     counts = {"agent_steps": 0, "nan": 0, "resets": 0}
+    shape = (batch, world.n, world.action_dim)
     for _ in range(steps):
-        actions = policy.act_batch(obs) if policy is not None else rng.uniform(-1.5, 1.5, (batch, world.n, world.action_dim))
+        if policy is not None:
+            actions = policy.act_batch(obs)
+        elif every_fault:
+            actions = rng.choice([-1.0, 1.0], shape)
+        else:
+            actions = rng.uniform(-1.5, 1.5, shape)
         obs, rewards, terminated, truncated, info = world.step(actions)
         counts["agent_steps"] += batch * world.n
         if not (np.all(np.isfinite(obs)) and np.all(np.isfinite(rewards)) and finite_info(world, info)):
@@ -125,6 +157,7 @@ def soak_round(rng: np.random.Generator, batch: int, steps: int, scripted: bool)
             obs = world.reset(done)
     filters = [f for f in (world.filters, getattr(policy, "_filters", None)) if f is not None]
     counts["repairs"] = sum(f.repairs for f in filters)
+    counts["skipped_fusions"] = sum(f.skipped_fusions for f in filters)
     counts["scenario"] = describe(scenario)
     return counts
 
@@ -149,16 +182,18 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=16, help="episodes per world (default 16)")
     parser.add_argument("--steps", type=int, default=1000, help="periods per round (default 1000)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--every-fault", action="store_true",
+                        help="the default task in estimate mode with every fault on, bang-bang actions")
     parser.add_argument("--json", help="write the counts to this file")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     totals = {"rounds": 0, "agent_steps": 0, "nan": 0, "resets": 0, "repairs": 0, "repairs_scripted": 0,
-              "repairs_random": 0, "exceptions": 0}
+              "repairs_random": 0, "skipped_fusions": 0, "exceptions": 0}
     start = time.perf_counter()
     while totals["agent_steps"] < args.agent_steps:
         scripted = totals["rounds"] % 2 == 0
         try:
-            counts = soak_round(rng, args.batch, args.steps, scripted)
+            counts = soak_round(rng, args.batch, args.steps, scripted, args.every_fault)
         except Exception:  # noqa: BLE001 -- counted and printed, the soak goes on
             totals["exceptions"] += 1
             traceback.print_exc()

@@ -323,8 +323,9 @@ def test_the_ekf_and_the_intersection_are_the_one_kalman_update():
 
     k = 6
     z, Rz = rng.normal(size=(B, k)), random_spd(rng, (B,), k)
-    x_f, P_f, G = np.empty((B, n)), np.empty((B, n, n)), np.empty((B, n, n))
-    fusion.intersect_rows.reference(x, P, z, Rz, x_f, P_f, G)
+    x_f, P_f, G, ok = np.empty((B, n)), np.empty((B, n, n)), np.empty((B, n, n)), np.empty(B, dtype=bool)
+    fusion.intersect_rows.reference(x, P, z, Rz, x_f, P_f, G, ok)
+    assert ok.all()
     w = fusion.intersection_weight(P, np.eye(k, n), Rz)[:, None, None]
     Pa, Rb = P / w, Rz / np.maximum(1.0 - w, 1e-12)
     fused = kalman_update(x, Pa, z - x[:, :k], np.eye(k, n), Rb, Pa[:, :k, :k] + Rb, Pa[:, :k, :])

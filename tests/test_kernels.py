@@ -660,14 +660,21 @@ def test_intersect_rows_matches_the_reference(n, k):
     z, R = _tracks(rng, M, 9)
     z, R = x[:, :k] + z[:, :k] / 10.0, R[:, :k, :k] * np.exp(rng.normal(scale=3.0, size=(M, 1, 1)))  # any weight
     out = assert_same(fusion.intersect_rows, x, P, z, R, np.empty((M, n)), np.empty((M, n, n)), np.empty((M, n, n)),
-                      rtol=1e-9, atol=1e-9)
+                      np.empty(M, dtype=bool), rtol=1e-9, atol=1e-9)
     w = fusion.intersection_weight(P, np.eye(k, n), R)
     assert np.any(w == fusion.WEIGHT_BOUNDS[1]) and np.any(w < 0.5)
-    assert np.all(np.linalg.eigvalsh(out[5]) > 0)
-    R[7, 0, 0] = -1.0
+    assert np.all(np.linalg.eigvalsh(out[5]) > 0) and np.all(out[7])
+    R[7, 0, 0] = -1.0  # not positive definite: row 7 cannot be intersected, and keeps its own estimate
+    results = []
     for path in compiled.PATHS:
-        with compiled.using(path), pytest.raises(np.linalg.LinAlgError):
-            fusion.intersect(x, P, z, R)
+        with compiled.using(path):
+            results.append(fusion.intersect(x, P, z, R))
+    for x_f, P_f, G, ok in results:
+        assert not ok[7] and np.all(np.delete(ok, 7))
+        np.testing.assert_array_equal(x_f[7], x[7])
+        np.testing.assert_array_equal(P_f[7], P[7])
+        np.testing.assert_array_equal(G[7], np.eye(n))
+        np.testing.assert_allclose(np.delete(x_f, 7, axis=0), np.delete(out[4], 7, axis=0), rtol=1e-9, atol=1e-9)
 
 
 def test_update_with_a_singular_innovation_covariance_raises():

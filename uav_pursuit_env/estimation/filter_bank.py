@@ -151,6 +151,11 @@ class NavigationFilters:
         #: Number of filter restarts by the covariance repair.
         self.repairs = 0
 
+    @property
+    def skipped_fusions(self) -> int:
+        """Covariance intersections skipped because they could not be computed (:meth:`fuse`)."""
+        return getattr(self.target, "skipped_fusions", 0)
+
     def _own_models(self) -> tuple[est.ProcessModel, est.MeasurementModel, np.ndarray, int]:
         """Process and measurement model of the own-state filters, the prior variances and the
         RK4 substeps of their Riccati equation (docs/dissertation.md#substeps)."""

@@ -76,15 +76,26 @@ def intersection_weight(P: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarr
 
 
 def _intersect_reference(state: np.ndarray, covariance: np.ndarray, estimate: np.ndarray,
-                         estimate_covariance: np.ndarray, x_f: np.ndarray, P_f: np.ndarray, G: np.ndarray) -> None:
+                         estimate_covariance: np.ndarray, x_f: np.ndarray, P_f: np.ndarray, G: np.ndarray,
+                         ok: np.ndarray) -> None:
     x, P, z, R = state, covariance, estimate, estimate_covariance
     n, k = x.shape[-1], z.shape[-1]
     H = np.eye(k, n)
-    w = intersection_weight(P, H, R)[..., None, None]
-    Pa, Rb = P / w, R / np.maximum(1.0 - w, 1e-12)
-    # a Kalman update with P / w and R / (1 - w): H Pa H^T and H Pa by slicing
-    step = kalman_update(x, Pa, z - x[..., :k], H, Rb, Pa[..., :k, :k] + Rb, Pa[..., :k, :])
+    try:
+        w = intersection_weight(P, H, R)[..., None, None]
+        Pa, Rb = P / w, R / np.maximum(1.0 - w, 1e-12)
+        # a Kalman update with P / w and R / (1 - w): H Pa H^T and H Pa by slicing
+        step = kalman_update(x, Pa, z - x[..., :k], H, Rb, Pa[..., :k, :k] + Rb, Pa[..., :k, :])
+    except np.linalg.LinAlgError:  # as the kernel: the rows that cannot be intersected keep their estimate
+        if x.shape[0] == 1:
+            x_f[:], P_f[:], G[:], ok[:] = x, P, np.eye(n), False
+            return
+        for m in range(x.shape[0]):
+            rows = slice(m, m + 1)
+            _intersect_reference(x[rows], P[rows], z[rows], R[rows], x_f[rows], P_f[rows], G[rows], ok[rows])
+        return
     x_f[:], G[:], P_f[:] = step.state, step.transition, symmetrize(step.joseph)
+    ok[:] = True
 
 
 @inline
@@ -115,13 +126,13 @@ def _weight(eigenvalues: np.ndarray, unsent: int) -> float:
 
 @kernel(_intersect_reference, min_rows=64)
 def intersect_rows(state: np.ndarray, covariance: np.ndarray, estimate: np.ndarray, estimate_covariance: np.ndarray,
-                   x_f: np.ndarray, P_f: np.ndarray, G: np.ndarray, chunks: int) -> None:
+                   x_f: np.ndarray, P_f: np.ndarray, G: np.ndarray, ok: np.ndarray, chunks: int) -> None:
     """:func:`intersect` of rows ``(M, n)``, ``(M, n, n)`` with estimates ``(M, k)``, ``(M, k, k)`` into
-    ``x_f``, ``P_f``, ``G``. Raises ``LinAlgError`` if an estimate's covariance is not positive
-    definite or an intersection's innovation covariance is singular."""
+    ``x_f``, ``P_f``, ``G``; ``ok[m]`` false where row ``m`` cannot be intersected (the estimate's
+    covariance is not positive definite or the innovation covariance is singular): there the row
+    keeps its own estimate (``x_f = x``, ``P_f = P``, ``G = I``)."""
     M, n = state.shape
     k = estimate.shape[1]
-    failed = np.zeros(chunks, dtype=np.bool_)
     for chunk in prange(chunks):
         lo, hi = block(chunk, chunks, M)
         Lr, W, T, proj = np.zeros((k, k)), np.zeros((k, k)), np.empty((k, k)), np.empty((k, k))
@@ -129,8 +140,13 @@ def intersect_rows(state: np.ndarray, covariance: np.ndarray, estimate: np.ndarr
         Pa, Kg, GP = np.empty((n, n)), np.empty((n, k)), np.empty((n, n))
         for m in range(lo, hi):
             P, R = covariance[m], estimate_covariance[m]
+            ok[m] = False
+            for i in range(n):  # what a row that cannot be intersected keeps
+                x_f[m, i] = state[m, i]
+                for j in range(n):
+                    P_f[m, i, j] = P[i, j]
+                    G[m, i, j] = 1.0 if i == j else 0.0
             if not cholesky(R, Lr):
-                failed[chunk] = True
                 continue
             for j in range(k):  # W = Lr^-1, column by column
                 for i in range(k):
@@ -154,7 +170,6 @@ def intersect_rows(state: np.ndarray, covariance: np.ndarray, estimate: np.ndarr
                 for j in range(k):
                     S[i, j] = Pa[i, j] + R[i, j] * rb
             if not lu_solve(S, Pa[:k, :], LU, X):  # X = S^-1 H Pa, the gain's transpose
-                failed[chunk] = True
                 continue
             for i in range(n):
                 a = state[m, i]
@@ -174,17 +189,17 @@ def intersect_rows(state: np.ndarray, covariance: np.ndarray, estimate: np.ndarr
                         for q in range(k):
                             a += Kg[i, p] * R[p, q] * rb * Kg[j, q]
                     P_f[m, i, j] = P_f[m, j, i] = a  # symmetric by construction
-    if failed.any():
-        raise np.linalg.LinAlgError("intersect: an estimate covariance is not positive definite or an "
-                                    "innovation covariance is singular")
+            ok[m] = True
 
 
 def intersect(state: np.ndarray, covariance: np.ndarray, estimate: np.ndarray,
-              estimate_covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+              estimate_covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Covariance intersection of ``(x, P)`` ``(..., n)``, ``(..., n, n)`` with a neighbour's estimate
     ``z`` ``(..., k)`` of the first ``k`` components (covariance ``R`` ``(..., k, k)``). Returns
-    ``(x_f, P_f, G)``, with ``G = I - K H`` ``(..., n, n)`` the map of the own error into the fused one
-    (for the states kept alongside, e.g. the tracker's cross-covariances)."""
+    ``(x_f, P_f, G, ok)``, with ``G = I - K H`` ``(..., n, n)`` the map of the own error into the fused
+    one (for the states kept alongside, e.g. the tracker's cross-covariances) and ``ok`` ``(...)``
+    false where the intersection cannot be computed (a covariance not positive definite, a singular
+    innovation): there the own estimate is returned unchanged, never an exception."""
     x = np.asarray(state, dtype=float)
     P = np.asarray(covariance, dtype=float)
     z = np.asarray(estimate, dtype=float)
@@ -193,8 +208,9 @@ def intersect(state: np.ndarray, covariance: np.ndarray, estimate: np.ndarray,
     batch = x.shape[:-1]
     rows = int(np.prod(batch))
     x_f, P_f, G = np.empty(batch + (n,)), np.empty(batch + (n, n)), np.empty(batch + (n, n))
+    ok = np.empty(batch, dtype=bool)
     intersect_rows(np.ascontiguousarray(x).reshape(rows, n), np.ascontiguousarray(P).reshape(rows, n, n),
                    np.ascontiguousarray(np.broadcast_to(z, batch + (k,))).reshape(rows, k),
                    np.ascontiguousarray(np.broadcast_to(R, batch + (k, k))).reshape(rows, k, k),
-                   x_f.reshape(rows, n), P_f.reshape(rows, n, n), G.reshape(rows, n, n))
-    return x_f, P_f, G
+                   x_f.reshape(rows, n), P_f.reshape(rows, n, n), G.reshape(rows, n, n), ok.reshape(rows))
+    return x_f, P_f, G, ok

@@ -140,6 +140,8 @@ class TargetTracker:
         self.covariance = np.broadcast_to(np.eye(n), (B, N, n, n)).copy()
         self.cross = np.zeros((B, N, n, own_dim)) if self.onboard else None
         self.started = np.zeros((B, N), dtype=bool)
+        #: Intersections skipped because they could not be computed (:meth:`fuse`), all chasers together.
+        self.skipped_fusions = 0
         self._site = np.asarray(sc.seeker_site, dtype=float)
         self._input_var = np.diag(stats.variance)
         self._model_params = model_params(self.model)
@@ -418,7 +420,9 @@ class TargetTracker:
         """Fuse neighbours' estimates of the first ``k`` states (``[p, v]``: 6, ``[p, v, u]``: 9) --
         ``means`` ``(B, N, K, k)``, ``covariances`` ``(B, N, K, k, k)`` where ``heard`` ``(B, N, K)`` -- by
         covariance intersection (:func:`~.fusion.intersect`), one neighbour after the other in slot
-        order. A chaser without a track adopts the first estimate it hears."""
+        order. A chaser without a track adopts the first estimate it hears. An intersection that
+        cannot be computed (a covariance that lost definiteness, a singular innovation) is skipped
+        for that period and counted in :attr:`skipped_fusions`."""
         for slot in range(heard.shape[-1]):
             rows = heard[..., slot]
             if not rows.any():
@@ -427,7 +431,8 @@ class TargetTracker:
             join = rows & self.started
             adopt = rows & ~self.started
             if join.any():
-                x, P, G = intersect(self.state[join], self.covariance[join], mean[join], cov[join])
+                x, P, G, ok = intersect(self.state[join], self.covariance[join], mean[join], cov[join])
+                self.skipped_fusions += int(np.count_nonzero(~ok))  # those keep their own estimate
                 self.state[join], self.covariance[join] = x, P
                 if self.cross is not None:
                     self.cross[join] = G @ self.cross[join]

@@ -383,25 +383,39 @@ def render_estimation_cases(results: Mapping[str, Any]) -> str:
 # ---------------------------------------------------------------------------------------------
 # estimation, faults, throughput: the benchmark scripts' JSON
 # ---------------------------------------------------------------------------------------------
+def block_spread(stats: Mapping[str, float], fmt: Callable[[float], str], scale: float = 1.0) -> str:
+    """``mean ± std`` of a figure across seed blocks (``benchmarks/target_estimation.py``'s summary)."""
+    return f"{fmt(scale * stats['mean'])} ± {fmt(scale * stats['std'])}"
+
+
 def render_target_estimation(results: Sequence[Mapping[str, Any]]) -> str:
-    """``benchmarks/target_estimation.py``'s figures: one row per packet-loss rate, chasers 0 / 1 / 2."""
+    """``benchmarks/target_estimation.py``'s figures: one row per packet-loss rate, chasers 0 / 1 / 2,
+    each figure the mean ± std across the seed blocks, with the worst block's coverage."""
     rows = []
     for r in results:
         chasers = r["chasers"]
 
-        def each(key: str, fmt: Callable[[float], str]) -> str:
-            return " / ".join(fmt(c[key]) for c in chasers)
+        def each(key: str, fmt: Callable[[float], str], scale: float = 1.0) -> str:
+            return " / ".join(block_spread(c[key], fmt, scale) for c in chasers)
 
-        rows.append([percent(r["loss"]), each("held", percent), each("coverage", percent), each("above", percent),
-                     each("median_nees", lambda x: f"{x:.2f}"), f"{r['last_quarter_distance']:.2f}", str(r["repairs"])])
+        def pct(x: float) -> str:
+            return f"{x:.0f}"
+
+        worst = " / ".join(f"{100 * c['coverage']['worst']:.0f}" for c in chasers)
+        distance = r["last_quarter_distance"]
+        rows.append([percent(r["loss"]), each("held", pct, 100.0), each("coverage", pct, 100.0), worst,
+                     each("median_nees", lambda x: f"{x:.2f}"),
+                     f"{block_spread(distance, lambda x: f'{x:.2f}')} (worst {distance['worst']:.2f})", str(r["repairs"])])
     first = results[0]
     lo, hi = first["band"]
-    header = ["packet loss", "held after 5 s", "NEES coverage", "above the band", "median NEES",
+    header = ["packet loss", "held after 5 s (%)", "NEES coverage (%)", "worst block (%)", "median NEES",
               "scripted last-quarter dist (m)", "filter repairs"]
-    note = (f"`cooperative`, `estimate` mode, {first['episodes']} episodes seeded like the evaluation table; per chaser "
-            f"(0 / 1 / 2; only chaser 0 measures the target): the share of the steps after the first 5 s at which it "
-            f"holds a target estimate, the share at which the episode-averaged NEES of that estimate (6 dof) lies in "
-            f"its two-sided 95 % chi-square band ({lo:.2f}..{hi:.2f}) or above it, and its median NEES.")
+    blocks = len(first["blocks"])
+    note = (f"`cooperative`, `estimate` mode, {blocks} seed blocks of {first['episodes']} episodes (the first the "
+            f"evaluation table's); mean ± std across the blocks. Per chaser (0 / 1 / 2; only chaser 0 measures the "
+            f"target): the share of the steps after the first 5 s at which it holds a target estimate, the share at "
+            f"which the episode-averaged NEES of that estimate (6 dof) lies in its two-sided 95 % chi-square band "
+            f"({lo:.2f}..{hi:.2f}), the lowest such share of a block, and its median NEES.")
     return markdown_table(header, rows) + "\n\n" + note
 
 

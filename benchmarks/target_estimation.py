@@ -1,17 +1,22 @@
 """Target estimation on the default task: who holds an estimate, how consistent it is, and what the
 scripted policy makes of it.
 
-Run ``python benchmarks/target_estimation.py`` (about a minute). For the ``cooperative`` task in
-``estimate`` mode (topology 1: only chaser 0 is pinned and measures; the others hold what fusion
-over the links gives them, docs/dissertation.md#fusion), fault-free and with 20 % i.i.d. packet
-loss, over ``--episodes`` episodes seeded like the evaluation table (``baselines.evaluate``):
+Run ``python benchmarks/target_estimation.py`` (about three minutes). For the ``cooperative`` task
+in ``estimate`` mode (topology 1: only chaser 0 is pinned and measures; the others hold what
+fusion over the links gives them, docs/dissertation.md#fusion), fault-free and with 20 % i.i.d.
+packet loss, on ``--blocks`` seed blocks of ``--episodes`` episodes each (block ``b``: the episodes
+seeded ``10 000 + b * episodes`` on, the first block the evaluation table's, ``baselines.evaluate``),
+per chaser and block:
 
 * ``held``: the share of steps after the first 5 s at which each chaser holds a target estimate;
 * ``coverage``: the share of those steps at which the NEES of its ``[p, v]`` estimate (6 dof),
   averaged over the episodes, lies inside the two-sided 95 % chi-square band (and the median);
-* the scripted policy's mean distance to its slot over the last quarter of the episodes.
+* the scripted policy's mean distance to its slot over the last quarter of the episodes;
 
-``--json out.json`` writes the figures.
+and across the blocks the mean, the sample standard deviation and the worst block of each.
+Coverage is per chaser, never pooled: the fused chasers' errors are strongly correlated (they
+share the pinned chaser's information), so pooled samples are not independent and a pooled band
+would be too narrow. ``--json out.json`` writes the figures.
 """
 
 from __future__ import annotations
@@ -30,11 +35,12 @@ SETTLE = 5.0  # s
 SEED = 10_000  # the evaluation table's (baselines.episodes.TEST_SEED)
 
 
-def measure(episodes: int, loss: float) -> dict:
+def measure(episodes: int, loss: float, seed: int = SEED) -> dict:
+    """One seed block: ``episodes`` episodes seeded ``seed`` on, with i.i.d. packet ``loss``."""
     faults = FaultConfig(links=LinkFaults(loss=loss)) if loss else None
     sc = make_scenario("cooperative", obs_mode="estimate", faults=faults)
     world = PursuitWorld(sc, episodes)
-    world.seed(SEED)
+    world.seed(seed)
     obs, policy = world.reset(), ScriptedPolicy(sc)
     nees, held, distance = [], [], []
     for _ in range(sc.max_steps):
@@ -52,25 +58,54 @@ def measure(episodes: int, loss: float) -> dict:
                         "coverage": float(np.mean((avg >= lo) & (avg <= hi))),
                         "above": float(np.mean(avg > hi)), "median_nees": float(np.nanmedian(avg))})
     quarter = distance[3 * len(distance) // 4 :]
-    return {"loss": loss, "episodes": episodes, "band": [lo, hi], "chasers": chasers,
+    return {"loss": loss, "episodes": episodes, "seed": seed, "band": [lo, hi], "chasers": chasers,
             "last_quarter_distance": float(quarter.mean()), "repairs": int(world.filters.repairs)}
+
+
+#: The per-chaser figures summarised across blocks; the worst block is the lowest for coverage and
+#: held, the highest for the others.
+CHASER_KEYS = ("held", "coverage", "above", "median_nees")
+
+
+def across_blocks(blocks: list[dict]) -> dict:
+    """Mean, sample std (0 for one block) and worst block of every figure of ``blocks``."""
+    def stats(values: list[float], worst) -> dict:
+        v = np.asarray(values, dtype=float)
+        return {"mean": float(v.mean()), "std": float(v.std(ddof=1)) if len(v) > 1 else 0.0, "worst": float(worst(v))}
+
+    n = len(blocks[0]["chasers"])
+    chasers = [{key: stats([b["chasers"][i][key] for b in blocks], np.min if key in ("held", "coverage") else np.max)
+                for key in CHASER_KEYS} for i in range(n)]
+    return {"chasers": chasers,
+            "last_quarter_distance": stats([b["last_quarter_distance"] for b in blocks], np.max),
+            "repairs": int(sum(b["repairs"] for b in blocks))}
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--episodes", type=int, default=20)
+    p.add_argument("--episodes", type=int, default=20, help="episodes per seed block")
+    p.add_argument("--blocks", type=int, default=3, help="seed blocks (Monte Carlo spread)")
     p.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = p.parse_args(argv)
-    results = [measure(args.episodes, loss) for loss in (0.0, 0.2)]
+    results = []
+    for loss in (0.0, 0.2):
+        blocks = [measure(args.episodes, loss, SEED + b * args.episodes) for b in range(args.blocks)]
+        results.append({"loss": loss, "episodes": args.episodes, "band": blocks[0]["band"], "blocks": blocks,
+                        **across_blocks(blocks)})
     for r in results:
-        print(f"\ncooperative, estimate mode, {r['episodes']} episodes, {100 * r['loss']:.0f} % packet loss "
-              f"(NEES band {r['band'][0]:.2f}..{r['band'][1]:.2f}):")
-        print("  chaser | held after 5 s | NEES coverage | above | median NEES")
+        print(f"\ncooperative, estimate mode, {len(r['blocks'])} blocks of {r['episodes']} episodes, "
+              f"{100 * r['loss']:.0f} % packet loss (NEES band {r['band'][0]:.2f}..{r['band'][1]:.2f}):")
+        print("  block | chaser | held after 5 s | NEES coverage | above | median NEES")
+        for b in r["blocks"]:
+            for i, c in enumerate(b["chasers"]):
+                print(f"  {b['seed']:5d} | {i:6d} | {100 * c['held']:13.1f} % | {100 * c['coverage']:12.1f} % | "
+                      f"{100 * c['above']:4.1f} % | {c['median_nees']:.2f}")
+            print(f"  {b['seed']:5d} | scripted policy, last-quarter distance to slot {b['last_quarter_distance']:.3f} m, "
+                  f"filter repairs {b['repairs']}")
         for i, c in enumerate(r["chasers"]):
-            print(f"  {i:6d} | {100 * c['held']:13.1f} % | {100 * c['coverage']:12.1f} % | {100 * c['above']:4.1f} % | "
-                  f"{c['median_nees']:.2f}")
-        print(f"  scripted policy, last-quarter distance to slot: {r['last_quarter_distance']:.3f} m; "
-              f"filter repairs: {r['repairs']}")
+            cov = c["coverage"]
+            print(f"  chaser {i}: coverage {100 * cov['mean']:.1f} +- {100 * cov['std']:.1f} % (worst block "
+                  f"{100 * cov['worst']:.1f} %), median NEES {c['median_nees']['mean']:.2f}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=1)

@@ -192,15 +192,18 @@ def test_the_fault_table_follows_its_cases():
 
 
 def test_the_target_estimation_table():
-    chaser = {"held": 1.0, "coverage": 0.95, "above": 0.02, "median_nees": 6.1}
-    results = [{"loss": loss, "episodes": 20, "band": [5.08, 7.0], "chasers": [chaser] * 3,
-                "last_quarter_distance": 0.39, "repairs": 0} for loss in (0.0, 0.2)]
+    def stats(mean, std, worst):
+        return {"mean": mean, "std": std, "worst": worst}
+
+    chaser = {"held": stats(1.0, 0.0, 1.0), "coverage": stats(0.93, 0.021, 0.91), "above": stats(0.02, 0.01, 0.03),
+              "median_nees": stats(6.1, 0.05, 6.2)}
+    results = [{"loss": loss, "episodes": 20, "band": [5.08, 7.0], "blocks": [{}, {}, {}], "chasers": [chaser] * 3,
+                "last_quarter_distance": stats(0.391, 0.02, 0.42), "repairs": 0} for loss in (0.0, 0.2)]
     table = tables.render_target_estimation(results)
-    assert rows(table) == [["0 %", "100 % / 100 % / 100 %", "95 % / 95 % / 95 %", "2 % / 2 % / 2 %",
-                            "6.10 / 6.10 / 6.10", "0.39", "0"],
-                           ["20 %", "100 % / 100 % / 100 %", "95 % / 95 % / 95 %", "2 % / 2 % / 2 %",
-                            "6.10 / 6.10 / 6.10", "0.39", "0"]]
-    assert "20 episodes" in table and "(5.08..7.00)" in table
+    row = ["100 ± 0 / 100 ± 0 / 100 ± 0", "93 ± 2 / 93 ± 2 / 93 ± 2", "91 / 91 / 91",
+           "6.10 ± 0.05 / 6.10 ± 0.05 / 6.10 ± 0.05", "0.39 ± 0.02 (worst 0.42)", "0"]
+    assert rows(table) == [["0 %", *row], ["20 %", *row]]
+    assert "3 seed blocks of 20 episodes" in table and "(5.08..7.00)" in table
 
 
 def test_the_throughput_table():

@@ -334,6 +334,17 @@ def _nees_stats(values: np.ndarray, t: np.ndarray, dof: int = STATE_DIM) -> dict
     }
 
 
+def _per_chaser_nees(values: np.ndarray, t: np.ndarray) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """:func:`_nees_stats` of each chaser's target NEES apart (``values`` ``(K, T+1, N)``), and the
+    headline: the chaser with the lowest coverage among those that hold an estimate. Never pooled:
+    fused chasers share the pinned chaser's information, so their errors are strongly correlated and
+    pooling them as independent samples would narrow the band (docs/estimation.md#consistency)."""
+    chasers = [_nees_stats(values[..., i:i + 1], t) for i in range(values.shape[-1])]
+    held = [c for c in chasers if c["coverage"] is not None]
+    worst = min(held, key=lambda c: c["coverage"]) if held else chasers[0]
+    return worst, chasers
+
+
 def _derivative_comparison(trace: Trace, dt: float) -> dict[str, dict[str, float]]:
     """RMS errors (t >= DERIVATIVE_SETTLE) of the target velocity and acceleration obtained from
     the chaser-0 target estimate by the thesis's filter, a true differentiator and the model."""
@@ -383,9 +394,9 @@ def case_metrics(trace: Trace, mc: bool) -> dict[str, Any]:
         o_err = _state_error(trace.chasers, trace.own_est)
         out["target_est_pos_rms"] = float(np.sqrt(np.nanmean(np.sum(t_err[runs][..., :3] ** 2, axis=-1))))
         out["own_est_pos_rms"] = float(np.sqrt(np.mean(np.sum(o_err[runs][..., :3] ** 2, axis=-1))))
-        out["nees_target"] = _nees_stats(trace.target_nees[runs], t)
+        out["nees_target"], out["nees_target_chasers"] = _per_chaser_nees(trace.target_nees[runs], t)
         out["nees_own"] = _nees_stats(trace.own_nees[runs], t)
-        out["nees_target_run0"] = _nees_stats(trace.target_nees[:1], t)
+        out["nees_target_run0"], _ = _per_chaser_nees(trace.target_nees[:1], t)
         out["nees_own_run0"] = _nees_stats(trace.own_nees[:1], t)
     return out
 
@@ -640,9 +651,13 @@ def run_case(name: str, runs: int, out: str | os.PathLike, seed: int = 0, steps:
     improved = result["variants"]["improved"]
     checked = improved["run0_error_steady_max"] if info.monte_carlo else improved["error_steady_max"]
     result["bound_met"] = None if info.bound is None else bool(checked <= info.bound)
+    def figures_only(stats: dict[str, Any]) -> dict[str, Any]:
+        return {k: v for k, v in stats.items() if k not in ("series", "lo", "hi")}
+
     for metrics in [*result["variants"].values(), *result.get("filters", {}).values()]:
         for key in [k for k in metrics if k.startswith("nees_")]:
-            metrics[key] = {k: v for k, v in metrics[key].items() if k not in ("series", "lo", "hi")}
+            value = metrics[key]
+            metrics[key] = [figures_only(v) for v in value] if isinstance(value, list) else figures_only(value)
     if "pcrb" in result:
         result["pcrb"] = {k: v for k, v in result["pcrb"].items() if not k.endswith("_series")}
     return result
@@ -736,7 +751,8 @@ def write_tables(results: dict[str, Any], out: str | os.PathLike) -> tuple[Path,
         "dissertation's EKF of Eq. 3.16, knowing the target's input); both with the improved controller. NEES of",
         "the target's position and velocity (6 dof) and of the own state (6 dof); coverage = share of samples",
         f"(t > 0) at which the run-averaged NEES lies inside the two-sided {100 * CONFIDENCE:.0f} % chi-square band; 'above' =",
-        "share above it (over-confident). Steady RMSE: target position over the runs and every chaser holding",
+        "share above it (over-confident). The target NEES is each chaser's apart and the row gives the worst",
+        "chaser's (the others' coverages follow in brackets): fused chasers' errors are correlated, never pooled. Steady RMSE: target position over the runs and every chaser holding",
         f"an estimate, last {STEADY_WINDOW:g} s; PCRB: the posterior Cramér-Rao bound's position root trace along the true",
         "trajectories (and pooled over the runs, Tichavsky et al., which counts the spread of the runs' Jacobians as",
         "information and lies far lower, docs/dissertation.md#pcrb).",
@@ -748,10 +764,12 @@ def write_tables(results: dict[str, Any], out: str | os.PathLike) -> tuple[Path,
         bound = res.get("pcrb")
         for filt, m in res.get("filters", {}).items():
             nt, no = m["nees_target"], m["nees_own"]
+            others = [c["coverage"] for c in m.get("nees_target_chasers", []) if c["coverage"] is not None]
+            per_chaser = f" ({' / '.join(_pct(c) for c in others)})" if len(others) > 1 else ""
             lines.append(
                 f"| {name} | {filt} | {_fmt(bound[f'{filt}_steady'])} | {_fmt(bound['trajectory_steady'])} | "
                 f"{_fmt(bound[f'{filt}_ratio_trajectory'])} | {_fmt(bound[f'{filt}_ratio_pooled'])} | "
-                f"{_pct(nt['coverage'])} / {_pct(nt['fraction_above'])} / {_fmt(nt['median_nees'])} | "
+                f"{_pct(nt['coverage'])}{per_chaser} / {_pct(nt['fraction_above'])} / {_fmt(nt['median_nees'])} | "
                 f"{_pct(no['coverage'])} / {_pct(no['fraction_above'])} / {_fmt(no['median_nees'])} |")
     derivative = {n: r["derivative"] for n, r in results["cases"].items() if "derivative" in r}
     if derivative:

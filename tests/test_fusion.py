@@ -34,7 +34,8 @@ def test_intersection_is_never_over_confident_under_unknown_correlation(n, k, rh
     for _ in range(20):
         joint = _random_joint(rng, n, k, rho)
         Pa, Pb = joint[:n, :n], joint[n:, n:]
-        _, P_f, G = fusion.intersect(np.zeros(n), Pa, np.zeros(k), Pb)
+        _, P_f, G, ok = fusion.intersect(np.zeros(n), Pa, np.zeros(k), Pb)
+        assert ok
         K = (np.eye(n) - G)[:, :k]  # e_f = G e_a + K e_b (G = I - K H, H the first k components)
         M = np.hstack((G, K))
         actual = M @ joint @ M.T
@@ -98,15 +99,35 @@ def _nees_coverage(scenario, episodes=20, seed=321, settle=100):
     return coverage, held.mean(axis=(0, 1))
 
 
-@pytest.mark.xfail(reason="issue 24: the default task's tracker is under-confident on some seed blocks "
-                          "(coverage 0.825 on this one, 0.85 asked); its tuning across seed blocks is that issue's",
-                   strict=False)
+def _default_task_block(block: int) -> dict:
+    """benchmarks/target_estimation.py's seed block ``block`` of the default task (20 episodes)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from benchmarks.target_estimation import SEED, measure
+
+    return measure(20, 0.0, SEED + 20 * block)
+
+
+def _assert_consistent(result: dict) -> None:
+    for i, chaser in enumerate(result["chasers"]):
+        assert chaser["held"] == 1.0, i
+        assert chaser["coverage"] >= 0.9, (i, chaser)
+        assert chaser["median_nees"] == pytest.approx(6.0, rel=0.1), (i, chaser)  # neither over- nor under-confident
+
+
 def test_the_default_task_keeps_every_chasers_estimate_consistent():
-    """Estimate mode, 20 episodes: the onboard seeker of the pinned chaser (its navigation error as
-    consider states) and the fused estimates of the two others; NEES of [p, v] in the 95 % band."""
-    coverage, held = _nees_coverage(make_scenario("cooperative", obs_mode="estimate", max_steps=300), seed=123)
-    assert np.all(held == 1.0)
-    assert min(coverage) >= 0.85, coverage
+    """Estimate mode, the evaluation table's 20 episodes: the pinned chaser's onboard seeker (its
+    navigation error as consider states) and the fused estimates of the two others; per chaser, NEES
+    of [p, v] in the 95 % band at >= 90 % of the steps after 5 s, median within 10 % of the dof."""
+    _assert_consistent(_default_task_block(0))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("block", [1, 2])
+def test_the_default_task_is_consistent_on_other_seed_blocks(block):
+    _assert_consistent(_default_task_block(block))
 
 
 @pytest.mark.parametrize("links", [None, LinkFaults(loss=0.2)])
@@ -139,3 +160,30 @@ def test_fusion_options_are_checked():
     # the thesis's flow needs no pinned agent to be checked
     make_scenario("cooperative", obs_mode="estimate", estimation=EstimationConfig(fusion="none"),
                   topology=topo.Topology(np.ones((3, 3)) - np.eye(3), np.zeros(3), require_reachable=False))
+
+
+def test_a_fusion_that_cannot_be_computed_is_skipped_and_counted():
+    """A neighbour's covariance that lost definiteness: that intersection is skipped for the period,
+    the chaser keeps its estimate, the others fuse, and no exception escapes the step."""
+    sc = make_scenario("cooperative", obs_mode="estimate", max_steps=60)
+    world = PursuitWorld(sc, 2)
+    world.seed(3)
+    policy = ScriptedPolicy(sc)
+    obs = world.reset()
+    for _ in range(30):
+        obs, *_ = world.step(policy.act_batch(obs))
+    tracker = world.filters.target
+    assert tracker.started.all() and tracker.skipped_fusions == 0
+    mean, cov = tracker.shared
+    heard = np.zeros((2, 3, 2), dtype=bool)
+    heard[:, 1, 0] = True  # chaser 1 hears its first neighbour in both episodes
+    means = np.broadcast_to(mean[:, None, :1], (2, 3, 2, mean.shape[-1])).copy()
+    covs = np.broadcast_to(cov[:, None, :1], (2, 3, 2) + cov.shape[-2:]).copy()
+    covs[0, 1, 0] = -np.eye(cov.shape[-1])  # episode 0's packet: not a covariance
+    before = tracker.state[0, 1].copy(), tracker.covariance[0, 1].copy()
+    fused_before = tracker.state[1, 1].copy()
+    world.filters.fuse(means, covs, heard)
+    assert tracker.skipped_fusions == 1 and world.filters.skipped_fusions == 1
+    np.testing.assert_array_equal(tracker.state[0, 1], before[0])
+    np.testing.assert_array_equal(tracker.covariance[0, 1], before[1])
+    assert not np.array_equal(tracker.state[1, 1], fused_before)  # the healthy episode fused

@@ -44,8 +44,9 @@ from .models import ManeuveringTargetModel
 from .track_kernels import model_params, track_propagate
 
 #: Floors of the target model's process-noise densities on ``(v, gamma, chi)`` where the truth has
-#: none (integration differences, the programs' soft flight-path reversals).
-TARGET_PROCESS_FLOOR = (1e-3, 1e-5, 1e-5)
+#: none (integration differences; docs/estimation.md#tuning: ten times larger left the default
+#: task's tracker under-confident, median NEES 5.2 of 6).
+TARGET_PROCESS_FLOOR = (1e-4, 1e-6, 1e-6)
 #: Per-axis prior standard deviation (m/s) of a track's velocity started from one reading.
 VELOCITY_PRIOR_STD = 8.0
 #: White part of colored seeker noise the filter assumes, relative to the colored variance: the

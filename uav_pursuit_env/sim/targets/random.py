@@ -45,7 +45,7 @@ class RandomTarget(TargetProgram):
         return ManeuverStatistics(mean=(0.5 * (lo + hi), 0.0, 0.0),
                                   variance=((hi - lo) ** 2 / 12.0 + 1e-6, self.max_a_h**2 / 3.0 + 1e-6,
                                             self.max_a_v**2 / 3.0 + 1e-6),
-                                  density=(1e-3, 1e-3, 1e-3), segment=self.segment)
+                                  density=(1e-4, 1e-4, 1e-4), segment=self.segment)
 
     def segments(self, horizon: float) -> int:
         """Segments of a schedule that covers ``horizon`` seconds (one spare)."""

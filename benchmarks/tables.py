@@ -311,6 +311,8 @@ ESTIMATION_ROWS = (
     ("3.4 range-dependent covariance (onboard)", ("thesis_3_4_range",)),
     ("4.3 cooperative, fixed / switching", ("thesis_4_3_fixed", "thesis_4_3_switching")),
 )
+#: Seed blocks of the reproduce harness's Monte Carlo runs (``--seed 0, 1, ...``).
+REPRODUCE_BLOCKS = 3
 #: Bold marks the package's (cartesian) filter where it is consistent -- its NEES coverage at
 #: least this, near the band's 95 % -- or efficient: its RMSE within this ratio of the PCRB.
 CONSISTENT_COVERAGE = 0.90
@@ -351,30 +353,56 @@ def _bold(text: str, condition: bool) -> str:
     return f"**{text}**" if condition else text
 
 
-def _estimation_row(label: str, cases: Sequence[Mapping[str, Any]]) -> list[str]:
-    nees = {f: [c["filters"][f]["nees_target"] for c in cases] for f in ("cartesian", "literal")}
-    ratio = {f: [c["pcrb"][f"{f}_ratio_trajectory"] for c in cases] for f in ("cartesian", "literal")}
-    cart_cov = [_bold(percent(n["coverage"]), n["coverage"] >= CONSISTENT_COVERAGE) for n in nees["cartesian"]]
-    lit_cov = [percent(n["coverage"]) for n in nees["literal"]]
-    cart_ratio = [_bold(ratio_text(r), r <= EFFICIENT_RATIO) for r in ratio["cartesian"]]
-    lit_ratio = [ratio_text(r) for r in ratio["literal"]]
-    median = [f"{n['median_nees']:.3g}" for n in nees["cartesian"]], [f"{n['median_nees']:.3g}" for n in nees["literal"]]
-    if len(cases) == 1:
-        coverage, ratios = f"{cart_cov[0]} / {lit_cov[0]}", f"{cart_ratio[0]} / {lit_ratio[0]}"
+def _over_blocks(values: Sequence[float], fmt: Callable[[float], str]) -> str:
+    """One figure over seed blocks: the value for one block, ``mean ± std`` for several."""
+    if len(values) == 1:
+        return fmt(values[0])
+    return f"{fmt(float(np.mean(values)))} ± {fmt(float(np.std(values, ddof=1)))}"
+
+
+def _coverage(values: Sequence[float]) -> str:
+    return _over_blocks([100 * v for v in values], lambda x: f"{x:.0f}") + " %"
+
+
+def _estimation_row(label: str, blocks: Sequence[Sequence[Mapping[str, Any]]]) -> list[str]:
+    """One row of the estimation table: ``blocks[b][c]`` is case ``c`` of the row in seed block ``b``.
+    Coverage is bold where every block reaches :data:`CONSISTENT_COVERAGE`, the ratio where its mean
+    is within :data:`EFFICIENT_RATIO`."""
+    cases = range(len(blocks[0]))
+
+    def figure(c: int, filt: str, key: str) -> list[float]:
+        return [block[c]["filters"][filt]["nees_target"][key] for block in blocks]
+
+    def ratios(c: int, filt: str) -> list[float]:
+        return [block[c]["pcrb"][f"{filt}_ratio_trajectory"] for block in blocks]
+
+    cart_cov = [_bold(_coverage(figure(c, "cartesian", "coverage")),
+                      min(figure(c, "cartesian", "coverage")) >= CONSISTENT_COVERAGE) for c in cases]
+    lit_cov = [_coverage(figure(c, "literal", "coverage")) for c in cases]
+    cart_ratio = [_bold(_over_blocks(ratios(c, "cartesian"), ratio_text), np.mean(ratios(c, "cartesian")) <= EFFICIENT_RATIO)
+                  for c in cases]
+    lit_ratio = [_over_blocks(ratios(c, "literal"), ratio_text) for c in cases]
+    median = ([f"{np.mean(figure(c, 'cartesian', 'median_nees')):.3g}" for c in cases],
+              [f"{np.mean(figure(c, 'literal', 'median_nees')):.3g}" for c in cases])
+    if len(cart_cov) == 1:
+        coverage, ratio = f"{cart_cov[0]} / {lit_cov[0]}", f"{cart_ratio[0]} / {lit_ratio[0]}"
         medians = f" (median NEES {median[0][0]} / {median[1][0]})"
     else:
         coverage = f"{' / '.join(cart_cov)} (literal {' / '.join(lit_cov)})"
-        ratios = f"{' / '.join(cart_ratio)} (literal {' / '.join(lit_ratio)})"
+        ratio = f"{' / '.join(cart_ratio)} (literal {' / '.join(lit_ratio)})"
         medians = f" (median NEES {' / '.join(median[0])}; literal {' / '.join(median[1])})"
-    if any(n["coverage"] < MEDIAN_SHOWN_BELOW for n in nees["cartesian"]):
+    if any(np.mean(figure(c, "cartesian", "coverage")) < MEDIAN_SHOWN_BELOW for c in cases):
         coverage += medians
-    own = " / ".join(percent(c["filters"]["cartesian"]["nees_own"]["coverage"]) for c in cases)
-    return [label, coverage, ratios, own]
+    own = " / ".join(_coverage([block[c]["filters"]["cartesian"]["nees_own"]["coverage"] for block in blocks])
+                     for c in cases)
+    return [label, coverage, ratio, own]
 
 
-def render_estimation_cases(results: Mapping[str, Any]) -> str:
-    """Both target filters' NEES coverage and RMSE / PCRB, and the own-state filter's coverage."""
-    rows = [_estimation_row(label, [_case(results, n) for n in names]) for label, names in ESTIMATION_ROWS]
+def render_estimation_cases(results: Mapping[str, Any] | Sequence[Mapping[str, Any]]) -> str:
+    """Both target filters' NEES coverage (the worst chaser's) and RMSE / PCRB, and the own-state
+    filter's coverage; ``results`` one reproduce run or several seed blocks (mean ± std)."""
+    blocks = [results] if isinstance(results, Mapping) else list(results)
+    rows = [_estimation_row(label, [[_case(r, n) for n in names] for r in blocks]) for label, names in ESTIMATION_ROWS]
     header = ["case", "target filter: NEES coverage, cartesian / literal", "RMSE / PCRB, cartesian / literal",
               "own-state NEES coverage"]
     return markdown_table(header, rows)
@@ -553,11 +581,16 @@ def measure_rl(args: argparse.Namespace, out: Path) -> dict[str, str]:
 
 
 def measure_reproduce(args: argparse.Namespace, out: Path) -> dict[str, str]:
+    """The harness on :data:`REPRODUCE_BLOCKS` seed blocks (one with ``--quick``): tracking from
+    the first, estimation as mean ± std over all."""
     runs = QUICK_RUNS if args.quick else args.runs
-    run([PYTHON, "-m", "uav_pursuit_env.reproduce", "--all", "--runs", str(runs), "--out", str(out / "cases"),
-         "--no-progress"])
-    results = read_json(out / "cases" / "results.json")
-    return {"reproduce-tracking": render_tracking(results), "reproduce-estimation": render_estimation_cases(results)}
+    blocks = []
+    for seed in range(1 if args.quick else REPRODUCE_BLOCKS):
+        cases = out / f"cases-seed{seed}"
+        run([PYTHON, "-m", "uav_pursuit_env.reproduce", "--all", "--runs", str(runs), "--seed", str(seed),
+             "--out", str(cases), "--no-progress"])
+        blocks.append(read_json(cases / "results.json"))
+    return {"reproduce-tracking": render_tracking(blocks[0]), "reproduce-estimation": render_estimation_cases(blocks)}
 
 
 def measure_estimation(args: argparse.Namespace, out: Path) -> dict[str, str]:
@@ -602,8 +635,9 @@ MEASUREMENTS = {m.name: m for m in (
                       f"{HELDOUT_SEED}): mean ± sample std across the seeds. PPO at its default budget: about 8 "
                       "minutes a run, 25 per variant of 3 seeds",
                 {"rl": ("README.md", "docs/baselines.md")}, measure_rl, _rl_options),
-    Measurement("reproduce", "python -m uav_pursuit_env.reproduce --all --runs N (OUT/reproduce/cases/): the "
-                             "dissertation's tracking and estimation tables. About 2.5 minutes",
+    Measurement("reproduce", "python -m uav_pursuit_env.reproduce --all --runs N --seed S for seed blocks S = 0, 1, 2 "
+                             "(OUT/reproduce/cases-seedS/): the dissertation's tracking table (block 0) and "
+                             "estimation table (mean ± std over the blocks). About 5 minutes",
                 {"reproduce-tracking": ("README.md", "docs/reproduce.md"),
                  "reproduce-estimation": ("README.md", "docs/reproduce.md")}, measure_reproduce,
                 lambda args: [] if args.quick else ["--runs", str(args.runs)]),

@@ -160,6 +160,11 @@ def test_the_dissertation_tables():
     assert estimation[-1][1] == "**91 %** / **91 %** (literal 75 % / 75 %)"
     low = rows(tables.render_estimation_cases(reproduce_results(cartesian_coverage=0.15)))
     assert low[0][1] == "15 % / 75 % (median NEES 13.4 / 112)"
+    # seed blocks: mean ± std, bold only where every block is consistent
+    blocks = rows(tables.render_estimation_cases([reproduce_results(cartesian_coverage=c) for c in (0.92, 0.96, 0.88)]))
+    assert blocks[0][1] == "92 ± 4 % / 75 ± 0 %" and blocks[0][3] == "96 ± 0 %"
+    blocks = rows(tables.render_estimation_cases([reproduce_results(cartesian_coverage=c) for c in (0.92, 0.96, 0.94)]))
+    assert blocks[0][1] == "**94 ± 2 %** / 75 ± 0 %" and blocks[0][2] == "**1.07 ± 0.00** / 21.1 ± 0.00"
 
 
 def test_a_missing_case_is_named():

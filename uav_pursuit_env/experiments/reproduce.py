@@ -530,7 +530,7 @@ def fig_bound(bound: dict[str, Any], t: np.ndarray, info: CaseInfo, path: Path) 
     for key, label, style in (("cartesian", "RMSE, Cartesian filter (package)", "-"),
                               ("literal", "RMSE, literal filter (Eq. 3.16)", "--"),
                               ("trajectory", "PCRB along the true trajectories", "-"),
-                              ("pooled", "PCRB pooled over the runs (Tichavsky)", ":")):
+                              ("pooled", "pooled over the runs (Tichavsky; not attainable)", ":")):
         color = "k" if key in ("trajectory", "pooled") else None
         ax.semilogy(t, bound[f"{key}_series"], style, color=color, lw=1.1, label=label)
     ax.set_xlabel("time (s)")
@@ -752,13 +752,16 @@ def write_tables(results: dict[str, Any], out: str | os.PathLike) -> tuple[Path,
         "the target's position and velocity (6 dof) and of the own state (6 dof); coverage = share of samples",
         f"(t > 0) at which the run-averaged NEES lies inside the two-sided {100 * CONFIDENCE:.0f} % chi-square band; 'above' =",
         "share above it (over-confident). The target NEES is each chaser's apart and the row gives the worst",
-        "chaser's (the others' coverages follow in brackets): fused chasers' errors are correlated, never pooled. Steady RMSE: target position over the runs and every chaser holding",
-        f"an estimate, last {STEADY_WINDOW:g} s; PCRB: the posterior Cramér-Rao bound's position root trace along the true",
-        "trajectories (and pooled over the runs, Tichavsky et al., which counts the spread of the runs' Jacobians as",
-        "information and lies far lower, docs/dissertation.md#pcrb).",
+        "chaser's (the others' coverages follow in brackets): fused chasers' errors are correlated, never pooled.",
+        "Steady RMSE: target position over the runs and every chaser holding an estimate, last",
+        f"{STEADY_WINDOW:g} s; PCRB: the posterior Cramér-Rao recursion's position root trace evaluated along each true",
+        "trajectory and averaged over the runs -- the covariance of a filter linearised about the truth, a benchmark",
+        "rather than a strict lower bound (docs/dissertation.md#pcrb). The recursion with expectations pooled over",
+        "the runs (Tichavsky et al.) counts the spread of the runs' Jacobians as information and is not attainable:",
+        "it is in results.json (`ratio_pooled`) and the figures, not in this table.",
         "",
-        "| case | filter | steady RMSE (m) | PCRB (m) | RMSE / PCRB | RMSE / pooled PCRB | target NEES: coverage / above / median | own NEES: coverage / above / median |",
-        "|---|---|---|---|---|---|---|---|",
+        "| case | filter | steady RMSE (m) | PCRB (m) | RMSE / PCRB | target NEES: coverage / above / median | own NEES: coverage / above / median |",
+        "|---|---|---|---|---|---|---|",
     ]
     for name, res in results["cases"].items():
         bound = res.get("pcrb")
@@ -768,7 +771,7 @@ def write_tables(results: dict[str, Any], out: str | os.PathLike) -> tuple[Path,
             per_chaser = f" ({' / '.join(_pct(c) for c in others)})" if len(others) > 1 else ""
             lines.append(
                 f"| {name} | {filt} | {_fmt(bound[f'{filt}_steady'])} | {_fmt(bound['trajectory_steady'])} | "
-                f"{_fmt(bound[f'{filt}_ratio_trajectory'])} | {_fmt(bound[f'{filt}_ratio_pooled'])} | "
+                f"{_fmt(bound[f'{filt}_ratio_trajectory'])} | "
                 f"{_pct(nt['coverage'])}{per_chaser} / {_pct(nt['fraction_above'])} / {_fmt(nt['median_nees'])} | "
                 f"{_pct(no['coverage'])} / {_pct(no['fraction_above'])} / {_fmt(no['median_nees'])} |")
     derivative = {n: r["derivative"] for n, r in results["cases"].items() if "derivative" in r}

@@ -36,7 +36,7 @@ from ..sim.dynamics import Model
 from ..sim.sensors import NoiseKind, RANGE, SeekerMode, seeker_h, seeker_h_inverse
 from ..sim.state import kinematic_jacobian, velocity
 from ..sim.target_estimate import TRACK_DIM, TRACK_INPUT, TRACK_POSITION, TRACK_VELOCITY
-from .discrete import discrete_transition
+from .discrete import unscented_transition
 from .fusion import intersect
 from .kalman import kalman_update
 from .linalg import symmetrize
@@ -392,7 +392,9 @@ class TargetTracker:
         """Shared estimates ``(M, TRACK_DIM)``, ``(M, TRACK_DIM, TRACK_DIM)`` produced ``periods`` ``(M,)``
         control periods before the times ``now`` ``(M,)``, propagated to ``now`` by the motion model --
         their input estimate restarted where the program redrew its input in between
-        (``ManeuverStatistics.segment``)."""
+        (``ManeuverStatistics.segment``) -- one unscented step per period, as the filter's own
+        prediction (docs/dissertation.md#discrete-propagation): after a redraw the input is uncertain,
+        and a linearised step would drop the second-order drift it causes along the flight path."""
         x, P = np.array(means, dtype=float), np.array(covariances, dtype=float)
         model, dt = self.model, self.scenario.dt
         periods, now = np.asarray(periods), np.asarray(now, dtype=float)
@@ -404,8 +406,7 @@ class TargetTracker:
                 xr, Pr = x[rows], P[rows]
                 xr[redrawn], Pr[redrawn] = self.with_input_prior(xr[redrawn], Pr[redrawn])
                 x[rows], P[rows] = xr, Pr
-            x_k, phi, q = discrete_transition(x[rows], model.rhs, model.jacobian, model.noise, dt)
-            x[rows], P[rows] = x_k, symmetrize(phi @ P[rows] @ np.swapaxes(phi, -1, -2) + q)
+            x[rows], P[rows], _ = unscented_transition(x[rows], P[rows], model.rhs, model.jacobian, model.noise, dt)
         return x, P
 
     def with_input_prior(self, mean: np.ndarray, covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

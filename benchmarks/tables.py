@@ -353,11 +353,17 @@ def _bold(text: str, condition: bool) -> str:
     return f"**{text}**" if condition else text
 
 
-def _over_blocks(values: Sequence[float], fmt: Callable[[float], str]) -> str:
-    """One figure over seed blocks: the value for one block, ``mean ± std`` for several."""
+def _over_blocks(values: Sequence[float], fmt: Callable[[float], str],
+                 spread_fmt: Callable[[float], str] | None = None) -> str:
+    """One figure over seed blocks: the value for one block, ``mean ± std`` for several (the std in
+    ``spread_fmt``, default ``fmt``)."""
     if len(values) == 1:
         return fmt(values[0])
-    return f"{fmt(float(np.mean(values)))} ± {fmt(float(np.std(values, ddof=1)))}"
+    return f"{fmt(float(np.mean(values)))} ± {(spread_fmt or fmt)(float(np.std(values, ddof=1)))}"
+
+
+def _ratio_spread(x: float) -> str:
+    return f"{x:.2f}"
 
 
 def _coverage(values: Sequence[float]) -> str:
@@ -379,9 +385,9 @@ def _estimation_row(label: str, blocks: Sequence[Sequence[Mapping[str, Any]]]) -
     cart_cov = [_bold(_coverage(figure(c, "cartesian", "coverage")),
                       min(figure(c, "cartesian", "coverage")) >= CONSISTENT_COVERAGE) for c in cases]
     lit_cov = [_coverage(figure(c, "literal", "coverage")) for c in cases]
-    cart_ratio = [_bold(_over_blocks(ratios(c, "cartesian"), ratio_text), np.mean(ratios(c, "cartesian")) <= EFFICIENT_RATIO)
-                  for c in cases]
-    lit_ratio = [_over_blocks(ratios(c, "literal"), ratio_text) for c in cases]
+    cart_ratio = [_bold(_over_blocks(ratios(c, "cartesian"), ratio_text, _ratio_spread),
+                        np.mean(ratios(c, "cartesian")) <= EFFICIENT_RATIO) for c in cases]
+    lit_ratio = [_over_blocks(ratios(c, "literal"), ratio_text, _ratio_spread) for c in cases]
     median = ([f"{np.mean(figure(c, 'cartesian', 'median_nees')):.3g}" for c in cases],
               [f"{np.mean(figure(c, 'literal', 'median_nees')):.3g}" for c in cases])
     if len(cart_cov) == 1:

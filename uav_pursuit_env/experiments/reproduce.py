@@ -710,6 +710,17 @@ def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:.0f} %"
 
 
+def _estimation_line(name: str, filt: str, m: dict[str, Any], bound: dict[str, Any]) -> str:
+    """One row of results.md's estimation table: ``filt``'s figures ``m`` on case ``name``."""
+    nt, no = m["nees_target"], m["nees_own"]
+    others = [c["coverage"] for c in m.get("nees_target_chasers", []) if c["coverage"] is not None]
+    per_chaser = f" ({' / '.join(_pct(c) for c in others)})" if len(others) > 1 else ""
+    return (f"| {name} | {filt} | {_fmt(bound[f'{filt}_steady'])} | {_fmt(bound['trajectory_steady'])} | "
+            f"{_fmt(bound[f'{filt}_ratio_trajectory'])} | "
+            f"{_pct(nt['coverage'])}{per_chaser} / {_pct(nt['fraction_above'])} / {_fmt(nt['median_nees'])} | "
+            f"{_pct(no['coverage'])} / {_pct(no['fraction_above'])} / {_fmt(no['median_nees'])} |")
+
+
 def write_tables(results: dict[str, Any], out: str | os.PathLike) -> tuple[Path, Path]:
     """Write ``results.json`` and ``results.md`` (see the README section) into ``out``."""
     out = Path(out)
@@ -763,17 +774,8 @@ def write_tables(results: dict[str, Any], out: str | os.PathLike) -> tuple[Path,
         "| case | filter | steady RMSE (m) | PCRB (m) | RMSE / PCRB | target NEES: coverage / above / median | own NEES: coverage / above / median |",
         "|---|---|---|---|---|---|---|",
     ]
-    for name, res in results["cases"].items():
-        bound = res.get("pcrb")
-        for filt, m in res.get("filters", {}).items():
-            nt, no = m["nees_target"], m["nees_own"]
-            others = [c["coverage"] for c in m.get("nees_target_chasers", []) if c["coverage"] is not None]
-            per_chaser = f" ({' / '.join(_pct(c) for c in others)})" if len(others) > 1 else ""
-            lines.append(
-                f"| {name} | {filt} | {_fmt(bound[f'{filt}_steady'])} | {_fmt(bound['trajectory_steady'])} | "
-                f"{_fmt(bound[f'{filt}_ratio_trajectory'])} | "
-                f"{_pct(nt['coverage'])}{per_chaser} / {_pct(nt['fraction_above'])} / {_fmt(nt['median_nees'])} | "
-                f"{_pct(no['coverage'])} / {_pct(no['fraction_above'])} / {_fmt(no['median_nees'])} |")
+    lines += [_estimation_line(name, filt, m, res["pcrb"])
+              for name, res in results["cases"].items() for filt, m in res.get("filters", {}).items()]
     derivative = {n: r["derivative"] for n, r in results["cases"].items() if "derivative" in r}
     if derivative:
         labels = list(next(iter(derivative.values()))["acceleration"])

@@ -21,6 +21,7 @@ batch. The draws themselves are one kernel (:func:`draw`), compiled beside its N
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from enum import IntEnum
 from typing import Protocol
@@ -165,9 +166,10 @@ class EpisodeDraws:
         m = len(self.keys)
         if not shape or shape[0] != m:
             raise ValueError(f"size must lead with the number of episodes drawn for ({m}), got {shape!r}")
-        out = np.empty((m, int(np.prod(shape[1:], dtype=np.int64))))
-        draw(self.keys, self.words, self.offset, int(kind), out)
-        blocks = (out.shape[1] + 1) // 2
+        per_row = math.prod(shape[1:])
+        out = np.empty((m, per_row))
+        draw(self.keys, self.words, self.offset, kind.value, out)
+        blocks = (per_row + 1) // 2
         self.offset += blocks
         if self.owner is not None:
             self.owner.drawn += m * blocks

@@ -203,7 +203,7 @@ def test_the_default_filter_is_consistent_over_monte_carlo_runs():
 #: docs/results_thesis/results.md); a strict xfail, so an improvement shows up.
 CONSISTENT = {"thesis_3_2_white": None,
               "thesis_3_2_white_onboard": "the chaser flies within a metre of the target, below the range noise",
-              "thesis_3_3_colored": "about 10 % over-confident with purely colored seeker noise",
+              "thesis_3_3_colored": "slightly over-confident with purely colored seeker noise (median NEES 6.05-6.39 over three blocks)",
               "thesis_3_4_range": "the chaser flies within a metre of the target, below the range noise",
               "thesis_4_3_fixed": "per chaser 88-89 %: the run-averaged NEES swings with the geometry all runs share",
               "thesis_4_3_switching": "per chaser 89 %: the run-averaged NEES swings with the geometry all runs "

@@ -150,29 +150,43 @@ class Draws(Protocol):
 
 
 class EpisodeDraws:
-    """The draws of one part (``stream``) in one period for the episodes of ``keys``/``words``.
+    """The draws of one part (``stream``) in one period for slots ``idx`` of ``owner``, at their
+    periods ``steps`` ``(m,)``.
 
-    Built by :meth:`EpisodeSeeds.draws`. Every method takes a ``size`` whose first axis is the
-    number of episodes ``m`` and fills row ``i`` from episode ``i``'s counters; successive calls
-    take successive Philox blocks, so a part draws in a fixed order and never reuses a number.
+    Built by :meth:`EpisodeSeeds.draws`, for use within that period. Every method takes a ``size``
+    whose first axis is the number of episodes ``m`` and fills row ``i`` from episode ``i``'s
+    counters; successive calls take successive Philox blocks, so a part draws in a fixed order and
+    never reuses a number. The counters are gathered at the first draw: a part that draws nothing
+    this period (white noise has no state to advance) costs nothing.
     """
 
-    def __init__(self, keys: np.ndarray, words: np.ndarray, owner: EpisodeSeeds | None = None) -> None:
-        self.keys, self.words, self.owner = keys, words, owner
+    def __init__(self, owner: EpisodeSeeds, idx: np.ndarray, stream: Stream, steps: np.ndarray) -> None:
+        self.owner, self.idx, self.stream, self.steps = owner, idx, stream, steps
         self.offset = 0
+        self._counters: tuple[np.ndarray, np.ndarray] | None = None
+
+    def counters(self) -> tuple[np.ndarray, np.ndarray]:
+        """The Philox keys ``(m, 2)`` and the counter words ``(m, 3)`` -- ``(stream, step, episode)``
+        -- of the episodes, uint32."""
+        if self._counters is None:
+            words = np.empty((len(self.idx), 3), dtype=np.uint32)
+            words[:, 0] = int(self.stream)
+            words[:, 1] = self.steps
+            words[:, 2] = self.owner.episode[self.idx]
+            self._counters = np.ascontiguousarray(self.owner.keys[self.idx]), words
+        return self._counters
 
     def _fill(self, size: tuple[int, ...] | int, kind: Kind) -> np.ndarray:
         shape = (size,) if isinstance(size, (int, np.integer)) else tuple(size)
-        m = len(self.keys)
+        m = len(self.idx)
         if not shape or shape[0] != m:
             raise ValueError(f"size must lead with the number of episodes drawn for ({m}), got {shape!r}")
         per_row = math.prod(shape[1:])
         out = np.empty((m, per_row))
-        draw(self.keys, self.words, self.offset, kind.value, out)
+        draw(*self.counters(), self.offset, kind.value, out)
         blocks = (per_row + 1) // 2
         self.offset += blocks
-        if self.owner is not None:
-            self.owner.drawn += m * blocks
+        self.owner.drawn += m * blocks
         return out.reshape(shape)
 
     def random(self, size: tuple[int, ...]) -> np.ndarray:
@@ -225,7 +239,7 @@ class EpisodeSeeds:
         self.batch = batch
         self.keys = np.zeros((batch, 2), dtype=np.uint32)
         self.episode = np.full(batch, -1, dtype=np.int64)
-        #: The seed of each slot's key (for infos and tests).
+        #: The seed each slot was given (its key is derived from it).
         self.seeds: list[int] = [0] * batch
         #: Philox blocks drawn so far, all slots together: a count that tells whether a call drew.
         self.drawn = 0
@@ -257,8 +271,4 @@ class EpisodeSeeds:
 
     def draws(self, idx: np.ndarray, stream: Stream, steps: np.ndarray) -> EpisodeDraws:
         """The draws of ``stream`` for slots ``idx`` at their periods ``steps`` ``(m,)``."""
-        words = np.empty((len(idx), 3), dtype=np.uint32)
-        words[:, 0] = int(stream)
-        words[:, 1] = steps
-        words[:, 2] = self.episode[idx]
-        return EpisodeDraws(np.ascontiguousarray(self.keys[idx]), words, self)
+        return EpisodeDraws(self, idx, stream, steps)

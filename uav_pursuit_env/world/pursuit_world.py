@@ -121,6 +121,7 @@ class PursuitWorld:
         self.action_dim = COMMAND_DIM + sc.message_dim
         #: The slots' keys and episode counters (:mod:`~uav_pursuit_env.sim.streams`).
         self.episode_seeds = EpisodeSeeds(B)
+        self._every_episode = np.arange(B)
         self.topology = TopologySchedule(sc.topology, B)
         self._command_params = sc.action_limits.kernel_params(sc.chaser)
         self._reward_params = sc.reward.kernel_params(sc.ground_altitude, sc.collision_radius, sc.max_steps)
@@ -318,7 +319,7 @@ class PursuitWorld:
         else:
             # exact per-period increments of white noise of density Q on each channel
             target_std, chaser_std = self._process_std
-            draws = self._draws(np.arange(B), Stream.PROCESS_NOISE)
+            draws = self._draws(self._every_episode, Stream.PROCESS_NOISE)
             target_normals = draws.standard_normal((B, 1, 3))
             chaser_normals = draws.standard_normal((B, N, 3))
         vehicle_step(self.chasers, saturated, sc.chaser.kernel_params, sc.dt, live, chaser_std, chaser_normals)

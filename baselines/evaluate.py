@@ -139,10 +139,11 @@ def load(spec: str, scenario: str = DEFAULT_SCENARIO, seed: int = 0, device: str
     trained = learner.inspect(Path(spec)).scenario  # evaluated in the mode and broadcast it was trained with
     if "obs_mode" not in overrides:
         overrides = {**overrides, "obs_mode": ObsMode(trained.obs_mode).value}
-    same_mode = ObsMode(overrides["obs_mode"]) is ObsMode(trained.obs_mode)
-    if same_mode and "message_dim" not in overrides and make_scenario(scenario, **overrides).message_dim != trained.message_dim:
-        overrides = {**overrides, "message_dim": trained.message_dim}  # (in another mode the layout check says why)
     sc = make_scenario(scenario, **overrides)
+    same_mode = ObsMode(sc.obs_mode) is ObsMode(trained.obs_mode)  # (in another, the layout check says why)
+    if same_mode and "message_dim" not in overrides and sc.message_dim != trained.message_dim:
+        overrides = {**overrides, "message_dim": trained.message_dim}
+        sc = make_scenario(scenario, **overrides)
     policy = learner.load_policy(Path(spec), scenario=sc, device=device)
     return policy.name, policy, {**overrides, **policy.overrides}
 

@@ -190,11 +190,14 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
 
 
-def spread(values: Sequence[float], fmt: str) -> str:
-    """``mean ± sample std`` of ``values`` (the mean alone for one value)."""
+def spread(values: Sequence[float], fmt: str | Callable[[float], str], spread_fmt: str | None = None) -> str:
+    """``mean ± sample std`` of ``values`` (the mean alone for one value); ``fmt`` a format string or
+    a function, the std in ``spread_fmt`` if given."""
+    show = fmt.format if isinstance(fmt, str) else fmt
     if len(values) == 1:
-        return fmt.format(values[0])
-    return f"{fmt.format(float(np.mean(values)))} ± {fmt.format(float(np.std(values, ddof=1)))}"
+        return show(values[0])
+    std = float(np.std(values, ddof=1))
+    return f"{show(float(np.mean(values)))} ± {show(std) if spread_fmt is None else spread_fmt.format(std)}"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -353,21 +356,8 @@ def _bold(text: str, condition: bool) -> str:
     return f"**{text}**" if condition else text
 
 
-def _over_blocks(values: Sequence[float], fmt: Callable[[float], str],
-                 spread_fmt: Callable[[float], str] | None = None) -> str:
-    """One figure over seed blocks: the value for one block, ``mean ± std`` for several (the std in
-    ``spread_fmt``, default ``fmt``)."""
-    if len(values) == 1:
-        return fmt(values[0])
-    return f"{fmt(float(np.mean(values)))} ± {(spread_fmt or fmt)(float(np.std(values, ddof=1)))}"
-
-
-def _ratio_spread(x: float) -> str:
-    return f"{x:.2f}"
-
-
 def _coverage(values: Sequence[float]) -> str:
-    return _over_blocks([100 * v for v in values], lambda x: f"{x:.0f}") + " %"
+    return spread([100 * v for v in values], "{:.0f}") + " %"
 
 
 def _estimation_row(label: str, blocks: Sequence[Sequence[Mapping[str, Any]]]) -> list[str]:
@@ -385,9 +375,9 @@ def _estimation_row(label: str, blocks: Sequence[Sequence[Mapping[str, Any]]]) -
     cart_cov = [_bold(_coverage(figure(c, "cartesian", "coverage")),
                       min(figure(c, "cartesian", "coverage")) >= CONSISTENT_COVERAGE) for c in cases]
     lit_cov = [_coverage(figure(c, "literal", "coverage")) for c in cases]
-    cart_ratio = [_bold(_over_blocks(ratios(c, "cartesian"), ratio_text, _ratio_spread),
+    cart_ratio = [_bold(spread(ratios(c, "cartesian"), ratio_text, "{:.2f}"),
                         np.mean(ratios(c, "cartesian")) <= EFFICIENT_RATIO) for c in cases]
-    lit_ratio = [_over_blocks(ratios(c, "literal"), ratio_text, _ratio_spread) for c in cases]
+    lit_ratio = [spread(ratios(c, "literal"), ratio_text, "{:.2f}") for c in cases]
     median = ([f"{np.mean(figure(c, 'cartesian', 'median_nees')):.3g}" for c in cases],
               [f"{np.mean(figure(c, 'literal', 'median_nees')):.3g}" for c in cases])
     if len(cart_cov) == 1:

@@ -456,6 +456,31 @@ def test_switching_graphs_with_a_spanning_tree_union_still_converge_under_loss()
     assert lossy < 2.0 * free and start > 10 * lossy, (lossy, free, start)
 
 
+def test_a_chaser_out_of_radio_range_of_everyone_rendezvouses_and_acquires():
+    """Chaser 2 starts 80 m or more from both others with 60 m links: it hears no one and holds no
+    estimate, flies to its slot about the mission's nominal target, comes into range, fuses the
+    team's estimate and ends at its slot."""
+    base = make_scenario("cooperative")
+    chasers = (*base.initial.chasers[:2], (-40.0, -60.0, 160.0, 12.0, 0.0, 0.0))
+    scenario = make_scenario("cooperative", initial=type(base.initial)(base.initial.target, chasers),
+                             faults=links(comm_range=60.0))
+    world = PursuitWorld(scenario, 4)
+    world.seed(3)
+    policy = ScriptedPolicy(scenario)
+    obs = world.reset()
+    gaps = np.linalg.norm(world.chasers[:, 2, None, :3] - world.chasers[:, :2, :3], axis=-1)
+    assert gaps.min() > 60.0
+    mask = policy.layout.target.start("mask")
+    held, d = [], []
+    for _ in range(scenario.max_steps):
+        obs, _, terminated, _, info = world.step(policy.act_batch(obs))
+        held.append(policy.layout.split(obs)[1][:, 2, mask] > 0.5)
+        d.append(info.distance_to_slot[:, 2])
+    assert not terminated.any()
+    assert not held[0].any() and held[-1].all()
+    assert np.mean(d[-150:]) < 1.0, np.mean(d[-150:])
+
+
 def target_rms(scenario, seed=1, batch=4, **policy_kw):
     world = PursuitWorld(scenario, batch)
     world.seed(seed)

@@ -148,3 +148,49 @@ def test_policy_input_errors():
     # the thesis's literal feedforward needs no channel
     ScriptedPolicy(make_scenario("cooperative", message_dim=0, estimation=EstimationConfig(fusion="none")),
                    controller=dataclasses.replace(controller_for(make_scenario("cooperative")), feedforward="thesis"))
+
+
+def test_seeker_standoff_is_five_range_sigmas_at_the_range_itself():
+    from uav_pursuit_env.control.config import seeker_standoff
+
+    assert seeker_standoff(make_scenario("thesis_3_2_white_onboard")) == pytest.approx(5.0)  # sigma_r = 1 m
+    sc = make_scenario("thesis_3_4_range")
+    r = seeker_standoff(sc)
+    assert r == pytest.approx(5.0 * np.sqrt(sc.make_seeker().noise.variance(r)[0]), rel=1e-9)
+    assert seeker_standoff(sc, sigmas=10.0) > 2 * r
+    with pytest.raises(ValueError, match="sigmas"):
+        seeker_standoff(sc, sigmas=0.0)
+    with pytest.raises(ValueError, match="grows as fast as the range"):
+        seeker_standoff(sc, sigmas=40.0)  # 40 sqrt(a2) > 1: the noise outgrows the range
+
+
+@pytest.mark.parametrize("standoff", [-1.0, float("nan"), "5"])
+def test_a_bad_standoff_is_refused(standoff):
+    with pytest.raises((ValueError, TypeError), match="standoff"):
+        dataclasses.replace(controller_for(make_scenario("thesis_3_4_range")), standoff=standoff)
+
+
+def test_the_standoff_keeps_the_onboard_seeker_off_its_own_estimate():
+    """Section 3.2 onboard: without the standoff the chaser flies onto the target (well inside a
+    range sigma); with it the chaser trails its estimate at the standoff, on the line of sight."""
+    sc = make_scenario("thesis_3_2_white_onboard")
+    ranges = {}
+    for standoff in (0.0, 5.0):
+        ctrl = dataclasses.replace(controller_for(sc), standoff=standoff)
+        world = PursuitWorld(sc, 4)
+        world.seed(0)
+        policy = ScriptedPolicy(sc, controller=ctrl)
+        obs = world.reset()
+        r = []
+        for _ in range(sc.max_steps):
+            obs, *_ = world.step(policy.act_batch(obs))
+            r.append(np.linalg.norm(world.target[:, :3] - world.chasers[:, 0, :3], axis=-1))
+        ranges[standoff] = np.array(r)[-100:]
+    assert ranges[0.0].mean() < 1.0
+    assert np.abs(ranges[5.0] - 5.0).max() < 1.0, ranges[5.0].min()
+
+
+def test_a_standoff_with_heading_frame_slots_is_refused():
+    sc = make_scenario("cooperative", formation_frame="heading")
+    with pytest.raises(ValueError, match="standoff"):
+        ScriptedPolicy(sc, controller=dataclasses.replace(controller_for(sc), standoff=5.0))

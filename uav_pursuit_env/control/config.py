@@ -24,8 +24,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..checks import finite_tuple, real
-from ..scenarios.config import Scenario
+from scipy.optimize import brentq
+
+from ..scenarios.config import MAX_POSITION, Scenario
 from ..scenarios.thesis import THESIS_FAST_AUTOPILOT
+from ..sim.sensors import NoiseKind
 from ..sim.state import CONTROL_PERIOD
 from .backstepping import zoh_bandwidth
 
@@ -37,7 +40,11 @@ class ControllerConfig:
     ``alpha`` position-loop gains (Eq. 4.7), ``lam`` off-manifold gains (Eq. 4.10), ``epsilon`` the
     guard of Eq. 3.10. ``feedforward`` is ``"estimate"`` (the distributed target-velocity estimate,
     this package's default) or ``"thesis"`` (Eq. 4.7 literally: only pinned agents feed the target
-    velocity forward). ``literal_bias`` adds Eq. 4.4's ``b_i v_gr`` terms.
+    velocity forward). ``literal_bias`` adds Eq. 4.4's ``b_i v_gr`` terms. ``standoff`` (m, 0:
+    none) is the least distance a chaser keeps from its target estimate: a slot nearer the target
+    than that moves out to ``standoff`` on the line of sight from the estimate to the chaser, so an
+    onboard seeker is never flown onto its own estimate's error (:func:`seeker_standoff` sizes it,
+    docs/dissertation.md#onboard-standoff).
     """
 
     alpha: tuple[float, float, float] = (2.0, 2.0, 2.0)
@@ -45,6 +52,7 @@ class ControllerConfig:
     epsilon: float = 1e-3
     feedforward: str = "estimate"
     literal_bias: bool = False
+    standoff: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("alpha", "lam"):
@@ -59,6 +67,33 @@ class ControllerConfig:
             raise ValueError(f"controller.epsilon must be a finite positive number, got {self.epsilon!r}")
         if not isinstance(self.literal_bias, (bool, np.bool_)):
             raise TypeError(f"controller.literal_bias must be a bool, got {type(self.literal_bias).__name__}")
+        standoff = real("controller.standoff", self.standoff)
+        if not (np.isfinite(standoff) and standoff >= 0):
+            raise ValueError(f"controller.standoff must be a finite distance >= 0 (m), got {self.standoff!r}")
+        object.__setattr__(self, "standoff", float(standoff))
+
+
+#: Range standard deviations of the standoff an onboard seeker is flown at (:func:`seeker_standoff`).
+STANDOFF_SIGMAS = 5.0
+
+
+def seeker_standoff(scenario: Scenario, sigmas: float = STANDOFF_SIGMAS) -> float:
+    """The least range ``r`` (m) at which the seeker's range noise is at most ``r / sigmas``: ``sigmas``
+    range standard deviations, at the range itself for Section 3.4's range-dependent variance
+    (Eq. 3.37: ``sigma_r^2(r) = a2 (r - a1)^2 + a0``). Below a few range sigmas a Gaussian filter's
+    line of sight is along its own error and its range estimate biases short
+    (docs/dissertation.md#onboard-standoff)."""
+    sigmas = real("sigmas", sigmas)
+    if not (np.isfinite(sigmas) and sigmas > 0):
+        raise ValueError(f"sigmas must be a finite positive number, got {sigmas!r}")
+    if scenario.noise.seeker is not NoiseKind.RANGE:
+        return float(sigmas * np.sqrt(scenario.noise.seeker_variance[0]))
+    variance = scenario.make_seeker().noise.variance
+    gap = lambda r: r - sigmas * np.sqrt(variance(r)[0])  # noqa: E731 - negative below the standoff
+    far = MAX_POSITION
+    if gap(far) <= 0:
+        raise ValueError(f"no range is {sigmas:g} sigmas of this seeker's range noise (it grows as fast as the range)")
+    return float(brentq(gap, 0.0, far, xtol=1e-9))
 
 
 #: Section 3.2's printed off-manifold gain lambda (c = 100, T = 0.05 s); see the module docstring.

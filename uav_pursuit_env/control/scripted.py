@@ -39,6 +39,12 @@ what is left:
   otherwise); an agent without a target estimate acts as unpinned, and a pinned agent whose
   seeker has seen nothing for :data:`REACQUIRE_AFTER` seconds (field of view, range) flies at its
   target estimate instead of its slot until it measures again;
+* acquisition -- an agent that has neither held a target estimate nor heard a neighbour since its
+  episode began (it starts out of radio range of everyone, ``LinkFaults.comm_range``) has nothing
+  to agree with and nothing to track: it flies to its slot about the mission's target, the
+  scenario's nominal initial target state dead-reckoned at constant velocity (the briefing a real
+  team would fly on), which brings it towards the team; from its first packet or estimate on it
+  flies the law above;
 * collision avoidance (``collision_avoidance = R``, off by default) -- a repulsive velocity
   ``k (R - d_ij) (p_i - p_j) / d_ij`` from every heard neighbour closer than ``R`` is added to the
   position loop's feedforward (Eq. 4.7's ``u_i``), ``k = avoidance_gain``.
@@ -217,6 +223,9 @@ class ScriptedPolicy:
         if controller is not None and not isinstance(controller, ControllerConfig):
             raise TypeError(f"controller must be a ControllerConfig or None, got {type(controller).__name__}")
         self.controller = ctrl = controller_for(sc) if controller is None else controller
+        if ctrl.standoff > 0 and sc.formation_frame is FormationFrame.HEADING:
+            raise ValueError("controller.standoff moves world-frame slots; the scenario's formation_frame is "
+                             "'heading': use standoff=0 or formation_frame='world'")
         if isinstance(outlier_gate, str):
             if outlier_gate != "auto":
                 raise ValueError(f"outlier_gate must be 'auto', None or a probability in (0, 1), got {outlier_gate!r}")
@@ -279,10 +288,18 @@ class ScriptedPolicy:
             self._allocate(obs.shape[0])
         r = self._read(obs)
         own, ref_pos, ref_vel, ref_acc, pinned = self._reference(r)
+        lost = self._lost(r, pinned)
+        if lost.any():  # the mission's nominal target, dead-reckoned, stands in for an estimate
+            prior = self._mission_target(r.t)
+            ref_pos, ref_vel, ref_acc = (np.where(lost[..., None], p[:, None, :], ref)
+                                         for p, ref in zip(prior, (ref_pos, ref_vel, ref_acc)))
         offset = self._offset(r, pinned)
+        if self.controller.standoff > 0:
+            offset = self._standoff(own, pinned | lost, ref_pos, offset)
         if self.cooperative:
-            command = self._cooperative_command(r, own, pinned, offset, ref_pos, ref_vel, ref_acc)
+            command = self._cooperative_command(r, own, pinned, lost, offset, ref_pos, ref_vel, ref_acc)
         else:
+            pinned = pinned | lost
             heading, rate = self._target_heading(own, pinned, ref_vel, ref_acc)
             if heading is not None:
                 offset = heading_offsets(offset, heading)
@@ -357,6 +374,15 @@ class ScriptedPolicy:
             offset = np.where(blindfolded[..., None], 0.0, offset)
         return offset
 
+    def _standoff(self, own: np.ndarray, known: np.ndarray, ref_pos: np.ndarray, offset: np.ndarray) -> np.ndarray:
+        """Slots nearer the target estimate than ``controller.standoff`` moved out to that distance on
+        the line of sight from the estimate to the agent, for the agents that know the target (``known``)."""
+        standoff = self.controller.standoff
+        sight = own[..., :3] - ref_pos
+        distance = np.linalg.norm(sight, axis=-1, keepdims=True)
+        near = known[..., None] & (np.linalg.norm(offset, axis=-1, keepdims=True) < standoff) & (distance > 0)
+        return np.where(near, standoff * sight / np.where(distance > 0, distance, 1.0), offset)
+
     def _target_heading(self, own, pinned, ref_vel, ref_acc):
         """Heading-frame slots (``formation_frame="heading"``): each agent's estimate of the target's
         course and turn rate ``(B, N)`` -- from its target estimate, or, not knowing the target, the
@@ -370,9 +396,26 @@ class ScriptedPolicy:
         heading = np.where(known, np.arctan2(vel[..., 1], vel[..., 0]), own[..., CHI])
         return heading, np.where(known, turn_rate(vel, acc), 0.0)
 
-    def _cooperative_command(self, r: _Reading, own, pinned, offset, ref_pos, ref_vel, ref_acc) -> np.ndarray:
+    def _lost(self, r: _Reading, pinned: np.ndarray) -> np.ndarray:
+        """Agents ``(B, N)`` that have neither held a target estimate nor heard a neighbour since
+        their episode began (out of radio range of everyone from the start): they fly to their
+        slot about :meth:`_mission_target` until they acquire either."""
+        heard = np.any(r.neighbors[..., self.layout.neighbor.start("mask")] > 0.5, axis=-1)
+        self._acquired = np.where(r.fresh[:, None], False, self._acquired) | pinned | heard
+        return ~self._acquired
+
+    def _mission_target(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The target as the mission plans it: the scenario's nominal initial target state
+        dead-reckoned at constant velocity to times ``t`` (B,); ``(position, velocity,
+        acceleration)``, each ``(B, 3)``."""
+        nominal = np.asarray(self.scenario.initial.target)
+        vel = velocity(nominal)
+        return nominal[:3] + t[:, None] * vel, np.broadcast_to(vel, t.shape + (3,)), np.zeros(t.shape + (3,))
+
+    def _cooperative_command(self, r: _Reading, own, pinned, lost, offset, ref_pos, ref_vel, ref_acc) -> np.ndarray:
         """Section 4.2's consensus backstepping on what the neighbour slots hold (stale packets
-        extrapolated and down-weighted), feeding forward the distributed target estimate."""
+        extrapolated and down-weighted), feeding forward the distributed target estimate; a
+        ``lost`` agent (:meth:`_lost`) is pinned to the mission's nominal target instead."""
         N = self.layout.neighbor
         nb = r.neighbors
         pin = pinned.astype(float)
@@ -385,7 +428,7 @@ class ScriptedPolicy:
             nb_pos = nb_pos + age[..., None] * nb_vel  # a stale packet, extrapolated to now
         neighbors = state_from_kinematics(nb_pos, nb_vel)
         neighbor_offsets = offset[..., None, :] + N.decode(nb, "rel_offset")
-        heading, rate = self._target_heading(own, pinned, ref_vel, ref_acc)
+        heading, rate = self._target_heading(own, pinned | lost, ref_vel, ref_acc)
         rates = None
         if heading is not None:  # slots in the target's heading frame, as each agent estimates it
             offset = heading_offsets(offset, heading)
@@ -398,6 +441,9 @@ class ScriptedPolicy:
             ff_vel, ff_acc = self._share_estimate(r, nb, linked, weights, pin, age, ref_vel, ref_acc)
         else:
             ff_vel, ff_acc = pin[..., None] * ref_vel, pin[..., None] * ref_acc
+        if lost.any():  # nobody heard: nothing to agree with, track the mission's target
+            pin = np.where(lost, 1.0, pin)
+            ff_vel, ff_acc = (np.where(lost[..., None], ref, ff) for ref, ff in ((ref_vel, ff_vel), (ref_acc, ff_acc)))
         if rates is not None:
             ff_vel, ff_acc = ff_vel + rates[0], ff_acc + offset_rate(rates[0], rate)
         if self.collision_avoidance is not None:
@@ -463,6 +509,7 @@ class ScriptedPolicy:
                          if sc.obs_mode.observes_readings else None)
         self._started = np.zeros(B, dtype=bool)
         self._unseen = np.zeros((B, self.n))  # seconds since each agent's seeker last measured
+        self._acquired = np.zeros((B, self.n), dtype=bool)  # has held an estimate or heard someone
         self._pinning = TopologySchedule(sc.topology, B)
         self._slot_age = np.full((B, self.n, self.n - 1), np.inf)  # the neighbour slots' ages a step ago
 

@@ -2,7 +2,7 @@
 
 Run ``python benchmarks/fault_table.py`` (about 10 minutes on one core; ``--quick``: one seed,
 4 episodes per case). For each case, B episodes of the default cooperative scenario
-(topology 1, ``measurement`` mode, random target maneuvers, 30 s) are flown by
+(topology 1, ``estimate`` mode, random target maneuvers, 30 s) are flown by
 :class:`~uav_pursuit_env.control.scripted.ScriptedPolicy` for each seed, and the mean distance to the
 formation slot over the last quarter of every episode is averaged over chasers and episodes.
 A case passes when that figure is within 2x of its fault-free reference (topology 1, or the
@@ -94,7 +94,8 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="one seed, 4 episodes per case")
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args()
-    seeds, batch = ([0], 4) if args.quick else ([0, 1, 2], 8)
+    batch = 4 if args.quick else 8
+    seeds = [0] if args.quick else [0, batch, 2 * batch]  # disjoint blocks: episode k of seed s is seed s + k
     results: dict[str, dict] = {}
     print(f"{len(seeds)} seeds x {batch} episodes per case; last-quarter distance to slot (m)\n")
     print("| fault | setting | distance (m) | fault-free (m) | ratio | pass (<= 2x) | terminations |")

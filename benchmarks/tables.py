@@ -310,8 +310,10 @@ TRACKING_ROWS = (
 ESTIMATION_ROWS = (
     ("3.2 white noise, ground seeker", ("thesis_3_2_white",)),
     ("3.2 white noise, onboard seeker", ("thesis_3_2_white_onboard",)),
+    ("3.2 onboard, 5-sigma standoff", ("thesis_3_2_white_onboard_standoff",)),
     ("3.3 colored noise", ("thesis_3_3_colored",)),
     ("3.4 range-dependent covariance (onboard)", ("thesis_3_4_range",)),
+    ("3.4 onboard, 5-sigma standoff", ("thesis_3_4_range_standoff",)),
     ("4.3 cooperative, fixed / switching", ("thesis_4_3_fixed", "thesis_4_3_switching")),
 )
 #: Seed blocks of the reproduce harness's Monte Carlo runs (``--seed 0, 1, ...``).
@@ -413,7 +415,7 @@ def block_spread(stats: Mapping[str, float], fmt: Callable[[float], str], scale:
 
 
 def render_target_estimation(results: Sequence[Mapping[str, Any]]) -> str:
-    """``benchmarks/target_estimation.py``'s figures: one row per packet-loss rate, chasers 0 / 1 / 2,
+    """``benchmarks/target_estimation.py``'s figures: one row per link case, chasers 0 / 1 / 2,
     each figure the mean ± std across the seed blocks, with the worst block's coverage."""
     rows = []
     for r in results:
@@ -427,17 +429,18 @@ def render_target_estimation(results: Sequence[Mapping[str, Any]]) -> str:
 
         worst = " / ".join(f"{100 * c['coverage']['worst']:.0f}" for c in chasers)
         distance = r["last_quarter_distance"]
-        rows.append([percent(r["loss"]), each("held", pct, 100.0), each("coverage", pct, 100.0), worst,
+        rows.append([r["links"], each("held", pct, 100.0), each("coverage", pct, 100.0), worst,
                      each("median_nees", lambda x: f"{x:.2f}"),
                      f"{block_spread(distance, lambda x: f'{x:.2f}')} (worst {distance['worst']:.2f})", str(r["repairs"])])
     first = results[0]
     lo, hi = first["band"]
-    header = ["packet loss", "held after 5 s (%)", "NEES coverage (%)", "worst block (%)", "median NEES",
+    header = ["links", "held (%)", "NEES coverage (%)", "worst block (%)", "median NEES",
               "scripted last-quarter dist (m)", "filter repairs"]
     blocks = len(first["blocks"])
     note = (f"`cooperative`, `estimate` mode, {blocks} seed blocks of {first['episodes']} episodes (the first the "
             f"evaluation table's); mean ± std across the blocks. Per chaser (0 / 1 / 2; only chaser 0 measures the "
-            f"target): the share of the steps after the first 5 s at which it holds a target estimate, the share at "
+            f"target): the share of the steps after the first 5 s (for the radio failure: of the 10 s after it) at "
+            f"which it holds a target estimate, the share at "
             f"which the episode-averaged NEES of that estimate (6 dof) lies in its two-sided 95 % chi-square band "
             f"({lo:.2f}..{hi:.2f}), the lowest such share of a block, and its median NEES.")
     return markdown_table(header, rows) + "\n\n" + note

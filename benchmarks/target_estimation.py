@@ -1,14 +1,17 @@
 """Target estimation on the default task: who holds an estimate, how consistent it is, and what the
 scripted policy makes of it.
 
-Run ``python benchmarks/target_estimation.py`` (about three minutes). For the ``cooperative`` task
+Run ``python benchmarks/target_estimation.py`` (about a minute). For the ``cooperative`` task
 in ``estimate`` mode (topology 1: only chaser 0 is pinned and measures; the others hold what
-fusion over the links gives them, docs/dissertation.md#fusion), fault-free and with 20 % i.i.d.
-packet loss, on ``--blocks`` seed blocks of ``--episodes`` episodes each (block ``b``: the episodes
-seeded ``10 000 + b * episodes`` on, the first block the evaluation table's, ``baselines.evaluate``),
-per chaser and block:
+fusion over the links gives them, docs/dissertation.md#fusion) -- fault-free, with 20 % i.i.d.
+packet loss, and with chaser 1's radio failing at 5 s (its estimate then predicts without
+information; the figures over the 10 s after the failure, docs/estimation.md#long-predictions) --
+on ``--blocks`` seed blocks of ``--episodes`` episodes each (block ``b``: the episodes seeded
+``10 000 + b * episodes`` on, the first block the evaluation table's, ``baselines.evaluate``), per
+chaser and block:
 
-* ``held``: the share of steps after the first 5 s at which each chaser holds a target estimate;
+* ``held``: the share of steps in the window (after the first 5 s) at which each chaser holds a
+  target estimate;
 * ``coverage``: the share of those steps at which the NEES of its ``[p, v]`` estimate (6 dof),
   averaged over the episodes, lies inside the two-sided 95 % chi-square band (and the median);
 * the scripted policy's mean distance to its slot over the last quarter of the episodes;
@@ -33,11 +36,22 @@ from uav_pursuit_env.world import PursuitWorld
 
 SETTLE = 5.0  # s
 SEED = 10_000  # the evaluation table's (baselines.episodes.TEST_SEED)
+#: The radio failure measured, and the window after it (s).
+RADIO_FAILURE = (1, 5.0)
+RADIO_WINDOW = 10.0
+#: (label, link faults, window (s)): the table's rows.
+CASES = (
+    ("fault-free", None, (SETTLE, None)),
+    ("20 % packet loss", LinkFaults(loss=0.2), (SETTLE, None)),
+    (f"chaser {RADIO_FAILURE[0]}'s radio fails at {RADIO_FAILURE[1]:g} s, the {RADIO_WINDOW:g} s after",
+     LinkFaults(radio_failures=(RADIO_FAILURE,)), (RADIO_FAILURE[1], RADIO_FAILURE[1] + RADIO_WINDOW)),
+)
 
 
-def measure(episodes: int, loss: float, seed: int = SEED) -> dict:
-    """One seed block: ``episodes`` episodes seeded ``seed`` on, with i.i.d. packet ``loss``."""
-    faults = FaultConfig(links=LinkFaults(loss=loss)) if loss else None
+def measure(episodes: int, links: LinkFaults | None, window: tuple[float, float | None], seed: int = SEED) -> dict:
+    """One seed block: ``episodes`` episodes seeded ``seed`` on, with ``links`` faults; the
+    estimation figures over ``window`` (s; ``None``: to the end)."""
+    faults = FaultConfig(links=links) if links is not None else None
     sc = make_scenario("cooperative", obs_mode="estimate", faults=faults)
     world = PursuitWorld(sc, episodes)
     world.seed(seed)
@@ -48,8 +62,8 @@ def measure(episodes: int, loss: float, seed: int = SEED) -> dict:
         nees.append(info.target_nees.copy())
         held.append(world.filters.target_started.copy())
         distance.append(info.distance_to_slot.copy())
-    first = int(round(SETTLE / sc.dt))
-    nees, held, distance = np.array(nees)[first:], np.array(held)[first:], np.array(distance)
+    first, last = (None if w is None else int(round(w / sc.dt)) for w in window)
+    nees, held, distance = np.array(nees)[first:last], np.array(held)[first:last], np.array(distance)
     lo, hi = chi2_band(6, episodes)
     chasers = []
     for i in range(sc.n_chasers):
@@ -58,7 +72,7 @@ def measure(episodes: int, loss: float, seed: int = SEED) -> dict:
                         "coverage": float(np.mean((avg >= lo) & (avg <= hi))),
                         "above": float(np.mean(avg > hi)), "median_nees": float(np.nanmedian(avg))})
     quarter = distance[3 * len(distance) // 4 :]
-    return {"loss": loss, "episodes": episodes, "seed": seed, "band": [lo, hi], "chasers": chasers,
+    return {"episodes": episodes, "seed": seed, "window": list(window), "band": [lo, hi], "chasers": chasers,
             "last_quarter_distance": float(quarter.mean()), "repairs": int(world.filters.repairs)}
 
 
@@ -88,13 +102,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = p.parse_args(argv)
     results = []
-    for loss in (0.0, 0.2):
-        blocks = [measure(args.episodes, loss, SEED + b * args.episodes) for b in range(args.blocks)]
-        results.append({"loss": loss, "episodes": args.episodes, "band": blocks[0]["band"], "blocks": blocks,
+    for label, links, window in CASES:
+        blocks = [measure(args.episodes, links, window, SEED + b * args.episodes) for b in range(args.blocks)]
+        results.append({"links": label, "episodes": args.episodes, "band": blocks[0]["band"], "blocks": blocks,
                         **across_blocks(blocks)})
     for r in results:
         print(f"\ncooperative, estimate mode, {len(r['blocks'])} blocks of {r['episodes']} episodes, "
-              f"{100 * r['loss']:.0f} % packet loss (NEES band {r['band'][0]:.2f}..{r['band'][1]:.2f}):")
+              f"{r['links']} (NEES band {r['band'][0]:.2f}..{r['band'][1]:.2f}):")
         print("  block | chaser | held after 5 s | NEES coverage | above | median NEES")
         for b in r["blocks"]:
             for i, c in enumerate(b["chasers"]):

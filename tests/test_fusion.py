@@ -105,9 +105,10 @@ def _default_task_block(block: int) -> dict:
     from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from benchmarks.target_estimation import SEED, measure
+    from benchmarks.target_estimation import CASES, SEED, measure
 
-    return measure(20, 0.0, SEED + 20 * block)
+    _, links, window = CASES[0]  # fault-free
+    return measure(20, links, window, SEED + 20 * block)
 
 
 def _assert_consistent(result: dict) -> None:

@@ -31,7 +31,7 @@ def _finite_numbers(tree):
 def test_every_preset_runs_writes_figures_and_finite_numbers(name, tmp_path):
     res = rp.run_case(name, runs=2, out=tmp_path, seed=1, steps=SHORT)
     expected = {"trajectory", "position_errors", "speed_angle_errors"}
-    sc = make_scenario(name)
+    sc = rp.CASES[name].scenario
     if sc.obs_mode == "measurement":
         expected |= {"target_estimation", "own_estimation", "nees", "pcrb"}
         if sc.n_chasers == 1:
@@ -203,8 +203,11 @@ def test_the_default_filter_is_consistent_over_monte_carlo_runs():
 #: docs/results_thesis/results.md); a strict xfail, so an improvement shows up.
 CONSISTENT = {"thesis_3_2_white": None,
               "thesis_3_2_white_onboard": "the chaser flies within a metre of the target, below the range noise",
+              "thesis_3_2_white_onboard_standoff": None,
               "thesis_3_3_colored": "slightly over-confident with purely colored seeker noise (median NEES 6.05-6.39 over three blocks)",
               "thesis_3_4_range": "the chaser flies within a metre of the target, below the range noise",
+              "thesis_3_4_range_standoff": "over-confident across the line of sight with Section 3.4's precise angles "
+                                           "and large process noise (75 % on this block, median NEES 6.66)",
               "thesis_4_3_fixed": "per chaser 88-89 %: the run-averaged NEES swings with the geometry all runs share",
               "thesis_4_3_switching": "per chaser 89 %: the run-averaged NEES swings with the geometry all runs "
                                       "share"}

@@ -202,12 +202,12 @@ def test_the_target_estimation_table():
 
     chaser = {"held": stats(1.0, 0.0, 1.0), "coverage": stats(0.93, 0.021, 0.91), "above": stats(0.02, 0.01, 0.03),
               "median_nees": stats(6.1, 0.05, 6.2)}
-    results = [{"loss": loss, "episodes": 20, "band": [5.08, 7.0], "blocks": [{}, {}, {}], "chasers": [chaser] * 3,
-                "last_quarter_distance": stats(0.391, 0.02, 0.42), "repairs": 0} for loss in (0.0, 0.2)]
+    results = [{"links": links, "episodes": 20, "band": [5.08, 7.0], "blocks": [{}, {}, {}], "chasers": [chaser] * 3,
+                "last_quarter_distance": stats(0.391, 0.02, 0.42), "repairs": 0} for links in ("fault-free", "20 % loss")]
     table = tables.render_target_estimation(results)
     row = ["100 ± 0 / 100 ± 0 / 100 ± 0", "93 ± 2 / 93 ± 2 / 93 ± 2", "91 / 91 / 91",
            "6.10 ± 0.05 / 6.10 ± 0.05 / 6.10 ± 0.05", "0.39 ± 0.02 (worst 0.42)", "0"]
-    assert rows(table) == [["0 %", *row], ["20 %", *row]]
+    assert rows(table) == [["fault-free", *row], ["20 % loss", *row]]
     assert "3 seed blocks of 20 episodes" in table and "(5.08..7.00)" in table
 
 

@@ -55,7 +55,7 @@ from typing import Any
 import numpy as np
 
 from ..checks import atomic_path, atomic_write, output_dir, positive_int
-from ..control.config import ControllerConfig, controller_for
+from ..control.config import STANDOFF_SIGMAS, ControllerConfig, controller_for, seeker_standoff
 from ..control.scripted import ScriptedPolicy
 from ..estimation.consistency import chi2_band, nees, standard_deviations
 from ..estimation.derivative import DerivativeFilter
@@ -93,7 +93,9 @@ class CaseInfo:
     the run from the dissertation's stated estimates), checked by the tests. The thesis states no
     numbers (only UUB): the perfect-information bounds follow from the measured sampled-data
     floor, the estimation ones (20 m) are set after measuring and are loose.
-    ``variants``: controller variants to run.
+    ``variants``: controller variants to run. ``preset``: the scenario preset (default: ``name``);
+    ``standoff_sigmas``: fly the preset with the controller's onboard standoff at that many range
+    sigmas (:func:`~uav_pursuit_env.control.config.seeker_standoff`), a case beside the literal one.
     """
 
     name: str
@@ -101,10 +103,16 @@ class CaseInfo:
     title: str
     variants: tuple[str, ...] = ("improved",)
     bound: float | None = None
+    preset: str | None = None
+    standoff_sigmas: float | None = None
+
+    @property
+    def preset_name(self) -> str:
+        return self.preset or self.name
 
     @property
     def scenario(self) -> Scenario:
-        return make_scenario(self.name)
+        return make_scenario(self.preset_name)
 
     @property
     def estimation(self) -> bool:
@@ -112,7 +120,15 @@ class CaseInfo:
 
     @property
     def monte_carlo(self) -> bool:
-        return self.name in THESIS_PRIORS
+        return self.preset_name in THESIS_PRIORS
+
+    def controller(self, variant: str) -> ControllerConfig:
+        """The controller of ``variant`` (:func:`variant_controller`), with the case's standoff."""
+        scenario = self.scenario
+        ctrl = variant_controller(scenario, variant)
+        if self.standoff_sigmas is None:
+            return ctrl
+        return dataclasses.replace(ctrl, standoff=seeker_standoff(scenario, self.standoff_sigmas))
 
 
 _COOP = ("literal", "eq47", "improved")
@@ -124,8 +140,12 @@ CASES: dict[str, CaseInfo] = {c.name: c for c in (
     CaseInfo("thesis_3_1_helix", "3.1", "Helical target (Fig. 3.14)", bound=1e-3),
     CaseInfo("thesis_3_2_white", "3.2", "EKF-based tracking, white noise, ground seeker"),
     CaseInfo("thesis_3_2_white_onboard", "3.2", "EKF-based tracking, white noise, onboard seeker"),
+    CaseInfo("thesis_3_2_white_onboard_standoff", "3.2", "onboard seeker, chaser at a 5-sigma range standoff",
+             preset="thesis_3_2_white_onboard", standoff_sigmas=STANDOFF_SIGMAS),
     CaseInfo("thesis_3_3_colored", "3.3", "EKF-based tracking, colored noise"),
     CaseInfo("thesis_3_4_range", "3.4", "EKF-based tracking, range-dependent seeker variance"),
+    CaseInfo("thesis_3_4_range_standoff", "3.4", "range-dependent variance, chaser at a 5-sigma range standoff",
+             preset="thesis_3_4_range", standoff_sigmas=STANDOFF_SIGMAS),
     CaseInfo("thesis_4_2_topology1", "4.2", "Topology 1, 3 UAVs", _COOP, bound=0.05),
     CaseInfo("thesis_4_2_topology2", "4.2", "Topology 2, 4 UAVs", _COOP, bound=0.05),
     CaseInfo("thesis_4_2_switching3", "4.2", "Switching topology, 3 UAVs", _COOP, bound=0.05),
@@ -133,7 +153,7 @@ CASES: dict[str, CaseInfo] = {c.name: c for c in (
     CaseInfo("thesis_4_3_fixed", "4.3", "EKF-based cooperative tracking, fixed topology", _COOP, bound=20.0),
     CaseInfo("thesis_4_3_switching", "4.3", "EKF-based cooperative tracking, switching topology", _COOP, bound=20.0),
 )}
-assert set(CASES) == {f.__name__ for f in THESIS_CASES}, "every thesis preset needs a CaseInfo"
+assert {c.preset_name for c in CASES.values()} == {f.__name__ for f in THESIS_CASES}, "every thesis preset needs a CaseInfo"
 
 VARIANT_LABELS = {
     "improved": "improved (distributed target estimate)",
@@ -618,10 +638,10 @@ def run_case(name: str, runs: int, out: str | os.PathLike, seed: int = 0, steps:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     base = info.scenario
-    prior = THESIS_PRIORS.get(name)
+    prior = THESIS_PRIORS.get(info.preset_name)
     batch = runs + 1 if info.monte_carlo else 1
-    traces = {v: simulate(base, batch, case_seed(seed, name), prior, steps, variant_controller(base, v))
-              for v in info.variants}
+    case = case_seed(seed, info.preset_name)  # a variant case flies its preset's episodes
+    traces = {v: simulate(base, batch, case, prior, steps, info.controller(v)) for v in info.variants}
     main_trace = traces["improved"]
     result: dict[str, Any] = {"section": info.section, "title": info.title, "description": base.description,
                               "bound": info.bound, "variants": {}, "figures": []}
@@ -643,8 +663,7 @@ def run_case(name: str, runs: int, out: str | os.PathLike, seed: int = 0, steps:
     if base.noise.seeker is NoiseKind.RANGE and base.obs_mode.takes_readings:
         figs.append(fig_variance(main_trace, base, info, out / f"{name}_measurement_variance.png"))
     if main_trace.target_est is not None and prior is not None:
-        literal = simulate(base, batch, case_seed(seed, name), prior, steps, variant_controller(base, "improved"),
-                           target_filter="literal")
+        literal = simulate(base, batch, case, prior, steps, info.controller("improved"), target_filter="literal")
         result["filters"] = {"cartesian": result["variants"]["improved"], "literal": case_metrics(literal, info.monte_carlo)}
         result["pcrb"] = _bound_metrics(base, prior, {"cartesian": main_trace, "literal": literal}, info.monte_carlo)
         figs.append(fig_bound(result["pcrb"], main_trace.t, info, out / f"{name}_pcrb.png"))

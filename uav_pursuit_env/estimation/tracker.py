@@ -190,26 +190,28 @@ class TargetTracker:
         return self._range_noise.variance(r)[..., :, None] * np.eye(3)
 
     @staticmethod
-    def _conversion_jacobian(z: np.ndarray, angle_var: np.ndarray, range_var: np.ndarray, predicted: np.ndarray,
-                             S_prior: np.ndarray) -> np.ndarray:
-        """``J`` of the converted measurement's covariance ``J R J^T`` (docs/dissertation.md#converted-measurement),
-        evaluated at a direction and range that are not the reading's own: at the reading's angles the
-        covariance would correlate with the reading's error (the cross-range innovation times the
-        covariance's along-range coupling has a sign that never changes) and bias the range short.
-        The direction is the reading's (angle noise ``angle_var``) and the prediction's, weighted by
-        their precisions; the range ``sqrt(max(r_measured^2, r_predicted^2) + sigma_r^2)``, an upper
-        estimate of ``E[r^2]`` that a confident small predicted range cannot shrink (that feedback
-        collapses the estimate onto the chaser)."""
+    def _converted_covariance(R: np.ndarray, predicted: np.ndarray, S_prior: np.ndarray) -> np.ndarray:
+        """``J R J^T`` of the converted measurement (docs/dissertation.md#converted-measurement), conditioned
+        on the prediction, not on the reading: a covariance oriented along the reading's own line of
+        sight correlates with the reading's angle error (the cross-range innovation times the
+        covariance's along-range coupling has a sign that never changes) and biases the range short,
+        by a fifth of a range sigma at five sigmas of range (Section 3.4's case). So the orientation is
+        the predicted line of sight ``u``, and its uncertainty -- the prediction's angular variance
+        ``s^2`` per axis -- is averaged in: the range noise leaks across the line of sight as
+        ``(sigma_r^2 - r^2 sigma_angle^2) s^2 (I - u u^T)``. The angle columns scale with the range
+        the reading's angles are multiplied by, ``r_measured``, whose mean square given the
+        prediction is ``r^2 = |predicted|^2 + tr S_prior + sigma_r^2``: the reading's own range would
+        correlate the cross-range variance with the reading's range error."""
+        range_var, angle_var = R[..., 0, 0], 0.5 * (R[..., 1, 1] + R[..., 2, 2])
         r_pred = np.linalg.norm(predicted, axis=-1)
-        u_pred = predicted / np.maximum(r_pred, 1e-9)[..., None]
-        u_meas = seeker_h_inverse(np.concatenate((np.ones(z.shape[:-1] + (1,)), z[..., 1:]), axis=-1))
-        along = np.einsum("...i,...ij,...j->...", u_pred, S_prior, u_pred)
-        cross = np.maximum(np.trace(S_prior, axis1=-2, axis2=-1) - along, 0.0) / (2.0 * np.maximum(r_pred, 1e-9) ** 2)
-        w = (angle_var / (angle_var + cross))[..., None]  # the prediction's weight
-        direction = w * u_pred + (1.0 - w) * u_meas
-        r_eff = np.sqrt(np.maximum(z[..., RANGE] ** 2, r_pred**2) + range_var)
-        _, J = converted_measurement(np.concatenate((r_eff[..., None], seeker_h(direction)[..., 1:]), axis=-1))
-        return J
+        u = predicted / np.maximum(r_pred, 1e-9)[..., None]
+        total = np.trace(S_prior, axis1=-2, axis2=-1)
+        along = np.einsum("...i,...ij,...j->...", u, S_prior, u)
+        spread = np.maximum(total - along, 0.0) / (2.0 * np.maximum(r_pred, 1e-9) ** 2)
+        r_eff = np.sqrt(r_pred**2 + total + range_var)
+        _, J = converted_measurement(np.concatenate((r_eff[..., None], seeker_h(u)[..., 1:]), axis=-1))
+        leak = np.maximum(range_var - r_eff**2 * angle_var, 0.0) * spread
+        return J @ R @ np.swapaxes(J, -1, -2) + leak[..., None, None] * (np.eye(3) - u[..., :, None] * u[..., None, :])
 
     # -- lifecycle ---------------------------------------------------------------------------
     def reset(self, idx: np.ndarray) -> None:
@@ -351,17 +353,15 @@ class TargetTracker:
         relative = x[..., TRACK_POSITION] - sensor
         R = self._seeker_covariance(z, np.linalg.norm(relative, axis=-1))
         k = TRACK_DIM
-        if self.colored:  # the reading is h + zeta exactly: linearise at the prediction
-            _, J = converted_measurement(seeker_h(relative))
-        else:
-            J = self._conversion_jacobian(z, 0.5 * (R[..., 1, 1] + R[..., 2, 2]), R[..., 0, 0], relative,
-                                          self._relative_covariance(P, C, Po))
         H = np.zeros(x.shape[:-1] + (3, self.dim))
         H[..., :, TRACK_POSITION] = np.eye(3)
-        if self.colored:
+        if self.colored:  # the reading is h + zeta exactly: linearise at the prediction
+            _, J = converted_measurement(seeker_h(relative))
             H[..., :, k:] = J
-        y = seeker_h_inverse(z) - (relative + (np.einsum("...ij,...j->...i", J, x[..., k:]) if self.colored else 0.0))
-        return self._linear_update(x, P, C, Po, y, H, J @ R @ np.swapaxes(J, -1, -2))
+            y = seeker_h_inverse(z) - (relative + np.einsum("...ij,...j->...i", J, x[..., k:]))
+            return self._linear_update(x, P, C, Po, y, H, J @ R @ np.swapaxes(J, -1, -2))
+        Rm = self._converted_covariance(R, relative, self._relative_covariance(P, C, Po))
+        return self._linear_update(x, P, C, Po, seeker_h_inverse(z) - relative, H, Rm)
 
     @staticmethod
     def _relative_covariance(P: np.ndarray, C: np.ndarray | None, Po: np.ndarray | None) -> np.ndarray:

@@ -481,6 +481,30 @@ def test_a_chaser_out_of_radio_range_of_everyone_rendezvouses_and_acquires():
     assert np.mean(d[-150:]) < 1.0, np.mean(d[-150:])
 
 
+def test_a_team_whose_only_seeker_starts_out_of_range_flies_to_the_mission_target_and_acquires():
+    """Chaser 0, the only one that measures, starts 80 m from the target with a 60 m seeker: nobody
+    holds an estimate, so the team flies to its slots about the mission's nominal target until the
+    seeker sees it, then tracks."""
+    base = make_scenario("cooperative")
+    chasers = ((-80.0, 0.0, 150.0, 12.0, 0.0, 0.0), *base.initial.chasers[1:])
+    scenario = make_scenario("cooperative", initial=type(base.initial)(base.initial.target, chasers),
+                             faults=sensors(max_range=60.0))
+    world = PursuitWorld(scenario, 4)
+    world.seed(3)
+    policy = ScriptedPolicy(scenario)
+    obs = world.reset()
+    assert np.all(np.linalg.norm(world.chasers[:, 0, :3] - world.target[:, :3], axis=-1) > 60.0)
+    mask = policy.layout.target.start("mask")
+    held, d = [], []
+    for _ in range(scenario.max_steps):
+        obs, _, terminated, _, info = world.step(policy.act_batch(obs))
+        held.append(policy.layout.split(obs)[1][..., mask] > 0.5)
+        d.append(info.distance_to_slot)
+    assert not terminated.any()
+    assert not held[0].any() and held[-1].all()
+    assert np.mean(d[-150:]) < 1.0, np.mean(d[-150:])
+
+
 def target_rms(scenario, seed=1, batch=4, **policy_kw):
     world = PursuitWorld(scenario, batch)
     world.seed(seed)

@@ -39,12 +39,14 @@ what is left:
   otherwise); an agent without a target estimate acts as unpinned, and a pinned agent whose
   seeker has seen nothing for :data:`REACQUIRE_AFTER` seconds (field of view, range) flies at its
   target estimate instead of its slot until it measures again;
-* acquisition -- an agent that has neither held a target estimate nor heard a neighbour since its
-  episode began (it starts out of radio range of everyone, ``LinkFaults.comm_range``) has nothing
-  to agree with and nothing to track: it flies to its slot about the mission's target, the
-  scenario's nominal initial target state dead-reckoned at constant velocity (the briefing a real
-  team would fly on), which brings it towards the team; from its first packet or estimate on it
-  flies the law above;
+* acquisition -- an agent that has not held a target estimate since its episode began (with
+  fusion nobody in its reach has one: the measuring chaser starts beyond its seeker's range, or the
+  agent out of radio range of everyone, ``LinkFaults.comm_range``; without fusion, where unpinned
+  agents follow their neighbours, only while it hears nobody either) has nothing to track: it flies
+  to its slot about the mission's target, the scenario's nominal initial target state
+  dead-reckoned at constant velocity (the briefing a real team would fly on), which brings the
+  seeker towards the target and the agent towards the team; from its first estimate (or packet,
+  without fusion) on it flies the law above;
 * collision avoidance (``collision_avoidance = R``, off by default) -- a repulsive velocity
   ``k (R - d_ij) (p_i - p_j) / d_ij`` from every heard neighbour closer than ``R`` is added to the
   position loop's feedforward (Eq. 4.7's ``u_i``), ``k = avoidance_gain``.
@@ -397,11 +399,13 @@ class ScriptedPolicy:
         return heading, np.where(known, turn_rate(vel, acc), 0.0)
 
     def _lost(self, r: _Reading, pinned: np.ndarray) -> np.ndarray:
-        """Agents ``(B, N)`` that have neither held a target estimate nor heard a neighbour since
-        their episode began (out of radio range of everyone from the start): they fly to their
-        slot about :meth:`_mission_target` until they acquire either."""
-        heard = np.any(r.neighbors[..., self.layout.neighbor.start("mask")] > 0.5, axis=-1)
-        self._acquired = np.where(r.fresh[:, None], False, self._acquired) | pinned | heard
+        """Agents ``(B, N)`` that have not held a target estimate since their episode began -- with
+        fusion, whoever holds one shares it, so nobody in reach has -- and, in the thesis's flow
+        (no fusion: unpinned agents never hold one and follow their neighbours), have heard no
+        neighbour either: they fly to their slot about :meth:`_mission_target` until then."""
+        self._acquired = np.where(r.fresh[:, None], False, self._acquired) | pinned
+        if not self.fuses:
+            self._acquired |= np.any(r.neighbors[..., self.layout.neighbor.start("mask")] > 0.5, axis=-1)
         return ~self._acquired
 
     def _mission_target(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

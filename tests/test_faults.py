@@ -456,44 +456,17 @@ def test_switching_graphs_with_a_spanning_tree_union_still_converge_under_loss()
     assert lossy < 2.0 * free and start > 10 * lossy, (lossy, free, start)
 
 
-def test_a_chaser_out_of_radio_range_of_everyone_rendezvouses_and_acquires():
-    """Chaser 2 starts 80 m or more from both others with 60 m links: it hears no one and holds no
-    estimate, flies to its slot about the mission's nominal target, comes into range, fuses the
-    team's estimate and ends at its slot."""
+def _acquisition(chasers, faults, starts_apart):
+    """Fly the cooperative task from the nominal ``chasers`` with ``faults``: which chasers ``(B, N)``
+    held a target estimate after the first step and after the last, and the mean distance to slot
+    of the last 150 steps (``starts_apart(world)`` checks the start)."""
     base = make_scenario("cooperative")
-    chasers = (*base.initial.chasers[:2], (-40.0, -60.0, 160.0, 12.0, 0.0, 0.0))
-    scenario = make_scenario("cooperative", initial=type(base.initial)(base.initial.target, chasers),
-                             faults=links(comm_range=60.0))
+    scenario = make_scenario("cooperative", initial=type(base.initial)(base.initial.target, chasers), faults=faults)
     world = PursuitWorld(scenario, 4)
     world.seed(3)
     policy = ScriptedPolicy(scenario)
     obs = world.reset()
-    gaps = np.linalg.norm(world.chasers[:, 2, None, :3] - world.chasers[:, :2, :3], axis=-1)
-    assert gaps.min() > 60.0
-    mask = policy.layout.target.start("mask")
-    held, d = [], []
-    for _ in range(scenario.max_steps):
-        obs, _, terminated, _, info = world.step(policy.act_batch(obs))
-        held.append(policy.layout.split(obs)[1][:, 2, mask] > 0.5)
-        d.append(info.distance_to_slot[:, 2])
-    assert not terminated.any()
-    assert not held[0].any() and held[-1].all()
-    assert np.mean(d[-150:]) < 1.0, np.mean(d[-150:])
-
-
-def test_a_team_whose_only_seeker_starts_out_of_range_flies_to_the_mission_target_and_acquires():
-    """Chaser 0, the only one that measures, starts 80 m from the target with a 60 m seeker: nobody
-    holds an estimate, so the team flies to its slots about the mission's nominal target until the
-    seeker sees it, then tracks."""
-    base = make_scenario("cooperative")
-    chasers = ((-80.0, 0.0, 150.0, 12.0, 0.0, 0.0), *base.initial.chasers[1:])
-    scenario = make_scenario("cooperative", initial=type(base.initial)(base.initial.target, chasers),
-                             faults=sensors(max_range=60.0))
-    world = PursuitWorld(scenario, 4)
-    world.seed(3)
-    policy = ScriptedPolicy(scenario)
-    obs = world.reset()
-    assert np.all(np.linalg.norm(world.chasers[:, 0, :3] - world.target[:, :3], axis=-1) > 60.0)
+    assert starts_apart(world)
     mask = policy.layout.target.start("mask")
     held, d = [], []
     for _ in range(scenario.max_steps):
@@ -501,8 +474,27 @@ def test_a_team_whose_only_seeker_starts_out_of_range_flies_to_the_mission_targe
         held.append(policy.layout.split(obs)[1][..., mask] > 0.5)
         d.append(info.distance_to_slot)
     assert not terminated.any()
-    assert not held[0].any() and held[-1].all()
-    assert np.mean(d[-150:]) < 1.0, np.mean(d[-150:])
+    return held[0], held[-1], float(np.mean(d[-150:]))
+
+
+def test_a_chaser_out_of_radio_range_of_everyone_rendezvouses_and_acquires():
+    """Chaser 2 starts 80 m or more from both others with 60 m links: it hears no one and holds no
+    estimate, flies to its slot about the mission's nominal target, comes into range, fuses the
+    team's estimate and ends at its slot."""
+    chasers = (*make_scenario("cooperative").initial.chasers[:2], (-40.0, -60.0, 160.0, 12.0, 0.0, 0.0))
+    first, last, distance = _acquisition(chasers, links(comm_range=60.0), lambda w: np.linalg.norm(
+        w.chasers[:, 2, None, :3] - w.chasers[:, :2, :3], axis=-1).min() > 60.0)
+    assert not first[:, 2].any() and last.all() and distance < 1.0, distance
+
+
+def test_a_team_whose_only_seeker_starts_out_of_range_flies_to_the_mission_target_and_acquires():
+    """Chaser 0, the only one that measures, starts 80 m from the target with a 60 m seeker: nobody
+    holds an estimate, so the team flies to its slots about the mission's nominal target until the
+    seeker sees it, then tracks."""
+    chasers = ((-80.0, 0.0, 150.0, 12.0, 0.0, 0.0), *make_scenario("cooperative").initial.chasers[1:])
+    first, last, distance = _acquisition(chasers, sensors(max_range=60.0), lambda w: np.all(np.linalg.norm(
+        w.chasers[:, 0, :3] - w.target[:, :3], axis=-1) > 60.0))
+    assert not first.any() and last.all() and distance < 1.0, distance
 
 
 def target_rms(scenario, seed=1, batch=4, **policy_kw):

@@ -261,6 +261,24 @@ def test_a_tiny_run_trains_saves_reloads_and_is_refused_as_the_other_algorithm(t
         torchrl_learner.load_policy(final, scenario=make_scenario("cooperative", obs_mode="estimate"))
 
 
+def test_mappo_on_the_teams_features_trains_without_the_env_state_and_restores_its_critic(tmp_path):
+    from baselines.learners import torchrl as torchrl_learner
+
+    result = tiny_run("mappo", tmp_path / "team", hyperparameters={**TINY_HP, "critic_input": "team"})
+    payload, config = torchrl_learner.read_checkpoint(result["checkpoint"])
+    assert config.hyperparameters["critic_input"] == "team" and config.obs_norm["state"] is None
+    env = torchrl_learner.make_env(config, 2, seed=0)
+    assert "state" not in env.observation_spec.keys()
+    modules = torchrl_learner.restore_modules(payload, config)
+    assert isinstance(modules.critic_net, torchrl_learner.TeamCritic)
+    values = modules.critic(env.reset()).get(("chasers", "state_value"))
+    assert values.shape == (2, 3, 1) and torch.isfinite(values).all()
+    with pytest.raises(ValueError, match="critic_input"):
+        torchrl_learner.check_hyperparameters("mappo", {"critic_input": "truth"})
+    with pytest.raises(ValueError, match="unknown hyperparameter"):
+        torchrl_learner.check_hyperparameters("ippo", {"critic_input": "team"})
+
+
 def test_the_same_seed_trains_the_same_policy(tiny_runs, tmp_path):
     again = tiny_run("ippo", tmp_path / "again")
     obs = PursuitWorld(make_scenario("cooperative", **TINY), 5).reset()

@@ -8,9 +8,11 @@ input is :func:`baselines.features.egocentric_features` of the env's float obser
 transform, :class:`EgocentricFeatures`, writes them to ``("chasers", "features")``), normalised
 by running statistics (:class:`RunningNorm`, part of the network and saved with it). The critics:
 
-* ``mappo`` -- centralised: one value per agent from the env's global ``"state"``, the agent's own
-  features and its one-hot index (the agent-specific global state), a network shared over the
-  agents (:class:`StateCritic`);
+* ``mappo`` -- centralised: one value per agent, a network shared over the agents, from an
+  agent-specific global state (Yu et al. 2022): the agent's own features and one-hot index with,
+  by ``critic_input``, the env's global ``"state"`` (every vehicle's truth, :class:`StateCritic`)
+  or every agent's features (``"team"``, :class:`TeamCritic`, the concatenated observations of the
+  reference implementation's particle tasks);
 * ``ippo`` -- decentralised: one value per agent from its own normalised features.
 
 Training is TorchRL's: a :class:`~torchrl.collectors.Collector` over the env (auto-reset through
@@ -99,6 +101,8 @@ DEFAULT_OVERRIDES = {"obs_mode": ObsMode.ESTIMATE.value}
 CHECKPOINT_FORMAT = 1
 CHECKPOINT_KIND = "uav_pursuit_env/torchrl-ppo"
 LR_SCHEDULES = ("constant", "linear")
+#: What MAPPO's centralised critic reads beside the agent's own features (:func:`default_hyperparameters`).
+CRITIC_INPUTS = ("state", "team")
 FEATURES_KEY = (GROUP, "features")
 TRAIN_REWARD_KEY = (GROUP, "train_reward")
 
@@ -118,7 +122,9 @@ def default_hyperparameters(algo: str = "mappo") -> dict[str, Any]:
     exploration ``log_std_init`` (flight path, course, messages) and ``speed_log_std`` (speed,
     wide: see :func:`baselines.learners.sb3.default_hyperparameters`); training-only reward ``shaping``
     (``"log"`` or ``"none"``) with ``shaping_scale``; ``normalize_reward`` (divide by the running
-    std of the discounted return) and ``clip_obs`` (of the normalised inputs).
+    std of the discounted return) and ``clip_obs`` (of the normalised inputs). MAPPO only:
+    ``critic_input``, ``"state"`` (the env's global state, :class:`StateCritic`) or ``"team"`` (every
+    agent's features, :class:`TeamCritic`).
 
     They follow the tuned SB3 PPO (about 24k agent samples per iteration, 10 epochs, minibatches of
     about 1.5k agent samples, the same learning rate, clipping, GAE, network width, exploration
@@ -126,7 +132,8 @@ def default_hyperparameters(algo: str = "mappo") -> dict[str, Any]:
     under a constant rate late in a run, and a quieter policy tracks its slot more closely.
     """
     choice("algo", algo, ALGORITHMS)
-    return {"rollout_steps": 256, "epochs": 10, "minibatch_frames": 512, "lr": 5e-4, "lr_schedule": "linear",
+    centralised = {"critic_input": "state"} if algo == "mappo" else {}
+    return {**centralised, "rollout_steps": 256, "epochs": 10, "minibatch_frames": 512, "lr": 5e-4, "lr_schedule": "linear",
             "gamma": 0.99, "gae_lambda": 0.95, "clip_epsilon": 0.2, "entropy_coeff": 0.0, "critic_coeff": 0.5,
             "max_grad_norm": 0.5, "net_arch": [128, 128], "log_std_init": -1.5, "speed_log_std": -0.5,
             "shaping": "log", "shaping_scale": 1.0, "normalize_reward": True, "clip_obs": CLIP}
@@ -171,6 +178,8 @@ def check_hyperparameters(algo: str, overrides: Mapping[str, Any] | None) -> dic
     hp["net_arch"] = list(arch)
     choice("hyperparameter shaping", hp["shaping"], SHAPINGS)
     choice("hyperparameter lr_schedule", hp["lr_schedule"], LR_SCHEDULES)
+    if "critic_input" in hp:
+        choice("hyperparameter critic_input", hp["critic_input"], CRITIC_INPUTS)
     if not isinstance(hp["normalize_reward"], bool):
         raise TypeError(f"hyperparameter normalize_reward must be True or False, got {hp['normalize_reward']!r}")
     return hp
@@ -194,6 +203,11 @@ def make_config(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides
     overrides = DEFAULT_OVERRIDES if overrides is None else overrides
     config = PolicyConfig.create(algo, scenario, overrides, train=train, versions=_versions())
     return dataclasses.replace(config, hyperparameters=check_hyperparameters(algo, hyperparameters))
+
+
+def reads_state(algo: str, hyperparameters: Mapping[str, Any]) -> bool:
+    """Whether ``algo``'s critic reads the env's global ``"state"`` (MAPPO with ``critic_input="state"``)."""
+    return algo == "mappo" and hyperparameters.get("critic_input", "state") == "state"
 
 
 def check_state_available(algo: str, env: Any) -> None:
@@ -287,6 +301,28 @@ class StateCritic(nn.Module):
         return self.mlp(torch.cat((s, self.features_norm(features), ids), dim=-1))
 
 
+class TeamCritic(nn.Module):
+    """MAPPO's centralised critic on the team's observations: ``V_i = MLP(norm(features_i),
+    norm(features_1), ..., norm(features_N), onehot(i))``, one network for all agents. Every agent's
+    egocentric features (its slot error, its neighbours, its estimate of the target) in the same
+    normalised units the actors read, where the env's state holds absolute positions in which a slot
+    error of centimetres is a difference of two numbers of hundreds of metres."""
+
+    def __init__(self, n_features: int, n_agents: int, net_arch: Sequence[int], clip: float) -> None:
+        super().__init__()
+        self.n_agents = n_agents
+        self.features_norm = RunningNorm(n_features, clip)
+        self.mlp = orthogonal_init(MLP(in_features=(n_agents + 1) * n_features + n_agents, out_features=1,
+                                       num_cells=list(net_arch), activation_class=nn.Tanh), 1.0)
+        self.register_buffer("ids", torch.eye(n_agents))
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        own = self.features_norm(features)
+        lead = own.shape[:-2]
+        team = own.reshape(*lead, 1, -1).expand(*lead, self.n_agents, own.shape[-2] * own.shape[-1])
+        return self.mlp(torch.cat((own, team, self.ids.expand(*lead, self.n_agents, self.n_agents)), dim=-1))
+
+
 @torch.no_grad()
 def orthogonal_init(net: nn.Module, output_gain: float) -> nn.Module:
     """Orthogonal weights (gain sqrt 2 on the hidden layers, ``output_gain`` on the last), zero biases:
@@ -316,14 +352,19 @@ class Modules:
     def feature_norms(self) -> list[RunningNorm]:
         return [self.actor_net[0], self.critic_net[0] if self.algo == "ippo" else self.critic_net.features_norm]
 
+    @property
+    def reads_state(self) -> bool:
+        """The critic reads the env's global state (:class:`StateCritic`)."""
+        return isinstance(self.critic_net, StateCritic)
+
     def update_normalisers(self, data: TensorDictBase) -> None:
         for norm in self.feature_norms:
             norm.update(data.get(FEATURES_KEY))
-        if self.algo == "mappo":
+        if self.reads_state:
             self.critic_net.norm.update(data.get("state"))
 
     def obs_norm(self) -> dict[str, Any]:
-        state = self.critic_net.norm.statistics() if self.algo == "mappo" else None
+        state = self.critic_net.norm.statistics() if self.reads_state else None
         return {"features": self.actor_net[0].statistics(), "state": state}
 
 
@@ -349,10 +390,13 @@ def build_modules(config: PolicyConfig, n_features: int, state_dim: int | None) 
         in_keys=[(GROUP, "loc"), (GROUP, "scale")], out_keys=[(GROUP, "action")], distribution_class=TanhNormal,
         distribution_kwargs={"low": -1.0, "high": 1.0}, return_log_prob=True,
         log_prob_keys=[(GROUP, "action_log_prob")])
-    if config.algo == "mappo":
+    if config.algo == "mappo" and not reads_state(config.algo, hp):
+        critic_net: nn.Module = TeamCritic(n_features, n, arch, hp["clip_obs"])
+        critic_in = [FEATURES_KEY]
+    elif config.algo == "mappo":
         if state_dim is None:
             raise ValueError("algo 'mappo' needs the env's global state for its centralised critic")
-        critic_net: nn.Module = StateCritic(state_dim, n_features, n, arch, hp["clip_obs"])
+        critic_net = StateCritic(state_dim, n_features, n, arch, hp["clip_obs"])
         critic_in = ["state", FEATURES_KEY]
     else:
         critic_net = nn.Sequential(RunningNorm(n_features, hp["clip_obs"]), agents_mlp(1, 1.0))
@@ -362,11 +406,12 @@ def build_modules(config: PolicyConfig, n_features: int, state_dim: int | None) 
 
 
 def make_env(config: PolicyConfig, n_envs: int, seed: int | None = None, device: Any = "cpu") -> TransformedEnv:
-    """The training env: :class:`PursuitTorchRLEnv` (with the global state for MAPPO) plus
-    :class:`EgocentricFeatures`."""
-    env = PursuitTorchRLEnv(config.scenario, n_envs, device=device, seed=seed, state=config.algo == "mappo",
-                            **config.overrides)
-    check_state_available(config.algo, env)
+    """The training env: :class:`PursuitTorchRLEnv` (with the global state where MAPPO's critic
+    reads it) plus :class:`EgocentricFeatures`."""
+    state = reads_state(config.algo, config.hyperparameters)
+    env = PursuitTorchRLEnv(config.scenario, n_envs, device=device, seed=seed, state=state, **config.overrides)
+    if state:
+        check_state_available(config.algo, env)
     return TransformedEnv(env, EgocentricFeatures(config))
 
 
@@ -447,7 +492,7 @@ def read_checkpoint(path: str | Path, algo: str | None = None) -> tuple[dict[str
     choice(f"{path}: algo", config.algo, ALGORITHMS)
     if algo is not None and config.algo != choice("algo", algo, ALGORITHMS):
         raise ValueError(f"{str(path)!r} is a {config.algo} checkpoint, not {algo}: its critic is "
-                         f"{'centralised (state)' if config.algo == 'mappo' else 'decentralised (features)'}")
+                         f"{'centralised' if config.algo == 'mappo' else 'decentralised (own features)'}")
     return payload, config
 
 
@@ -455,7 +500,7 @@ def restore_modules(payload: Mapping[str, Any], config: PolicyConfig) -> Modules
     """The networks of a checkpoint's ``payload`` (read by :func:`read_checkpoint`)."""
     n_features = EgocentricFeatures(config).size
     state_dim = None
-    if config.algo == "mappo":
+    if reads_state(config.algo, config.hyperparameters):
         state_dim = int(payload["critic"]["norm.mean"].shape[0])
     modules = build_modules(config, n_features, state_dim)
     modules.actor_net.load_state_dict(payload["actor"])
@@ -738,7 +783,8 @@ def rollout_bytes(config: PolicyConfig, n_envs: int) -> int:
     of the update)."""
     layout = config.layout
     per_agent = 2 * (layout["observation_dim"] + EgocentricFeatures(config).size) + 3 * layout["action_dim"] + 8
-    state = 2 * ObservationLayout.for_scenario(config.make_scenario()).state.width if config.algo == "mappo" else 0
+    state = (2 * ObservationLayout.for_scenario(config.make_scenario()).state.width
+             if reads_state(config.algo, config.hyperparameters) else 0)
     frames = int(n_envs) * int(config.hyperparameters["rollout_steps"])
     return 3 * frames * 4 * (int(layout["n_chasers"]) * per_agent + state)
 

@@ -208,7 +208,7 @@ CONSISTENT = {"thesis_3_2_white": None,
               "thesis_3_4_range": "the chaser flies within a metre of the target, below the range noise",
               "thesis_3_4_range_standoff": "over-confident across the line of sight with Section 3.4's precise angles "
                                            "and large process noise (75 % on this block, median NEES 6.66)",
-              "thesis_4_3_fixed": "per chaser 88-89 %: the run-averaged NEES swings with the geometry all runs share",
+              "thesis_4_3_fixed": "per chaser 87-89 %: the run-averaged NEES swings with the geometry all runs share",
               "thesis_4_3_switching": "per chaser 89 %: the run-averaged NEES swings with the geometry all runs "
                                       "share"}
 WITHIN_BOUND = {"thesis_3_2_white_onboard": "below the range noise the filter errs 2.5x the bound",
@@ -216,7 +216,7 @@ WITHIN_BOUND = {"thesis_3_2_white_onboard": "below the range noise the filter er
 #: Cases whose own-state filters fall short of 90 % on this seed block (seed 0), with the figures of
 #: seed blocks 0, 1 and 2 (issue 24: the own filters hold >= 90 % on two blocks of three).
 OWN_SHORT = {"thesis_3_2_white": "own-state NEES coverage 89 % on this block (99.5 %, 98.5 % on blocks 1, 2)",
-             "thesis_4_3_fixed": "own-state NEES coverage 89 % on this block (96.5 %, 79.5 % on blocks 1, 2)"}
+             "thesis_4_3_fixed": "own-state NEES coverage 86 % on this block (98 %, 77 % on blocks 1, 2)"}
 
 
 @pytest.mark.slow

@@ -6,7 +6,7 @@ import gymnasium
 import numpy as np
 import pytest
 
-from uav_pursuit_env.control.config import controller_for
+from uav_pursuit_env.control.config import controller_for, seeker_standoff
 import uav_pursuit_env
 from uav_pursuit_env.control import backstepping
 from uav_pursuit_env.control import consensus
@@ -151,8 +151,6 @@ def test_policy_input_errors():
 
 
 def test_seeker_standoff_is_five_range_sigmas_at_the_range_itself():
-    from uav_pursuit_env.control.config import seeker_standoff
-
     assert seeker_standoff(make_scenario("thesis_3_2_white_onboard")) == pytest.approx(5.0)  # sigma_r = 1 m
     sc = make_scenario("thesis_3_4_range")
     r = seeker_standoff(sc)

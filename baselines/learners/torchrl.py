@@ -133,9 +133,9 @@ def default_hyperparameters(algo: str = "mappo") -> dict[str, Any]:
     """
     choice("algo", algo, ALGORITHMS)
     centralised = {"critic_input": "state"} if algo == "mappo" else {}
-    return {**centralised, "rollout_steps": 256, "epochs": 10, "minibatch_frames": 512, "lr": 5e-4, "lr_schedule": "linear",
-            "gamma": 0.99, "gae_lambda": 0.95, "clip_epsilon": 0.2, "entropy_coeff": 0.0, "critic_coeff": 0.5,
-            "max_grad_norm": 0.5, "net_arch": [128, 128], "log_std_init": -1.5, "speed_log_std": -0.5,
+    return {**centralised, "rollout_steps": 256, "epochs": 10, "minibatch_frames": 512, "lr": 5e-4,
+            "lr_schedule": "linear", "gamma": 0.99, "gae_lambda": 0.95, "clip_epsilon": 0.2, "entropy_coeff": 0.0,
+            "critic_coeff": 0.5, "max_grad_norm": 0.5, "net_arch": [128, 128], "log_std_init": -1.5, "speed_log_std": -0.5,
             "shaping": "log", "shaping_scale": 1.0, "normalize_reward": True, "clip_obs": CLIP}
 
 
@@ -390,14 +390,14 @@ def build_modules(config: PolicyConfig, n_features: int, state_dim: int | None) 
         in_keys=[(GROUP, "loc"), (GROUP, "scale")], out_keys=[(GROUP, "action")], distribution_class=TanhNormal,
         distribution_kwargs={"low": -1.0, "high": 1.0}, return_log_prob=True,
         log_prob_keys=[(GROUP, "action_log_prob")])
-    if config.algo == "mappo" and not reads_state(config.algo, hp):
-        critic_net: nn.Module = TeamCritic(n_features, n, arch, hp["clip_obs"])
-        critic_in = [FEATURES_KEY]
-    elif config.algo == "mappo":
+    if reads_state(config.algo, hp):
         if state_dim is None:
             raise ValueError("algo 'mappo' needs the env's global state for its centralised critic")
-        critic_net = StateCritic(state_dim, n_features, n, arch, hp["clip_obs"])
+        critic_net: nn.Module = StateCritic(state_dim, n_features, n, arch, hp["clip_obs"])
         critic_in = ["state", FEATURES_KEY]
+    elif config.algo == "mappo":
+        critic_net = TeamCritic(n_features, n, arch, hp["clip_obs"])
+        critic_in = [FEATURES_KEY]
     else:
         critic_net = nn.Sequential(RunningNorm(n_features, hp["clip_obs"]), agents_mlp(1, 1.0))
         critic_in = [FEATURES_KEY]

@@ -22,10 +22,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from ..checks import finite_tuple, real
 from scipy.optimize import brentq
 
+from ..checks import finite_tuple, real
 from ..scenarios.config import MAX_POSITION, Scenario
 from ..scenarios.thesis import THESIS_FAST_AUTOPILOT
 from ..sim.sensors import NoiseKind
@@ -89,11 +88,13 @@ def seeker_standoff(scenario: Scenario, sigmas: float = STANDOFF_SIGMAS) -> floa
     if scenario.noise.seeker is not NoiseKind.RANGE:
         return float(sigmas * np.sqrt(scenario.noise.seeker_variance[0]))
     variance = scenario.make_seeker().noise.variance
-    gap = lambda r: r - sigmas * np.sqrt(variance(r)[0])  # noqa: E731 - negative below the standoff
-    far = MAX_POSITION
-    if gap(far) <= 0:
+
+    def gap(r: float) -> float:  # negative below the standoff
+        return r - sigmas * float(np.sqrt(variance(r)[0]))
+
+    if gap(MAX_POSITION) <= 0:
         raise ValueError(f"no range is {sigmas:g} sigmas of this seeker's range noise (it grows as fast as the range)")
-    return float(brentq(gap, 0.0, far, xtol=1e-9))
+    return float(brentq(gap, 0.0, MAX_POSITION, xtol=1e-9))
 
 
 #: Section 3.2's printed off-manifold gain lambda (c = 100, T = 0.05 s); see the module docstring.

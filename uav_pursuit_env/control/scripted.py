@@ -513,7 +513,7 @@ class ScriptedPolicy:
                          if sc.obs_mode.observes_readings else None)
         self._started = np.zeros(B, dtype=bool)
         self._unseen = np.zeros((B, self.n))  # seconds since each agent's seeker last measured
-        self._acquired = np.zeros((B, self.n), dtype=bool)  # has held an estimate or heard someone
+        self._acquired = np.zeros((B, self.n), dtype=bool)  # has held an estimate (without fusion: or heard someone)
         self._pinning = TopologySchedule(sc.topology, B)
         self._slot_age = np.full((B, self.n, self.n - 1), np.inf)  # the neighbour slots' ages a step ago
 

@@ -102,6 +102,7 @@ CONSTRUCTORS = [
     (ControllerConfig, {"feedforward": "x"}, "feedforward"),
     (ControllerConfig, {"epsilon": 0.0}, "epsilon"),
     (ControllerConfig, {"literal_bias": "no"}, "literal_bias"),
+    *[(ControllerConfig, {"closing_speed": v}, "closing_speed") for v in (0.0, -1.0, NAN, "x")],
     (InitialConditions, {"target": (0.0,) * 5, "chasers": ((0.0,) * 6,)}, "target"),
     (InitialConditions, {"target": (0.0,) * 6, "chasers": ((0.0,) * 5,) * 3}, "chasers"),
     (InitialConditions, {"target": (0.0,) * 6, "chasers": "abc"}, "chasers"),

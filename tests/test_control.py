@@ -131,6 +131,52 @@ def test_gains_are_validated_and_presets_match_table_3_1():
         backstepping.CASE1_GAINS.alpha = (3.0, 3.0, 3.0)  # frozen
 
 
+def test_bounded_feedback_is_bounded_with_its_exact_rate():
+    rng = np.random.default_rng(3)
+    z0, z1 = rng.normal(scale=10.0, size=(200, 3)), rng.normal(scale=10.0, size=(200, 3))
+    limit, h = 8.0, 1e-6
+    z, z_dot = backstepping.bounded_feedback(z0, z1, limit)
+    assert np.all(np.linalg.norm(z, axis=-1) <= limit * (1 + 1e-12))
+    inside = np.linalg.norm(z0, axis=-1) <= limit
+    assert inside.any() and (~inside).any()
+    np.testing.assert_array_equal(z[inside], z0[inside])
+    plus, _ = backstepping.bounded_feedback(z0 + h * z1, z1, limit)
+    minus, _ = backstepping.bounded_feedback(z0 - h * z1, z1, limit)
+    np.testing.assert_allclose(z_dot, (plus - minus) / (2 * h), rtol=1e-5, atol=1e-6)
+    same, same_dot = backstepping.bounded_feedback(z0, z1, float("inf"))
+    assert same is z0 and same_dot is z1  # the text's law, untouched
+    with pytest.raises(ValueError, match="closing_speed"):
+        consensus.ConsensusGains(alpha=1, lam=1, closing_speed=0.0)
+
+
+def test_the_text_s_laws_and_the_defaults_leave_the_feedback_unbounded():
+    from uav_pursuit_env.control.config import CONTROLLER_PRESETS, ControllerConfig
+
+    assert ControllerConfig().closing_speed == float("inf")
+    assert all(preset.closing_speed == float("inf") for preset in CONTROLLER_PRESETS.values())
+
+
+def test_a_bounded_feedback_steadies_high_gains_on_the_cooperative_task():
+    """Unbounded, lambda = 10 turns a chaser away in the 50 m transient (docs/dissertation.md#bounded-feedback);
+    bounded at 5 m/s, the same gains settle every chaser on its slot."""
+    from uav_pursuit_env.control.config import ControllerConfig
+    from uav_pursuit_env.control.scripted import ScriptedPolicy
+    from uav_pursuit_env.scenarios import make_scenario
+    from uav_pursuit_env.world import PursuitWorld
+
+    scenario = make_scenario("cooperative")
+    worst = {}
+    for closing in (float("inf"), 5.0):
+        world = PursuitWorld(scenario, 20)
+        world.seed(10040)
+        obs = world.reset()
+        policy = ScriptedPolicy(scenario, controller=ControllerConfig(alpha=(3.0,) * 3, lam=(10.0,) * 3, closing_speed=closing))
+        for _ in range(scenario.max_steps):
+            obs, *_, info = world.step(policy.act_batch(obs))
+        worst[closing] = float(info.distance_to_slot.max())
+    assert worst[float("inf")] > 10.0 and worst[5.0] < 1.0, worst
+
+
 def test_zoh_bandwidth_makes_the_held_command_produce_the_commanded_rate():
     c = np.array([10.0, 100.0, 3.0])
     c_zoh = backstepping.zoh_bandwidth(c, T)

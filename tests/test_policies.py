@@ -65,7 +65,7 @@ def test_truth_mode_matches_core_controller_trajectory():
     offsets = np.array(scenario.offsets)
     c = backstepping.zoh_bandwidth(np.array(scenario.chaser.gains), scenario.dt)
     ctrl = controller_for(scenario)
-    gains = consensus.ConsensusGains(alpha=ctrl.alpha, lam=ctrl.lam, epsilon=ctrl.epsilon)
+    gains = consensus.ConsensusGains(alpha=ctrl.alpha, lam=ctrl.lam, epsilon=ctrl.epsilon, closing_speed=ctrl.closing_speed)
     vel_hat = np.zeros((3, 3))
     acc_hat = np.zeros((3, 3))
     worst = 0.0

@@ -34,7 +34,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..checks import vectors
+from ..checks import real, vectors
 from ..sim.state import CHI, GAMMA, STATE_DIM, V, velocity, wrap_angle
 
 
@@ -52,6 +52,7 @@ class Gains:
     alpha: tuple[float, float, float]
     lam: tuple[float, float, float]
     epsilon: float = 1e-3
+    closing_speed: float = float("inf")
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "alpha", _positive_triple("alpha", self.alpha))
@@ -60,6 +61,10 @@ class Gains:
         if not np.isfinite(eps) or eps <= 0:
             raise ValueError(f"epsilon must be a finite positive number, got {self.epsilon!r}")
         object.__setattr__(self, "epsilon", eps)
+        closing = real("closing_speed", self.closing_speed)
+        if np.isnan(closing) or closing <= 0:
+            raise ValueError(f"closing_speed must be a positive speed (m/s) or inf, got {self.closing_speed!r}")
+        object.__setattr__(self, "closing_speed", closing)
 
 
 class BacksteppingGains(Gains):
@@ -69,6 +74,8 @@ class BacksteppingGains(Gains):
     ``lam``: off-manifold rates -- Case 1 (Eq. 3.6-3.8): ``(lambda_1, lambda_2, lambda_3)`` for
     ``(v1~, v2~, chi~)``; Case 2 (Eq. 3.12): ``(lambda_vg, lambda_gamma, lambda_chi)``.
     ``epsilon``: the tolerance of the singularity guard of Eqs. 3.10-3.11.
+    ``closing_speed``: the bound on the position feedback's speed (:func:`bounded_feedback`; inf,
+    the default, is the text's unbounded law).
     A scalar ``alpha`` or ``lam`` is used for all three channels.
     """
 
@@ -171,16 +178,32 @@ def reference_angles(ref_vel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     )
 
 
-def _tracking_velocity(state, ref_pos, ref_vel, ref_acc, alpha):
-    """``w = -alpha e + ref_vel`` and ``w' = -alpha (v - ref_vel) + ref_acc``, ``e = p - p_r`` (Sec. 3.1)."""
+def bounded_feedback(z: np.ndarray, z_dot: np.ndarray, limit: float) -> tuple[np.ndarray, np.ndarray]:
+    """The position feedback ``z = alpha e`` ``(..., 3)`` bounded in norm by ``limit`` (m/s), with its
+    exact time derivative: ``z`` where ``|z| <= limit``, else ``limit z / |z|`` with rate
+    ``limit / |z| (I - z z^T / |z|^2) z'`` (docs/dissertation.md#bounded-feedback). ``limit = inf``
+    returns ``z, z_dot`` unchanged: the text's law (Eqs. 3.13, 4.7)."""
+    if not np.isfinite(limit):
+        return z, z_dot
+    norm = np.linalg.norm(z, axis=-1, keepdims=True)
+    over = norm > limit
+    scale = limit / np.where(over, norm, 1.0)
+    unit = z / np.where(over, norm, 1.0)
+    radial = np.sum(unit * z_dot, axis=-1, keepdims=True) * unit
+    return np.where(over, scale * z, z), np.where(over, scale * (z_dot - radial), z_dot)
+
+
+def _tracking_velocity(state, ref_pos, ref_vel, ref_acc, gains: Gains):
+    """``w = -alpha e + ref_vel`` and ``w' = -alpha (v - ref_vel) + ref_acc``, ``e = p - p_r`` (Sec. 3.1),
+    the feedback bounded by ``gains.closing_speed`` (:func:`bounded_feedback`)."""
     state = vectors("state", state, STATE_DIM)
     ref_pos = vectors("ref_pos", ref_pos, 3)
     ref_vel = vectors("ref_vel", ref_vel, 3)
     ref_acc = vectors("ref_acc", ref_acc, 3)
-    alpha = np.asarray(alpha)
-    w = -alpha * (state[..., :3] - ref_pos) + ref_vel
-    w_dot = -alpha * (velocity(state) - ref_vel) + ref_acc
-    return state, w, w_dot
+    alpha = np.asarray(gains.alpha)
+    z, z_dot = bounded_feedback(-alpha * (state[..., :3] - ref_pos), -alpha * (velocity(state) - ref_vel),
+                                gains.closing_speed)
+    return state, z + ref_vel, z_dot + ref_acc
 
 
 class AutopilotVirtualControls(NamedTuple):
@@ -211,7 +234,7 @@ def autopilot_virtual_controls(
     ``dchi^d/dt`` is guarded as in Eqs. 3.10-3.11: where ``v1^d <= epsilon`` it is
     ``dchi_m^d/dt`` (the same bracket divided by ``v_g`` instead of ``v1^d``).
     """
-    state, w, w_dot = _tracking_velocity(state, ref_pos, ref_vel, ref_acc, gains.alpha)
+    state, w, w_dot = _tracking_velocity(state, ref_pos, ref_vel, ref_acc, gains)
     v1, chi, v1_dot, chi_dot = _horizontal(w, w_dot, state[..., V], gains.epsilon)
     return AutopilotVirtualControls(v1, w[..., 2], chi, v1_dot, w_dot[..., 2], chi_dot)
 
@@ -269,7 +292,7 @@ def acceleration_virtual_controls(
     (``dchi^d/dt``) and ``v_g^d -> 0`` (``dgamma^d/dt``) the denominator is replaced by ``v_g``,
     the guard of Eq. 3.10.
     """
-    state, w, w_dot = _tracking_velocity(state, ref_pos, ref_vel, ref_acc, gains.alpha)
+    state, w, w_dot = _tracking_velocity(state, ref_pos, ref_vel, ref_acc, gains)
     return desired_motion(w, w_dot, state[..., V], gains.epsilon)
 
 

@@ -43,7 +43,10 @@ class ControllerConfig:
     none) is the least distance a chaser keeps from its target estimate: a slot nearer the target
     than that moves out to ``standoff`` on the line of sight from the estimate to the chaser, so an
     onboard seeker is never flown onto its own estimate's error (:func:`seeker_standoff` sizes it,
-    docs/dissertation.md#onboard-standoff).
+    docs/dissertation.md#onboard-standoff). ``closing_speed`` (m/s, inf: unbounded) bounds the
+    position feedback ``alpha e`` in norm (:func:`~.backstepping.bounded_feedback`), so a chaser
+    far from its slot closes at that speed over the feed-forward instead of commanding what it
+    cannot fly (docs/dissertation.md#bounded-feedback).
     """
 
     alpha: tuple[float, float, float] = (2.0, 2.0, 2.0)
@@ -52,6 +55,7 @@ class ControllerConfig:
     feedforward: str = "estimate"
     literal_bias: bool = False
     standoff: float = 0.0
+    closing_speed: float = float("inf")
 
     def __post_init__(self) -> None:
         for name in ("alpha", "lam"):
@@ -70,6 +74,10 @@ class ControllerConfig:
         if not (np.isfinite(standoff) and standoff >= 0):
             raise ValueError(f"controller.standoff must be a finite distance >= 0 (m), got {self.standoff!r}")
         object.__setattr__(self, "standoff", float(standoff))
+        closing = real("controller.closing_speed", self.closing_speed)
+        if np.isnan(closing) or closing <= 0:
+            raise ValueError(f"controller.closing_speed must be a positive speed (m/s) or inf, got {self.closing_speed!r}")
+        object.__setattr__(self, "closing_speed", float(closing))
 
 
 #: Range standard deviations of the standoff an onboard seeker is flown at (:func:`seeker_standoff`).
@@ -117,8 +125,8 @@ def thesis_lambda(printed: float = THESIS_LAMBDA_PRINTED, c: float = THESIS_FAST
     return float(printed * zoh_bandwidth(c, dt) / c)
 
 
-def _gains(alpha: float, lam: float) -> ControllerConfig:
-    return ControllerConfig(alpha=(alpha,) * 3, lam=(lam,) * 3)
+def _gains(alpha: float, lam: float, closing_speed: float = float("inf")) -> ControllerConfig:
+    return ControllerConfig(alpha=(alpha,) * 3, lam=(lam,) * 3, closing_speed=closing_speed)
 
 
 #: The dissertation's controller gains of its simulated cases, by preset name: Table 3.1 (Section

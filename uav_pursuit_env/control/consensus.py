@@ -25,6 +25,7 @@ from .backstepping import (
     DesiredMotion,
     Gains,
     bandwidths,
+    bounded_feedback,
     desired_motion,
     nonnegative,
     prescribed_rates,
@@ -90,6 +91,9 @@ def consensus_virtual_controls(
         u_i  = alpha e_i + ff_vel_i                                      (Eq. 4.7)
         u_i' = alpha e_i' + ff_acc_i,  e_i' from velocities v_j, v_i, dp_r/dt   (Eq. 4.12)
 
+    with ``alpha e_i`` bounded by ``gains.closing_speed`` (:func:`~.backstepping.bounded_feedback`;
+    unbounded by default, as in the text).
+
     The thesis's feedforward ``(L+B) xdot_r 1`` equals ``b_i xdot_r`` because ``L 1 = 0`` (docs/dissertation.md#eq-4-7,
     Eq. 4.7), i.e. ``ff_vel = b_i ref_vel``, ``ff_acc = b_i ref_acc``. The reference enters only
     where ``pin > 0`` (it may be NaN elsewhere). ``v^d, gamma^d, chi^d`` use atan2
@@ -120,9 +124,8 @@ def consensus_virtual_controls(
         own_rate, neighbor_rates = offset_rates
         e_dot = e_dot - np.sum(w * (neighbor_rates - own_rate[..., None, :]), axis=-2) + _pinned(pin, own_rate)
     alpha = np.asarray(gains.alpha)
-    u = alpha * e + ff_vel
-    u_dot = alpha * e_dot + ff_acc
-    return desired_motion(u, u_dot, own[..., V], gains.epsilon)
+    z, z_dot = bounded_feedback(alpha * e, alpha * e_dot, gains.closing_speed)
+    return desired_motion(z + ff_vel, z_dot + ff_acc, own[..., V], gains.epsilon)
 
 
 def consensus_autopilot(

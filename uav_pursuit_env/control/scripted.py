@@ -49,7 +49,8 @@ what is left:
   without fusion) on it flies the law above;
 * collision avoidance (``collision_avoidance = R``, off by default) -- a repulsive velocity
   ``k (R - d_ij) (p_i - p_j) / d_ij`` from every heard neighbour closer than ``R`` is added to the
-  position loop's feedforward (Eq. 4.7's ``u_i``), ``k = avoidance_gain``.
+  position loop's feedforward (Eq. 4.7's ``u_i``), ``k = avoidance_gain`` (by default the position
+  loop's largest ``alpha``, so repulsion and attraction balance at the same gap whatever the gains).
 """
 
 from __future__ import annotations
@@ -203,7 +204,7 @@ class ScriptedPolicy:
     collision_avoidance:
         ``None`` (off) or the radius ``R`` (m) inside which heard neighbours repel (module docs).
     avoidance_gain:
-        ``k`` (1/s) of the repulsion.
+        ``k`` (1/s) of the repulsion; ``None`` (default): the controller's largest ``alpha``.
     """
 
     def __init__(
@@ -216,7 +217,7 @@ class ScriptedPolicy:
         own_prior: tuple[np.ndarray, np.ndarray] | None = None,
         outlier_gate: float | str | None = "auto",
         collision_avoidance: float | None = None,
-        avoidance_gain: float = 2.0,
+        avoidance_gain: float | None = None,
     ) -> None:
         sc = _scenario_of(source)
         self.scenario = sc
@@ -237,14 +238,14 @@ class ScriptedPolicy:
             raise ValueError(f"outlier_gate must be 'auto', None or a probability in (0, 1), got {outlier_gate!r}")
         self.outlier_gate = outlier_gate
         self.collision_avoidance = None if collision_avoidance is None else _positive("collision_avoidance", collision_avoidance)
-        self.avoidance_gain = _positive("avoidance_gain", avoidance_gain)
+        self.avoidance_gain = max(ctrl.alpha) if avoidance_gain is None else _positive("avoidance_gain", avoidance_gain)
         self.agents = agent_names(self.n)
         self.cooperative = self.n > 1
         if self.cooperative and sc.chaser.model is not Model.AUTOPILOT:
             raise ValueError("the cooperative law (Section 4.2) is defined for autopilot chasers (Eq. 2.1) only")
         self._c = zoh_bandwidth(np.asarray(sc.chaser.gains), sc.dt)
         gains = ConsensusGains if self.cooperative else BacksteppingGains
-        self._gains = gains(alpha=ctrl.alpha, lam=ctrl.lam, epsilon=ctrl.epsilon)
+        self._gains = gains(alpha=ctrl.alpha, lam=ctrl.lam, epsilon=ctrl.epsilon, closing_speed=ctrl.closing_speed)
         if not isinstance(known_target_input, (bool, np.bool_)):
             raise TypeError(f"known_target_input must be a bool, got {type(known_target_input).__name__}")
         self.known_target_input = known_target_input

@@ -249,7 +249,8 @@ def test_a_tiny_run_trains_saves_reloads_and_is_refused_as_the_other_algorithm(t
     assert config.algo == algo and config.overrides == TINY and config.hyperparameters["rollout_steps"] == 64
     assert config.layout["observation_dim"] == uav_pursuit_env.parallel_env("cooperative", **TINY).layout.size
     assert len(config.obs_norm["features"]["mean"]) == torchrl_learner.EgocentricFeatures(config).size
-    assert (config.obs_norm["state"] is not None) == (algo == "mappo")
+    assert config.obs_norm["state"] is None  # MAPPO's default critic reads the team's features, not the env's state
+    assert config.hyperparameters.get("critic_input") == ("team" if algo == "mappo" else None)
     loaded = torchrl_learner.load_policy(final, algo=algo, scenario=config.make_scenario())
     obs = PursuitWorld(config.make_scenario(), 5).reset()
     assert np.array_equal(loaded.act_batch(obs), result["policy"].act_batch(obs))
@@ -261,18 +262,20 @@ def test_a_tiny_run_trains_saves_reloads_and_is_refused_as_the_other_algorithm(t
         torchrl_learner.load_policy(final, scenario=make_scenario("cooperative", obs_mode="estimate"))
 
 
-def test_mappo_on_the_teams_features_trains_without_the_env_state_and_restores_its_critic(tmp_path):
+def test_mappo_on_the_env_state_trains_with_it_and_restores_its_critic(tmp_path):
     from baselines.learners import torchrl as torchrl_learner
 
-    result = tiny_run("mappo", tmp_path / "team", hyperparameters={**TINY_HP, "critic_input": "team"})
+    result = tiny_run("mappo", tmp_path / "state", hyperparameters={**TINY_HP, "critic_input": "state"})
     payload, config = torchrl_learner.read_checkpoint(result["checkpoint"])
-    assert config.hyperparameters["critic_input"] == "team" and config.obs_norm["state"] is None
+    assert config.hyperparameters["critic_input"] == "state" and config.obs_norm["state"] is not None
     env = torchrl_learner.make_env(config, 2, seed=0)
-    assert "state" not in env.observation_spec.keys()
+    assert "state" in env.observation_spec.keys()
     modules = torchrl_learner.restore_modules(payload, config)
-    assert isinstance(modules.critic_net, torchrl_learner.TeamCritic)
+    assert isinstance(modules.critic_net, torchrl_learner.StateCritic)
     values = modules.critic(env.reset()).get(("chasers", "state_value"))
     assert values.shape == (2, 3, 1) and torch.isfinite(values).all()
+    default = torchrl_learner.make_config("mappo", overrides=TINY)
+    assert "state" not in torchrl_learner.make_env(default, 2, seed=0).observation_spec.keys()
     with pytest.raises(ValueError, match="critic_input"):
         torchrl_learner.check_hyperparameters("mappo", {"critic_input": "truth"})
     with pytest.raises(ValueError, match="unknown hyperparameter"):

@@ -10,9 +10,9 @@ by running statistics (:class:`RunningNorm`, part of the network and saved with 
 
 * ``mappo`` -- centralised: one value per agent, a network shared over the agents, from an
   agent-specific global state (Yu et al. 2022): the agent's own features and one-hot index with,
-  by ``critic_input``, the env's global ``"state"`` (every vehicle's truth, :class:`StateCritic`)
-  or every agent's features (``"team"``, :class:`TeamCritic`, the concatenated observations of the
-  reference implementation's particle tasks);
+  by ``critic_input``, every agent's features (``"team"``, the default, :class:`TeamCritic`, the
+  concatenated observations of the reference implementation's particle tasks) or the env's global
+  ``"state"`` (every vehicle's truth, :class:`StateCritic`);
 * ``ippo`` -- decentralised: one value per agent from its own normalised features.
 
 Training is TorchRL's: a :class:`~torchrl.collectors.Collector` over the env (auto-reset through
@@ -123,8 +123,8 @@ def default_hyperparameters(algo: str = "mappo") -> dict[str, Any]:
     wide: see :func:`baselines.learners.sb3.default_hyperparameters`); training-only reward ``shaping``
     (``"log"`` or ``"none"``) with ``shaping_scale``; ``normalize_reward`` (divide by the running
     std of the discounted return) and ``clip_obs`` (of the normalised inputs). MAPPO only:
-    ``critic_input``, ``"state"`` (the env's global state, :class:`StateCritic`) or ``"team"`` (every
-    agent's features, :class:`TeamCritic`).
+    ``critic_input``, ``"team"`` (every agent's features, :class:`TeamCritic`; the default, measured
+    in docs/baselines.md) or ``"state"`` (the env's global state, :class:`StateCritic`).
 
     They follow the tuned SB3 PPO (about 24k agent samples per iteration, 10 epochs, minibatches of
     about 1.5k agent samples, the same learning rate, clipping, GAE, network width, exploration
@@ -132,7 +132,7 @@ def default_hyperparameters(algo: str = "mappo") -> dict[str, Any]:
     under a constant rate late in a run, and a quieter policy tracks its slot more closely.
     """
     choice("algo", algo, ALGORITHMS)
-    centralised = {"critic_input": "state"} if algo == "mappo" else {}
+    centralised = {"critic_input": "team"} if algo == "mappo" else {}
     return {**centralised, "rollout_steps": 256, "epochs": 10, "minibatch_frames": 512, "lr": 5e-4,
             "lr_schedule": "linear", "gamma": 0.99, "gae_lambda": 0.95, "clip_epsilon": 0.2, "entropy_coeff": 0.0,
             "critic_coeff": 0.5, "max_grad_norm": 0.5, "net_arch": [128, 128], "log_std_init": -1.5, "speed_log_std": -0.5,
@@ -206,7 +206,8 @@ def make_config(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides
 
 
 def reads_state(algo: str, hyperparameters: Mapping[str, Any]) -> bool:
-    """Whether ``algo``'s critic reads the env's global ``"state"`` (MAPPO with ``critic_input="state"``)."""
+    """Whether ``algo``'s critic reads the env's global ``"state"`` (MAPPO with ``critic_input="state"``;
+    a checkpoint saved before the option existed has no ``critic_input`` and a state critic)."""
     return algo == "mappo" and hyperparameters.get("critic_input", "state") == "state"
 
 

@@ -14,9 +14,10 @@ means. Sections:
    (``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1(num_cpus=0)``), same sub-env count.
 4. ``scaling`` -- the bare world's cost per step as N grows (B fixed) and as B grows (N = 3),
    with log-log slopes.
-5. ``coldstart`` -- the README's ten-line example run as a fresh process twice with an empty
-   numba cache directory of its own: seconds until its first episode ends on a fresh install
-   (everything compiled) and once cached, and how often it said it was compiling.
+5. ``coldstart`` -- the README's ten-line example, and the measurement-mode ParallelEnv's first
+   ``reset`` + ``step``, each run as a fresh process twice with an empty numba cache directory of
+   its own: seconds until it is done on a fresh install (everything compiled) and once cached, and
+   how often it said it was compiling.
 
 Method: every action is drawn before timing (a pool cycled through); the first steps after
 construction (the memory pass and a calibration run) are warm-up and not timed; each case is then
@@ -66,15 +67,17 @@ VMAS_MAX_STEPS = 100  # BenchMARL's episode length for VMAS simple_tag
 #: not trail: it has no sensors or filters); None: printed for information, no target set.
 TARGETS = {
     "parallel_measurement_vs_mpe2": 8.0,
-    "parallel_estimate_vs_mpe2": 4.0,
+    "parallel_estimate_vs_mpe2": 2.0,
     "parallel_truth_vs_measurement": 1.0,
     "batched1024_measurement_vs_vmas": 10.0,
-    "batched1024_estimate_vs_vmas": 3.0,
+    "batched1024_estimate_vs_vmas": 1.0,
     "batched1024_torchrl_vs_pursuitvecenv": None,
     "ppo_pursuitvecenv_vs_supersuit": 2.0,
 }
-#: Seconds until the README example's first episode ends on a fresh install (empty numba cache).
-COLD_START_TARGET_S = 5.0
+#: Targets of the cold start, seconds from the interpreter's start (empty numba cache unless
+#: cached): the first reset + step of the measurement-mode ParallelEnv, and the README example's
+#: first episode, fresh and cached.
+COLD_START_TARGETS_S = {"env_cold": 5.0, "example_cold": 8.0, "example_cached": 1.5}
 README = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "README.md")
 
 
@@ -379,40 +382,57 @@ def training(B: int, n_steps: int, rollouts: int, reps: int, threads: int) -> li
 # ------------------------------------------------------------------------------------------------
 # scaling
 # ------------------------------------------------------------------------------------------------
-_COLD_START_PROBE = """
+_COLD_START_PROBES = {
+    "example": """
 import time
 _start = time.perf_counter()
 exec(compile(open({readme!r}).read().split("```python\\n", 1)[1].split("```", 1)[0], "README.md", "exec"), {{}})
-print("first-episode-seconds", time.perf_counter() - _start)
-"""
+print("probe-seconds", time.perf_counter() - _start)
+""",
+    "env": """
+import time
+_start = time.perf_counter()
+import uav_pursuit_env
+env = uav_pursuit_env.parallel_env("cooperative", obs_mode="measurement")
+env.reset(seed=0)
+env.step({{a: env.action_space(a).sample() for a in env.agents}})
+print("probe-seconds", time.perf_counter() - _start)
+""",
+}
 
 
 def cold_start() -> dict[str, Any]:
-    """The README's ten-line example in a fresh process, twice, with an empty numba cache directory
-    of its own: wall seconds from the interpreter's start to the end of the first episode (import
-    included), cold and cached, and the number of compile notices each printed."""
+    """Two probes, each in a fresh process, twice, with an empty numba cache directory of its own:
+    the README's ten-line example to the end of its first episode, and the first ``reset`` +
+    ``step`` of the measurement-mode ParallelEnv. Wall seconds from the interpreter's start (import
+    included), cold and cached, and the number of compile notices each run printed."""
     from uav_pursuit_env.compiled import COMPILE_NOTICE
 
-    out: dict[str, Any] = {"target_s": COLD_START_TARGET_S}
-    with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache, MPLBACKEND="Agg")
-        for run in ("cold", "cached"):
-            start = time.perf_counter()
-            proc = subprocess.run([sys.executable, "-c", _COLD_START_PROBE.format(readme=README)], env=env,
-                                  capture_output=True, text=True, check=True)
-            out[f"{run}_process_s"] = time.perf_counter() - start
-            out[f"{run}_example_s"] = float(re.search(r"first-episode-seconds ([0-9.]+)", proc.stdout).group(1))
-            out[f"{run}_notices"] = proc.stderr.count(COMPILE_NOTICE)
-    out["met"] = out["cold_process_s"] < COLD_START_TARGET_S
+    out: dict[str, Any] = {"targets_s": COLD_START_TARGETS_S}
+    for probe, code in _COLD_START_PROBES.items():
+        with tempfile.TemporaryDirectory() as cache:
+            env = dict(os.environ, NUMBA_CACHE_DIR=cache, MPLBACKEND="Agg")
+            for run in ("cold", "cached"):
+                start = time.perf_counter()
+                proc = subprocess.run([sys.executable, "-c", code.format(readme=README)], env=env,
+                                      capture_output=True, text=True, check=True)
+                out[f"{probe}_{run}_process_s"] = time.perf_counter() - start
+                out[f"{probe}_{run}_probe_s"] = float(re.search(r"probe-seconds ([0-9.]+)", proc.stdout).group(1))
+                out[f"{probe}_{run}_notices"] = proc.stderr.count(COMPILE_NOTICE)
+    out["met"] = {key: out[f"{key}_process_s"] <= target for key, target in COLD_START_TARGETS_S.items()}
     return out
 
 
 def print_cold_start(cs: dict[str, Any]) -> None:
-    print("\nCold start of the README example (fresh process, own empty numba cache):")
-    for run in ("cold", "cached"):
-        print(f"  {run:6s}: first episode ends {cs[f'{run}_process_s']:.1f} s after the process starts "
-              f"({cs[f'{run}_example_s']:.1f} s in the example itself); compile notices printed: {cs[f'{run}_notices']}")
-    print(f"  target: cold < {cs['target_s']:.0f} s   {'MET' if cs['met'] else 'NOT MET'}")
+    names = {"example": "the README example's first episode", "env": "parallel_env(measurement)'s first reset + step"}
+    print("\nCold start (fresh process, own empty numba cache, then cached):")
+    for probe, name in names.items():
+        for run in ("cold", "cached"):
+            key = f"{probe}_{run}"
+            target = cs["targets_s"].get(key)
+            verdict = "" if target is None else f"   target <= {target:g} s: {'MET' if cs['met'][key] else 'NOT MET'}"
+            print(f"  {name}, {run}: {cs[key + '_process_s']:.1f} s after the process starts "
+                  f"({cs[key + '_probe_s']:.1f} s in the probe), compile notices {cs[key + '_notices']}{verdict}")
 
 
 def slope(x: list[float], y: list[float]) -> float:

@@ -195,19 +195,15 @@ def kernel(reference: Callable, *, min_rows: int | None = None) -> Callable[[Cal
     return lambda body: Kernel(body, reference, min_rows)
 
 
-def inline(function: Callable) -> Callable:
-    """A scalar helper of compiled bodies, inlined into each caller (``numba.njit(inline="always")``)."""
-    return njit(inline="always", **OPTIONS)(function)
-
-
 def helper(function: Callable) -> Callable:
-    """A larger helper of compiled bodies, compiled once and called rather than inlined: a body that
-    calls it in several places (e.g. every RK4 stage) compiles in a fraction of the time, for a
-    call's overhead on each use."""
+    """A helper of compiled bodies, compiled once and called. numba links its machine code into each
+    caller, where LLVM may inline it as it sees fit; forcing numba to inline it (``inline="always"``)
+    re-types it at every call site, which made a fresh install's first episode compile about a
+    third longer with no faster step (docs/throughput.md, "First run")."""
     return njit(**OPTIONS)(function)
 
 
-@inline
+@helper
 def block(chunk: int, chunks: int, rows: int) -> tuple[int, int]:
     """Rows ``[lo, hi)`` of block ``chunk`` of ``chunks`` contiguous, near-equal blocks."""
     return chunk * rows // chunks, (chunk + 1) * rows // chunks

@@ -26,7 +26,7 @@ from typing import Callable, NamedTuple, Sequence
 import numpy as np
 from numba import prange
 
-from ..compiled import block, helper, inline, kernel
+from ..compiled import block, helper, kernel
 from ..sim.dynamics import P_ACCELERATION, P_C1, P_C2, P_C3, VehicleModel, rk4_step
 from ..sim.sensors import SEEKER_ANGLES, seeker_h, seeker_jacobian
 from ..sim.state import CHI, CONTROL_PERIOD, GAMMA, STATE_DIM, wrap, wrap_angle
@@ -623,7 +623,7 @@ def _measurement_rows(state: np.ndarray, sensor: np.ndarray, sensor_covariance: 
     copy(R, R_eff, False)
 
 
-@inline
+@helper
 def _alias_guard(x: np.ndarray, P: np.ndarray, flip: np.ndarray, sign: np.ndarray) -> None:
     """:func:`alias_guard` of one filter in place: ``(gamma, chi) -> (sign(gamma) pi - gamma, chi + pi)``
     where ``|gamma| > pi/2``, the components ``flip`` negated, ``P -> J P J^T``."""

@@ -32,7 +32,7 @@ import numpy as np
 
 from numba import prange
 
-from ..compiled import block, inline, kernel
+from ..compiled import block, helper, kernel
 from .kalman import kalman_update
 from .linalg import cholesky, lu_solve, matmul, symmetrize
 
@@ -98,7 +98,7 @@ def _intersect_reference(state: np.ndarray, covariance: np.ndarray, estimate: np
     ok[:] = True
 
 
-@inline
+@helper
 def _slope(w: float, unsent: int, eigenvalues: np.ndarray) -> float:
     slope = unsent / w
     for i in range(eigenvalues.shape[0]):
@@ -106,7 +106,7 @@ def _slope(w: float, unsent: int, eigenvalues: np.ndarray) -> float:
     return slope
 
 
-@inline
+@helper
 def _weight(eigenvalues: np.ndarray, unsent: int) -> float:
     """:func:`intersection_weight` from the eigenvalues ``(k,)`` of ``R^-1 H P H^T``."""
     w_lo, w_hi = WEIGHT_BOUNDS

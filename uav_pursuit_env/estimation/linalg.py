@@ -9,7 +9,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..compiled import OPTIONS, helper, inline
+from ..compiled import OPTIONS, helper
 
 
 def symmetrize(M: np.ndarray) -> np.ndarray:
@@ -17,7 +17,7 @@ def symmetrize(M: np.ndarray) -> np.ndarray:
     return 0.5 * (M + np.swapaxes(M, -1, -2))
 
 
-@inline
+@helper
 def fill(out: np.ndarray, value: float) -> None:
     """``out[:, :] = value`` as a plain loop (numba's slice assignment costs tens of ns per call)."""
     for i in range(out.shape[0]):
@@ -25,7 +25,7 @@ def fill(out: np.ndarray, value: float) -> None:
             out[i, j] = value
 
 
-@inline
+@helper
 def copy(src: np.ndarray, out: np.ndarray, transpose: bool) -> None:
     """``out[:, :] = src.T if transpose else src`` as a plain loop (see :func:`fill`)."""
     for i in range(out.shape[0]):
@@ -76,7 +76,7 @@ def product_transposed(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
             out[i, j] = a
 
 
-@inline
+@helper
 def cholesky(P: np.ndarray, L: np.ndarray) -> bool:
     """``L`` ``(n, n)`` lower triangular with ``L L^T = P`` (the lower triangle of ``P`` read), as
     LAPACK's ``potrf``; False at the first pivot that is not positive (``P`` not positive definite)."""

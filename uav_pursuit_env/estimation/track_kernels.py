@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import prange
 
-from ..compiled import block, helper, inline, kernel
+from ..compiled import block, helper, kernel
 from ..sim.target_estimate import TRACK_DIM, TRACK_INPUT, TRACK_VELOCITY
 from .discrete import SERIES_ORDER, unscented_transition
 from .linalg import cholesky, lu_solve, product, product_transposed, symmetrize
@@ -46,7 +46,7 @@ def params_model(params: np.ndarray) -> ManeuveringTargetModel:
 
 
 # -- the model, one track at a time ----------------------------------------------------------------
-@inline
+@helper
 def _frame(vx: float, vy: float, vz: float):
     V = max(math.sqrt(vx * vx + vy * vy + vz * vz), FRAME_SPEED_FLOOR)
     rho = max(math.sqrt(vx * vx + vy * vy), FRAME_HORIZONTAL_FLOOR * V)

@@ -45,7 +45,7 @@ import numpy as np
 from numba import prange
 
 from ..checks import finite_tuple, float_array, number, shown
-from ..compiled import block, inline, kernel
+from ..compiled import block, helper, kernel
 from .state import CHI, CONTROL_PERIOD, GAMMA, STATE_DIM, V, velocity, wrap, wrap_angle
 
 #: Indices into a vehicle's packed parameter vector (:attr:`VehicleModel.kernel_params`).
@@ -333,13 +333,13 @@ LAG_SPAN = 0.5
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(LAG_NODES)
 
 
-@inline
+@helper
 def lag_intervals(params: np.ndarray, dt: float) -> int:
     """Quadrature intervals of the exact autopilot step: ``c_max dt / LAG_SPAN`` rounded up."""
     return max(1, int(math.ceil(max(params[P_C1], params[P_C2], params[P_C3]) * dt / LAG_SPAN)))
 
 
-@inline
+@helper
 def lag_table(params: np.ndarray, dt: float, decay: np.ndarray, weights: np.ndarray) -> int:
     """The exact autopilot step's shared factors (:func:`lag_intervals` intervals of
     :data:`LAG_NODES` Gauss-Legendre nodes): ``decay[j] = e^{-c_i t_j}`` ``(nodes + 1, 3)`` at every
@@ -404,7 +404,7 @@ def _vehicle_step_reference(state: np.ndarray, command: np.ndarray, params: np.n
     state[live] = x[live]
 
 
-@inline
+@helper
 def vehicle_rhs(v, g, c, u0, u1, u2, p):
     """Eq. 2.1 (autopilot) or Eq. 2.6 (acceleration) at one state: the scalar form of
     :func:`autopilot_rhs` / :func:`acceleration_rhs`."""
@@ -423,7 +423,7 @@ def vehicle_rhs(v, g, c, u0, u1, u2, p):
     return d0, d1, d2, d3, d4, d5
 
 
-@inline
+@helper
 def _project(v, g, c, p):
     """:func:`_project_states` of one state's (v, gamma, chi)."""
     if v < p[P_V_MIN]:
@@ -438,7 +438,7 @@ def _project(v, g, c, p):
     return v, g, wrap(c)
 
 
-@inline
+@helper
 def _rk4(x0, x1, x2, x3, x4, x5, u0, u1, u2, p, h):
     """One RK4 step of :func:`vehicle_rhs` (``rk4_step``'s operation order), then :func:`_project`."""
     hh, h6 = 0.5 * h, h / 6.0
@@ -454,7 +454,7 @@ def _rk4(x0, x1, x2, x3, x4, x5, u0, u1, u2, p, h):
     return x0, x1, x2, x3, x4, x5
 
 
-@inline
+@helper
 def _lag_step(x0, x1, x2, x3, x4, x5, u0, u1, u2, p, decay, weights, nodes):
     """Eq. 2.1's exact step of one state (:func:`_lag_step_reference`), then :func:`_project`."""
     dv, dg, dc = x3 - u0, x4 - u1, wrap(u2 - x5)

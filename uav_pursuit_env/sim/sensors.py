@@ -40,7 +40,7 @@ import numpy as np
 
 from ..checks import Choice, finite_tuple
 from ..checks import vectors as _vectors
-from ..compiled import inline, kernel
+from ..compiled import helper, kernel
 from .dynamics import MAX_SPEED
 from .state import CHI, CONTROL_PERIOD, STATE_DIM, X, Z, mod_2pi, wrap, wrap_angle
 from .streams import Draws, EpisodeDraws
@@ -803,7 +803,7 @@ def seeker_geometry(target: np.ndarray, chasers: np.ndarray, site: np.ndarray, o
             out[b, i, 3] = -1.0 if s < -1.0 else (1.0 if s > 1.0 else s)
 
 
-@inline
+@helper
 def _fold(el: float) -> float:
     """:func:`fold_elevation` of one angle: reflect into [-pi/2, pi/2]."""
     if abs(el) <= 0.5 * np.pi:

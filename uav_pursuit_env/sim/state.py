@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from ..compiled import inline
+from ..compiled import helper
 
 STATE_DIM = 6
 X, Y, Z, V, GAMMA, CHI = range(STATE_DIM)
@@ -68,7 +68,7 @@ def acceleration(state: np.ndarray, state_dot: np.ndarray) -> np.ndarray:
     return np.stack((ax, ay, az), axis=-1)
 
 
-@inline
+@helper
 def mod_2pi(a: float) -> float:
     """NumPy's floating ``np.mod(a, 2 pi)``: ``fmod`` shifted into [0, 2 pi).
 
@@ -87,7 +87,7 @@ def mod_2pi(a: float) -> float:
     return m
 
 
-@inline
+@helper
 def wrap(angle: float) -> float:
     """:func:`wrap_angle` of one angle: ``pi - mod(pi - a, 2 pi)`` in (-pi, pi]."""
     return _PI - mod_2pi(_PI - angle)

@@ -30,7 +30,7 @@ import numpy as np
 from numba import prange
 from scipy.special import stdtrit
 
-from ..compiled import block, inline, kernel
+from ..compiled import block, helper, kernel
 
 #: Philox4x32's multipliers and Weyl key increments (Salmon et al. 2011, Table 2).
 PHILOX_M0, PHILOX_M1 = 0xD2511F53, 0xCD9E8D57
@@ -96,7 +96,7 @@ def _draw_reference(keys: np.ndarray, words: np.ndarray, offset: int, kind: int,
     out[...] = np.stack((a, b), axis=-1).reshape(m, 2 * blocks)[:, :n]
 
 
-@inline
+@helper
 def _philox(c0, c1, c2, c3, k0, k1):
     """Philox4x32-10 on uint64 variables holding 32-bit words."""
     mask = np.uint64(_MASK32)

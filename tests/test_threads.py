@@ -164,3 +164,18 @@ def test_kernels_work_from_several_threads_at_once():
     assert not errors
     for k in range(1, 3):
         np.testing.assert_array_equal(results[k], results[0])
+
+
+@pytest.mark.parametrize("preset, expected", [(None, "PASSIVE"), ("ACTIVE", "ACTIVE")])
+def test_idle_openmp_threads_sleep_unless_the_environment_says_otherwise(preset, expected):
+    """Spinning OpenMP threads took 2.3x the serial step beside a busy core (docs/throughput.md#threads)."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    if preset is not None:
+        env["OMP_WAIT_POLICY"] = preset
+    out = subprocess.run([sys.executable, "-c", "import os, uav_pursuit_env; print(os.environ['OMP_WAIT_POLICY'])"],
+                         env=env, capture_output=True, text=True, check=True).stdout.strip()
+    assert out == expected

@@ -23,12 +23,13 @@ twice, serially and with numba's ``parallel=True`` over contiguous blocks of row
 argument ``chunks``, see :func:`block`), used from ``min_rows`` rows per thread on. Rows are
 independent and each is computed by the same instructions in either build, so results are
 bit-identical whatever the thread count. ``numba.set_num_threads(1)`` (or ``NUMBA_NUM_THREADS=1``)
-turns threading off; ``NUMBA_THREADING_LAYER`` is respected. On a machine where another process
-holds a core (a training run beside the env, a second env process), GNU OpenMP -- numba's first
-choice on Linux -- spins its idle threads, and a threaded step can take several times the serial
-one: there, set ``NUMBA_NUM_THREADS=1`` or ``NUMBA_THREADING_LAYER=workqueue`` (which does not
-spin, but gains less from idle cores); ``benchmarks/throughput.py`` run under each setting
-measures the difference on a given machine. A forked child process (process pools,
+turns threading off; ``NUMBA_THREADING_LAYER`` is respected. GNU OpenMP, numba's first choice on
+Linux, spins its idle threads by default; where another process holds a core (a training run
+beside the env, a second env process) the spinning threads take the time the working ones need,
+and a threaded step took 2.3x the serial one. Importing this module therefore sets
+``OMP_WAIT_POLICY=PASSIVE`` unless the environment already sets it (idle threads sleep; read by
+OpenMP when numba first starts its threads; docs/throughput.md#threads has the measurements):
+set ``OMP_WAIT_POLICY=ACTIVE`` before the import to keep the spinning. A forked child process (process pools,
 ``AsyncVectorEnv``) runs every kernel serially: GNU OpenMP, numba's usual layer on Linux, does not
 survive a fork, and the parent's threads would oversubscribe the cores anyway. A call made while
 another thread is inside a threaded kernel runs serially (numba's ``workqueue`` layer does not
@@ -52,6 +53,10 @@ from collections.abc import Callable, Iterator
 import numba
 from numba import njit
 from numba.core import event
+
+#: Idle OpenMP threads sleep instead of spinning, unless the environment says otherwise (module
+#: docs); OpenMP reads it when numba first starts its threads, at a threaded kernel's first call.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 PATHS = ("compiled", "reference")
 #: Options of every compiled body: cached compilation, NumPy's floating-point error model (0/0 is

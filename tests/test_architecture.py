@@ -31,7 +31,7 @@ LAYERS = [
     ("control",),
     ("envs",),
     ("experiments",),
-    ("", "reproduce"),  # the top-level facade and the `python -m` entry module
+    ("", "reproduce", "compile"),  # the top-level facade and the `python -m` entry modules
 ]
 #: Above the package, from the bottom: the baselines' shared pieces, the learners (the registry and
 #: one module per family), evaluation and the training driver, the benchmarks, the command line.

@@ -382,14 +382,15 @@ def training(B: int, n_steps: int, rollouts: int, reps: int, threads: int) -> li
 # ------------------------------------------------------------------------------------------------
 # scaling
 # ------------------------------------------------------------------------------------------------
+#: The cold start's probes: name -> (what it times, its code).
 _COLD_START_PROBES = {
-    "example": """
+    "example": ("the README example's first episode", """
 import time
 _start = time.perf_counter()
 exec(compile(open({readme!r}).read().split("```python\\n", 1)[1].split("```", 1)[0], "README.md", "exec"), {{}})
 print("probe-seconds", time.perf_counter() - _start)
-""",
-    "env": """
+"""),
+    "env": ("parallel_env(measurement)'s first reset + step", """
 import time
 _start = time.perf_counter()
 import uav_pursuit_env
@@ -397,7 +398,7 @@ env = uav_pursuit_env.parallel_env("cooperative", obs_mode="measurement")
 env.reset(seed=0)
 env.step({{a: env.action_space(a).sample() for a in env.agents}})
 print("probe-seconds", time.perf_counter() - _start)
-""",
+"""),
 }
 
 
@@ -409,7 +410,7 @@ def cold_start() -> dict[str, Any]:
     from uav_pursuit_env.compiled import COMPILE_NOTICE
 
     out: dict[str, Any] = {"targets_s": COLD_START_TARGETS_S}
-    for probe, code in _COLD_START_PROBES.items():
+    for probe, (_, code) in _COLD_START_PROBES.items():
         with tempfile.TemporaryDirectory() as cache:
             env = dict(os.environ, NUMBA_CACHE_DIR=cache, MPLBACKEND="Agg")
             for run in ("cold", "cached"):
@@ -424,9 +425,8 @@ def cold_start() -> dict[str, Any]:
 
 
 def print_cold_start(cs: dict[str, Any]) -> None:
-    names = {"example": "the README example's first episode", "env": "parallel_env(measurement)'s first reset + step"}
     print("\nCold start (fresh process, own empty numba cache, then cached):")
-    for probe, name in names.items():
+    for probe, (name, _) in _COLD_START_PROBES.items():
         for run in ("cold", "cached"):
             key = f"{probe}_{run}"
             target = cs["targets_s"].get(key)

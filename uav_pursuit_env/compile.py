@@ -26,8 +26,6 @@ from .world import PursuitWorld
 
 #: Episodes of the batch that reaches every threaded kernel's ``min_rows`` twice over on its rows.
 THREADED_BATCH = 512
-
-
 #: Steps of each stage: the filters start from the first readings and run from the next ones on.
 STEPS = 3
 

@@ -35,7 +35,7 @@ survive a fork, and the parent's threads would oversubscribe the cores anyway. A
 another thread is inside a threaded kernel runs serially (numba's ``workqueue`` layer does not
 allow concurrent launches).
 
-numba's disk cache keys a kernel on its own source file only: after editing an inline helper
+numba's disk cache keys a kernel on its own source file only: after editing a helper
 that a kernel of *another* module calls (e.g. :func:`.sim.state.wrap`), delete the
 ``__pycache__`` directories so that the callers recompile.
 """

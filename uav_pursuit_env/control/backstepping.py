@@ -47,6 +47,14 @@ def _positive_triple(name: str, value: float | tuple[float, float, float]) -> tu
     return tuple(float(a) for a in arr)  # type: ignore[return-value]
 
 
+def closing_speed(name: str, value: float) -> float:
+    """A bound of :func:`bounded_feedback`: a positive speed (m/s) or inf, else an error naming ``name``."""
+    closing = real(name, value)
+    if np.isnan(closing) or closing <= 0:
+        raise ValueError(f"{name} must be a positive speed (m/s) or inf, got {value!r}")
+    return closing
+
+
 @dataclass(frozen=True)
 class Gains:
     alpha: tuple[float, float, float]
@@ -61,10 +69,7 @@ class Gains:
         if not np.isfinite(eps) or eps <= 0:
             raise ValueError(f"epsilon must be a finite positive number, got {self.epsilon!r}")
         object.__setattr__(self, "epsilon", eps)
-        closing = real("closing_speed", self.closing_speed)
-        if np.isnan(closing) or closing <= 0:
-            raise ValueError(f"closing_speed must be a positive speed (m/s) or inf, got {self.closing_speed!r}")
-        object.__setattr__(self, "closing_speed", closing)
+        object.__setattr__(self, "closing_speed", closing_speed("closing_speed", self.closing_speed))
 
 
 class BacksteppingGains(Gains):

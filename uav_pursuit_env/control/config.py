@@ -29,7 +29,7 @@ from ..scenarios.config import MAX_POSITION, Scenario
 from ..scenarios.thesis import THESIS_FAST_AUTOPILOT
 from ..sim.sensors import NoiseKind
 from ..sim.state import CONTROL_PERIOD
-from .backstepping import zoh_bandwidth
+from .backstepping import closing_speed, zoh_bandwidth
 
 
 @dataclass(frozen=True)
@@ -74,10 +74,7 @@ class ControllerConfig:
         if not (np.isfinite(standoff) and standoff >= 0):
             raise ValueError(f"controller.standoff must be a finite distance >= 0 (m), got {self.standoff!r}")
         object.__setattr__(self, "standoff", float(standoff))
-        closing = real("controller.closing_speed", self.closing_speed)
-        if np.isnan(closing) or closing <= 0:
-            raise ValueError(f"controller.closing_speed must be a positive speed (m/s) or inf, got {self.closing_speed!r}")
-        object.__setattr__(self, "closing_speed", float(closing))
+        object.__setattr__(self, "closing_speed", closing_speed("controller.closing_speed", self.closing_speed))
 
 
 #: Range standard deviations of the standoff an onboard seeker is flown at (:func:`seeker_standoff`).
@@ -125,8 +122,8 @@ def thesis_lambda(printed: float = THESIS_LAMBDA_PRINTED, c: float = THESIS_FAST
     return float(printed * zoh_bandwidth(c, dt) / c)
 
 
-def _gains(alpha: float, lam: float, closing_speed: float = float("inf")) -> ControllerConfig:
-    return ControllerConfig(alpha=(alpha,) * 3, lam=(lam,) * 3, closing_speed=closing_speed)
+def _gains(alpha: float, lam: float) -> ControllerConfig:
+    return ControllerConfig(alpha=(alpha,) * 3, lam=(lam,) * 3)
 
 
 #: The dissertation's controller gains of its simulated cases, by preset name: Table 3.1 (Section

@@ -19,7 +19,7 @@ from uav_pursuit_env.sim.targets.evasive import EvasiveTarget
 from uav_pursuit_env.sim.targets.singer import SingerTarget
 from uav_pursuit_env.estimation.filter_bank import NavigationFilters
 from uav_pursuit_env.sim.observations import POSITION_SCALE
-from uav_pursuit_env.control.scripted import MESSAGE_DIM, ScriptedPolicy
+from uav_pursuit_env.control.scripted import MESSAGE_DIM, ScriptedPolicy, avoidance_radius
 from uav_pursuit_env.experiments.episodes import fly_batch
 from uav_pursuit_env.scenarios import make_scenario
 from uav_pursuit_env.sim.sensor_faults import SensorFaultProcess
@@ -541,6 +541,29 @@ def test_collision_avoidance_keeps_chasers_apart():
     assert results[None][0].all()  # every episode ended in a collision
     ended, closest, distance = results[5.0]
     assert not ended.any() and closest > 1.0 and distance < 5.0, results[5.0]
+
+
+def test_scripted_policy_avoids_the_overtaking_collision_by_default():
+    """Seed 30 001 of the default task starts chaser 0 13 m behind chaser 2, faster: without the
+    avoidance it runs into it in 0.7 s; the default ("auto", 3/4 of the slot spacing) keeps them apart."""
+    scenario = make_scenario("cooperative")
+    assert avoidance_radius(scenario) == pytest.approx(0.75 * 15.0 * np.sqrt(3.0))  # of the 26 m slot spacing
+    assert avoidance_radius(make_scenario("thesis_4_3_fixed")) is None  # the text's cases count no collisions
+    assert avoidance_radius(make_scenario("cooperative", offsets=((0.0, 0.0, 0.0),) * 3)) is None
+    closest = {}
+    for radius in (None, "auto"):
+        world = PursuitWorld(scenario, 1)
+        world.seed(30_001)
+        policy = ScriptedPolicy(scenario, collision_avoidance=radius)
+        obs, gaps = world.reset(), []
+        for _ in range(40):
+            obs, *_ = world.step(policy.act_batch(obs))
+            gaps.append(np.linalg.norm(world.chasers[0, 0, :3] - world.chasers[0, 2, :3]))
+            if world.done[0]:
+                break
+        closest[radius] = (bool(world.done[0]), min(gaps))
+    assert closest[None][0] and closest[None][1] < scenario.collision_radius, closest
+    assert not closest["auto"][0] and closest["auto"][1] > 3 * scenario.collision_radius, closest
 
 
 def test_vector_env_runs_with_faults():

@@ -47,10 +47,15 @@ what is left:
   dead-reckoned at constant velocity (the briefing a real team would fly on), which brings the
   seeker towards the target and the agent towards the team; from its first estimate (or packet,
   without fusion) on it flies the law above;
-* collision avoidance (``collision_avoidance = R``, off by default) -- a repulsive velocity
+* collision avoidance (``collision_avoidance = R``) -- a repulsive velocity
   ``k (R - d_ij) (p_i - p_j) / d_ij`` from every heard neighbour closer than ``R`` is added to the
   position loop's feedforward (Eq. 4.7's ``u_i``), ``k = avoidance_gain`` (by default the position
   loop's largest ``alpha``, so repulsion and attraction balance at the same gap whatever the gains).
+  By default (``"auto"``, :func:`avoidance_radius`) it is on where the scenario ends an episode on a
+  collision: ``R`` is three quarters of the smallest distance between two formation slots, so
+  chasers in their slots never repel each other and two that pass closer on the approach are
+  pushed apart (docs/dissertation.md#collision-avoidance). The
+  dissertation's cases count no collisions and fly without it, as the text has them.
 """
 
 from __future__ import annotations
@@ -97,6 +102,24 @@ def _scenario_of(source: Any) -> Scenario:
     if isinstance(scenario, Scenario):
         return scenario
     raise TypeError(f"expected a Scenario, a preset name or an env with a .scenario, got {type(source).__name__}")
+
+
+#: The ``"auto"`` collision-avoidance radius as a share of the smallest slot spacing: below one, so
+#: a formation in its slots feels no push, with a quarter of the spacing left for tracking errors.
+AVOIDANCE_SHARE = 0.75
+
+
+def avoidance_radius(scenario: Scenario) -> float | None:
+    """The ``"auto"`` collision-avoidance radius of ``scenario``: :data:`AVOIDANCE_SHARE` of the
+    smallest distance between two of its formation slots where it ends episodes on a collision
+    (``collision_radius``) and that share exceeds the collision radius; ``None`` (off) otherwise --
+    a single chaser, slots too close to keep apart, or a scenario that counts no collisions."""
+    if scenario.collision_radius is None or scenario.n_chasers < 2:
+        return None
+    slots = np.asarray(scenario.offsets)
+    gaps = np.linalg.norm(slots[:, None] - slots[None], axis=-1)[np.triu_indices(len(slots), 1)]
+    radius = AVOIDANCE_SHARE * float(gaps.min())
+    return radius if radius > scenario.collision_radius else None
 
 
 def _positive(name: str, value: Any) -> float:
@@ -202,7 +225,8 @@ class ScriptedPolicy:
         for no gating, or ``"auto"`` (default): :data:`FAULT_OUTLIER_GATE` when the scenario has
         sensor faults, else none (so fault-free runs are the dissertation's filters exactly).
     collision_avoidance:
-        ``None`` (off) or the radius ``R`` (m) inside which heard neighbours repel (module docs).
+        The radius ``R`` (m) inside which heard neighbours repel (module docs), ``None`` (off), or
+        ``"auto"`` (default): :func:`avoidance_radius` of the scenario.
     avoidance_gain:
         ``k`` (1/s) of the repulsion; ``None`` (default): the controller's largest ``alpha``.
     """
@@ -216,7 +240,7 @@ class ScriptedPolicy:
         target_prior: tuple[np.ndarray, np.ndarray] | None = None,
         own_prior: tuple[np.ndarray, np.ndarray] | None = None,
         outlier_gate: float | str | None = "auto",
-        collision_avoidance: float | None = None,
+        collision_avoidance: float | str | None = "auto",
         avoidance_gain: float | None = None,
     ) -> None:
         sc = _scenario_of(source)
@@ -237,7 +261,14 @@ class ScriptedPolicy:
                                            or not 0.0 < outlier_gate < 1.0):
             raise ValueError(f"outlier_gate must be 'auto', None or a probability in (0, 1), got {outlier_gate!r}")
         self.outlier_gate = outlier_gate
-        self.collision_avoidance = None if collision_avoidance is None else _positive("collision_avoidance", collision_avoidance)
+        if isinstance(collision_avoidance, str):
+            if collision_avoidance != "auto":
+                raise ValueError(f"collision_avoidance must be 'auto', None or a positive radius in metres, "
+                                 f"got {collision_avoidance!r}")
+            collision_avoidance = avoidance_radius(sc)
+        elif collision_avoidance is not None:
+            collision_avoidance = _positive("collision_avoidance", collision_avoidance)
+        self.collision_avoidance = collision_avoidance
         self.avoidance_gain = max(ctrl.alpha) if avoidance_gain is None else _positive("avoidance_gain", avoidance_gain)
         self.agents = agent_names(self.n)
         self.cooperative = self.n > 1

@@ -17,6 +17,9 @@ Markdown differs from it; the load is ``os.getloadavg()``'s 1-minute figure when
 started). Without ``--write`` the tables are printed. With ``--write`` each replaces the block
 between ``<!-- table:NAME -->`` and ``<!-- /table:NAME -->`` in every file that holds it
 (:data:`MEASUREMENTS`; every file's markers are checked before anything is measured).
+``rl --from DIR ...`` trains nothing: it evaluates the final models of earlier ``rl``
+measurements (or of ``train.py`` run directories) again, on both blocks with this commit's code,
+for a change that moves the evaluation or the references but not what was trained.
 ``--quick`` runs the smallest version of each measurement that exercises the whole path (tiny
 training budgets, few episodes); its stamp says so, and it is not written into the repository's
 own files (``--root DIR`` writes into a copy). What each table runs and how long its full run
@@ -47,6 +50,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # the repo-only baselines package and the sibling benchmark scripts
 
 from baselines import learners, rundir  # noqa: E402
+from baselines.episodes import TEST_SEED  # noqa: E402
 from baselines.evaluate import METRICS  # noqa: E402
 from baselines.options import flag_of  # noqa: E402
 from benchmarks.fault_table import CASES, RATIO  # noqa: E402
@@ -205,9 +209,12 @@ def spread(values: Sequence[float], fmt: str | Callable[[float], str], spread_fm
 # ---------------------------------------------------------------------------------------------
 #: The evaluation metrics of the RL table, as baselines.evaluate.format_table names and formats them.
 RL_METRICS = tuple(m for m in METRICS if m[0] in ("return", "last_quarter_distance", "final_distance", "capture",
-                                                   "crashes"))
-HELDOUT_METRICS = tuple(m for m in METRICS if m[0] in ("last_quarter_distance", "crashes"))
+                                                   "collisions", "crashes"))
+HELDOUT_METRICS = tuple(m for m in METRICS if m[0] in ("last_quarter_distance", "collisions", "crashes"))
 REFERENCES = ("random", "scripted")
+#: The settings of an evaluation that make its task: references evaluated apart from a run (the
+#: second block's, ``rl --from``'s) stand beside it only where they agree.
+TASK_SETTINGS = ("scenario", "obs_mode", "message_dim", "max_steps")
 
 
 @dataclass(frozen=True)
@@ -237,13 +244,22 @@ def _means(evaluations: Sequence[Mapping[str, Any]], key: str) -> list[float]:
     return [e["summary"][key]["mean"] for e in evaluations]
 
 
-def _reference_rows(runs: Sequence[TrainingRun], variants: Sequence[str]) -> list[list[str]]:
+def _task(evaluation: Mapping[str, Any]) -> dict[str, Any]:
+    """The :data:`TASK_SETTINGS` an evaluation flew."""
+    return {k: evaluation["settings"].get(k) for k in TASK_SETTINGS}
+
+
+def _reference_rows(runs: Sequence[TrainingRun], variants: Sequence[str],
+                    heldout: Mapping[str, Mapping[str, Any]] | None = None) -> list[list[str]]:
     """The random and scripted rows, one pair per variant whose references differ (they do not
-    depend on the training seed or the learner: checked)."""
+    depend on the training seed or the learner: checked); ``heldout`` (``{name: evaluation}`` on
+    the second block) fills the second block's cells of each pair whose task it flew."""
     pairs: dict[str, list[Mapping[str, Any]]] = {}
+    tasks: dict[str, bool] = {}
     for variant in variants:
         own = [r for r in runs if r.variant == variant]
         first = [own[0].policy(name)["summary"] for name in REFERENCES]
+        tasks[variant] = bool(heldout) and _task(own[0].policy("scripted")) == _task(heldout["scripted"])
         for other in own[1:]:
             if [other.policy(name)["summary"] for name in REFERENCES] != first:
                 raise ValueError(f"random and scripted differ between the runs of variant {variant!r}: "
@@ -255,7 +271,9 @@ def _reference_rows(runs: Sequence[TrainingRun], variants: Sequence[str]) -> lis
         label = "" if len(distinct) == 1 or not variant else f", `{variant}`"
         for name, summary in zip(REFERENCES, summaries):
             cells = [fmt.format(summary[key]["mean"]) for key, _, fmt in RL_METRICS]
-            rows.append([name + label, "--", *cells, "--", "--", "--", "--"])
+            block2 = [fmt.format(heldout[name]["summary"][key]["mean"]) if tasks[variant] else "--"
+                      for key, _, fmt in HELDOUT_METRICS]
+            rows.append([name + label, "--", *cells, "--", "--", *block2])
         if len(distinct) == 1:
             break
     return rows
@@ -274,14 +292,16 @@ def _learner_row(own: Sequence[TrainingRun]) -> list[str]:
     return [f"{label}{variant} ({budget} agent steps)", str(len(own)), *cells, gap, minutes, *heldout]
 
 
-def render_rl(runs: Sequence[TrainingRun], heldout_seed: int = HELDOUT_SEED) -> str:
-    """The RL table of ``runs``: random and scripted, then one row per learner x variant with the
-    mean ± sample standard deviation across seeds, and a line saying what the columns are."""
+def render_rl(runs: Sequence[TrainingRun], heldout_seed: int = HELDOUT_SEED,
+              references: Sequence[Mapping[str, Any]] = ()) -> str:
+    """The RL table of ``runs``: random and scripted (with ``references``, their evaluations on
+    the second block, its cells too), then one row per learner x variant with the mean ± sample
+    standard deviation across seeds, and a line saying what the columns are."""
     if not runs:
         raise ValueError("runs must hold at least one training run")
     variants = list(dict.fromkeys(r.variant for r in runs))
     groups = list(dict.fromkeys((r.algo, r.variant) for r in runs))
-    rows = _reference_rows(runs, variants)
+    rows = _reference_rows(runs, variants, {e["name"]: e for e in references})
     rows += [_learner_row([r for r in runs if (r.algo, r.variant) == group]) for group in groups]
     block2 = [f"block 2: {header}" for _, header, _ in HELDOUT_METRICS]
     header = ["policy", "seeds", *(h for _, h, _ in RL_METRICS), "return gap closed (%)", "train (min)", *block2]
@@ -561,22 +581,84 @@ def training_command(algo: str, variant: str, seed: int, logdir: Path, quick: bo
     return command
 
 
+def _evaluate(policies: Sequence[str], seed: int, episodes: int, path: Path) -> list[Mapping[str, Any]]:
+    """``python -m baselines.evaluate`` of ``policies`` on ``episodes`` episodes seeded ``seed``."""
+    run([PYTHON, "-m", "baselines.evaluate", "--policy", *policies, "--seed", str(seed), "--episodes", str(episodes),
+         "--json", str(path)])
+    return read_json(path)
+
+
+def earlier_runs(sources: Sequence[Path]) -> list[tuple[str, str, int, Path]]:
+    """``(algo, variant, seed, logdir)`` of every finished train.py run in ``sources``: run
+    directories themselves, or ``rl`` outputs (``DIR/rl/runs/*`` or ``DIR/runs/*``); read from each
+    run's manifest."""
+    found = []
+    for source in sources:
+        if (source / "results.json").is_file():
+            logdirs = [source]
+        else:
+            base = next((d for d in (source / "rl" / "runs", source / "runs") if d.is_dir()), None)
+            logdirs = [] if base is None else sorted(d for d in base.iterdir() if (d / "results.json").is_file())
+        if not logdirs:
+            raise ValueError(f"--from {source}: not a finished train.py run, and no finished runs in "
+                             f"{source}/rl/runs or {source}/runs")
+        for logdir in logdirs:
+            argv = list(rundir.read_manifest(logdir)["argv"])
+            named = argparse.ArgumentParser(add_help=False)
+            for option in OWN_TRAINING_OPTIONS:
+                named.add_argument(option)
+            named.add_argument("--no-progress-bar", action="store_true")
+            own, variant = named.parse_known_args(argv)
+            found.append((own.algo or "ppo", shlex.join(variant), int(own.seed or 0), logdir))
+    return found
+
+
+def _same_task(results: Mapping[str, Any], references: Sequence[Mapping[str, Any]], logdir: Path) -> None:
+    """``ValueError`` unless the run in ``logdir`` was evaluated on the task ``references`` fly:
+    ``baselines.evaluate`` flies the references on the default task, so a run trained on another
+    (its ``--message-dim``, ``--max-steps``) would be compared with the wrong references."""
+    then = _task(next(p for p in results["policies"] if p["name"] == "scripted"))
+    now = _task(references[1])
+    differ = {k: (then[k], now[k]) for k in TASK_SETTINGS if then[k] != now[k]}
+    if differ:
+        shown = ", ".join(f"{k} {a!r} (now {b!r})" for k, (a, b) in differ.items())
+        raise ValueError(f"--from: {logdir} was evaluated on another task than the default ({shown}); rl --from "
+                         "evaluates runs of the default task only: measure that variant with rl --variant")
+
+
 def measure_rl(args: argparse.Namespace, out: Path) -> dict[str, str]:
     """Train every learner x variant x seed (the first seed of each first, so a bad variant fails
-    early), evaluate each model on the second held-out block, render the table."""
+    early), or with ``--from`` take the models of earlier runs; evaluate each model on the second
+    held-out block (and, from earlier runs, on the first again, with this commit's code), render
+    the table."""
     runs = []
     episodes = QUICK_EPISODES if args.quick else HELDOUT_EPISODES
     (out / "heldout").mkdir(parents=True)
+    references = _evaluate(REFERENCES, HELDOUT_SEED, episodes, out / "heldout" / "references.json")
+    if args.sources:
+        (out / "evaluated").mkdir()
+        first = _evaluate(REFERENCES, TEST_SEED, episodes, out / "evaluated" / "references.json")
+        for index, (algo, variant, seed, logdir) in enumerate(earlier_runs(args.sources)):
+            name = f"{index:02d}-{logdir.name}"
+            model = str(final_model(logdir, algo))
+            results = dict(read_json(logdir / "results.json"))
+            _same_task(results, first, logdir)
+            evaluation = dict(_evaluate([model], TEST_SEED, episodes, out / "evaluated" / f"{name}.json")[0],
+                              name=results["label"])
+            returns = [e["summary"]["return"]["mean"] for e in (*first, evaluation)]
+            results.update(policies=[*first, evaluation], return_gap_fraction=(returns[2] - returns[0]) / (returns[1] - returns[0]))
+            heldout = _evaluate([model], HELDOUT_SEED, episodes, out / "heldout" / f"{name}.json")[0]
+            runs.append(TrainingRun(algo, variant, seed, results, heldout))
+        return {"rl": render_rl(runs, references=references)}
     for seed in args.seeds:
         for algo in args.algos:
             for index, variant in enumerate(args.variants):
                 logdir = out / "runs" / f"{algo}-v{index}-s{seed}"
                 run(training_command(algo, variant, seed, logdir, args.quick))
-                heldout = out / "heldout" / f"{logdir.name}.json"
-                run([PYTHON, "-m", "baselines.evaluate", "--policy", str(final_model(logdir, algo)), "--seed",
-                     str(HELDOUT_SEED), "--episodes", str(episodes), "--json", str(heldout)])
-                runs.append(TrainingRun(algo, variant, seed, read_json(logdir / "results.json"), read_json(heldout)[0]))
-    return {"rl": render_rl(runs)}
+                heldout = _evaluate([str(final_model(logdir, algo))], HELDOUT_SEED, episodes,
+                                    out / "heldout" / f"{logdir.name}.json")[0]
+                runs.append(TrainingRun(algo, variant, seed, read_json(logdir / "results.json"), heldout))
+    return {"rl": render_rl(runs, references=references)}
 
 
 def measure_reproduce(args: argparse.Namespace, out: Path) -> dict[str, str]:
@@ -624,6 +706,8 @@ class Measurement:
 
 
 def _rl_options(args: argparse.Namespace) -> list[str]:
+    if args.sources:
+        return ["--from", *map(str, args.sources)]
     variants = [token for v in args.variants for token in ("--variant", v)] if args.variants != [""] else []
     return ["--algos", ",".join(args.algos), "--seeds", ",".join(map(str, args.seeds)), *variants]
 
@@ -668,6 +752,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--variant", action="append", dest="variants", metavar="ARGS",
                    help="rl: extra train.py arguments of one variant, e.g. --variant '--message-dim 54' (repeatable; "
                         "'' is the default task; default: the default task only)")
+    p.add_argument("--from", nargs="+", type=Path, dest="sources", default=[], metavar="DIR",
+                   help="rl: instead of training, evaluate again (with this commit's code, both blocks) the final "
+                        "models of earlier rl measurements (their --out DIR, or DIR/rl) or of train.py run "
+                        "directories, e.g. after a change that "
+                        "moves the evaluation but not the training; every run found is a row (--algos, --seeds "
+                        "and --variant do not apply)")
     p.add_argument("--runs", type=int, default=50, help="reproduce: Monte Carlo runs of the estimation cases")
     return p
 
@@ -705,7 +795,11 @@ def check(args: argparse.Namespace) -> list[Measurement]:
     args.seeds, args.variants = _checked_seeds(args.seeds), _checked_variants(args.variants)
     args.algos = [a for a in args.algos.split(",")]
     positive_int("--runs", args.runs)
-    if "rl" in names:
+    if args.sources and (args.seeds != [0, 1, 2] or args.variants != [""] or args.algos != ["ppo"]):
+        raise ValueError("rl --from evaluates the runs it finds: --algos, --seeds and --variant do not apply")
+    if args.sources:
+        earlier_runs(args.sources)  # a directory without finished runs
+    elif "rl" in names:
         for algo in args.algos:
             for variant in args.variants:
                 _learner(algo, shlex.split(variant))  # a learner not registered, or its library not installed

@@ -26,7 +26,7 @@ MARKED_PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 # fixtures: the JSON the scripts write, reduced to what the renderers read
 # ---------------------------------------------------------------------------------------------
 def evaluation(name: str, episodes: int = 20, seed: int = 10_000, **means: float) -> dict:
-    keys = ("return", "last_quarter_distance", "final_distance", "capture", "crashes")
+    keys = ("return", "last_quarter_distance", "final_distance", "capture", "collisions", "crashes")
     summary = {k: {"mean": means.get(k, 0.0), "std": 0.5} for k in keys}
     return {"name": name, "summary": summary,
             "settings": {"scenario": "cooperative", "obs_mode": "estimate", "episodes": episodes, "seed": seed}}
@@ -105,18 +105,30 @@ def test_the_rl_table_gives_the_mean_and_spread_across_seeds():
             for seed, lq, gap, minutes, h in ((0, 0.62, 0.998, 8.0, 0.7), (1, 0.67, 0.999, 8.4, 0.8),
                                               (2, 0.72, 1.0, 8.2, 0.9))]
     table = tables.render_rl(runs)
-    assert header(table)[:7] == ["policy", "seeds", "return", "last-quarter dist (m)", "final dist (m)",
-                                 "capture frac", "crashes"]  # baselines.evaluate.format_table's names
-    assert header(table)[7:] == ["return gap closed (%)", "train (min)", "block 2: last-quarter dist (m)",
-                                 "block 2: crashes"]
+    assert header(table)[:8] == ["policy", "seeds", "return", "last-quarter dist (m)", "final dist (m)",
+                                 "capture frac", "collisions", "crashes"]  # baselines.evaluate.format_table's names
+    assert header(table)[8:] == ["return gap closed (%)", "train (min)", "block 2: last-quarter dist (m)",
+                                 "block 2: collisions", "block 2: crashes"]
     random, scripted, ppo = rows(table)
     assert random[:4] == ["random", "--", "-1229.0", "319"] and scripted[:4] == ["scripted", "--", "-14.1", "0.393"]
+    assert scripted[-3:] == ["--", "--", "--"]  # no second-block evaluation of the references given
     assert ppo[0] == "PPO (3.0M agent steps)" and ppo[1] == "3"
     assert ppo[2] == f"-16.0 ± {np.std([-15, -16, -17], ddof=1):.1f}"
     assert ppo[3] == f"0.67 ± {np.std([0.62, 0.67, 0.72], ddof=1):.3g}"
-    assert ppo[7] == f"{100 * np.mean([0.998, 0.999, 1.0]):.1f} ± {100 * np.std([0.998, 0.999, 1.0], ddof=1):.1f}"
-    assert ppo[8] == "8.2 ± 0.2" and ppo[9] == "0.8 ± 0.1"
+    assert ppo[8] == f"{100 * np.mean([0.998, 0.999, 1.0]):.1f} ± {100 * np.std([0.998, 0.999, 1.0], ddof=1):.1f}"
+    assert ppo[9] == "8.2 ± 0.2" and ppo[10] == "0.8 ± 0.1"
     assert "seed 30000" in table and "± = sample standard deviation across the training seeds" in table
+
+
+def test_the_rl_table_gives_the_references_on_the_second_block_and_counts_collisions():
+    """A collision ends an episode as a ground impact does, and the expert's own second block is
+    the yardstick of the learners' there: both are columns."""
+    runs = [training_run(0, 0.6, 1.0, 8.0)]
+    references = [evaluation("random", seed=tables.HELDOUT_SEED, last_quarter_distance=330.0),
+                  evaluation("scripted", seed=tables.HELDOUT_SEED, last_quarter_distance=0.396, collisions=0.05)]
+    random, scripted, _ = rows(tables.render_rl(runs, references=references))
+    assert random[-3:] == ["330", "0.00", "0.00"] and scripted[-3:] == ["0.396", "0.05", "0.00"]
+    assert scripted[6] == "0.00"  # the first block's collisions
 
 
 def test_the_rl_table_gives_one_row_per_learner_and_variant():
@@ -376,6 +388,33 @@ def test_rl_quick_trains_evaluates_and_writes_its_table(tmp_path, monkeypatch):
     names = [row[0] for row in rows(text[start:end])]
     assert names[:2] == ["random", "scripted"] and names[2].startswith("PPO (")
     assert (tmp_path / "out" / "rl" / "heldout" / "ppo-v0-s0.json").is_file()
+    scripted = rows(text[start:end])[1]
+    assert scripted[-3] == "--"  # the second block's references fly the default task, not the quick 40 steps
+
+    # a quick run flies 40-step episodes: the references rl --from flies are the default task's
+    assert tables.main(["rl", "--quick", "--from", str(tmp_path / "out"), "--out", str(tmp_path / "x")]) == 1
+
+
+def test_rl_from_evaluates_earlier_runs_again_without_training(tmp_path, monkeypatch):
+    """A change that moves the evaluation (the references, the metrics) but not the training:
+    the models of earlier runs are evaluated again, on both blocks, and keep their training time."""
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
+    logdir = tmp_path / "run"
+    budget = ["--timesteps", "1", "--n-envs", "2", "--eval-episodes", "2", "--val-episodes", "1"]
+    subprocess.run([sys.executable, "train.py", "--logdir", str(logdir), "--no-progress-bar", *budget], cwd=ROOT,
+                   check=True, capture_output=True)
+    assert tables.main(["rl", "--quick", "--from", str(logdir), "--out", str(tmp_path / "again")]) == 0
+    table = (tmp_path / "again" / "rl" / "tables.md").read_text()
+    random, scripted, ppo = rows(table)
+    assert ppo[0].startswith("PPO, `" + " ".join(budget) + "`") and ppo[1] == "1"
+    trained = json.loads((logdir / "results.json").read_text())
+    assert ppo[9] == f"{trained['train_seconds'] / 60:.1f}"  # train (min), from the run's results.json
+    assert scripted[-3] != "--" and ppo[-3] != "--"  # both blocks
+    assert "tables.py rl --from" in table
+    with pytest.raises(SystemExit):  # --from and a training option together
+        tables.main(["rl", "--from", str(logdir), "--seeds", "1", "--out", str(tmp_path / "x")])
+    with pytest.raises(SystemExit):  # nothing there
+        tables.main(["rl", "--from", str(tmp_path / "nothing"), "--out", str(tmp_path / "y")])
 
 
 @pytest.mark.slow

@@ -176,6 +176,16 @@ def test_gymnasium_next_step_autoreset():
     assert infos["_episode"].all() and np.all(infos["episode"]["l"] == T)
 
 
+def test_gymnasium_reset_takes_one_seed_per_episode_as_gymnasiums_vector_envs_do():
+    """``reset(seed=[...])`` seeds each episode with its own entry; ``seed=s`` is ``[s, s + 1, ...]``."""
+    listed = PursuitGymVectorEnv("cooperative", num_episodes=3, obs_mode="truth").reset(seed=[7, 8, 9])[0]
+    counted = PursuitGymVectorEnv("cooperative", num_episodes=3, obs_mode="truth").reset(seed=7)[0]
+    alone = PursuitGymVectorEnv("cooperative", num_episodes=1, obs_mode="truth").reset(seed=9)[0]
+    assert np.array_equal(listed, counted) and np.array_equal(listed[6:], alone)
+    with pytest.raises(ValueError, match="one per episode"):  # one per sub-env is not one per episode
+        PursuitGymVectorEnv("cooperative", num_episodes=3, obs_mode="truth").reset(seed=list(range(9)))
+
+
 def test_gymnasium_same_step_matches_the_sb3_view():
     T = 6
     gym_env = PursuitGymVectorEnv("cooperative", num_episodes=4, autoreset_mode="SameStep", max_steps=T)

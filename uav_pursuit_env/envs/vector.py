@@ -285,7 +285,8 @@ class PursuitGymVectorEnv(_Views, gymnasium.vector.VectorEnv):
     returns the new observation and puts the last one in ``infos["final_obs"]`` (object array,
     mask ``infos["_final_obs"]``). Infos carry nothing else (wrap in
     ``gymnasium.wrappers.vector.RecordEpisodeStatistics`` for episode statistics); diagnostics are
-    in :attr:`last_info`. ``reset(seed=s)`` seeds episode ``b`` with ``s + b``, as :class:`PursuitVecEnv` does.
+    in :attr:`last_info`. ``reset(seed=s)`` seeds episode ``b`` with ``s + b``, as :class:`PursuitVecEnv` does;
+    ``reset(seed=[s_0, ..., s_{B-1}])`` seeds episode ``b`` with ``s_b``.
     """
 
     def __init__(self, scenario: str | Scenario = DEFAULT_SCENARIO, num_episodes: int = 1,
@@ -305,10 +306,19 @@ class PursuitGymVectorEnv(_Views, gymnasium.vector.VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._started = False
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None):
+        """Start every episode; ``seed`` an integer ``s`` (episode ``b`` seeded ``s + b``) or, as
+        Gymnasium's vector envs take it, a sequence of seeds -- one per episode (``num_episodes``
+        of them: the N sub-envs of an episode are its chasers and share its seed)."""
         if options:
             raise ValueError(f"options are not supported (all episodes reset together), got {options!r}")
-        super().reset(seed=seed)
+        if isinstance(seed, Sequence) and not isinstance(seed, str):
+            if len(seed) != self.num_episodes:
+                raise ValueError(f"seed must be an integer or a sequence of {self.num_episodes} seeds, one per episode "
+                                 f"(its {self.n_agents} sub-envs share it), got {len(seed)}")
+            super().reset(seed=None)
+        else:
+            super().reset(seed=seed)
         if seed is not None:
             self.world.seed(seed)
         self._started = True

@@ -66,11 +66,11 @@ def _turn(name: str, speed: float, radius: float, climb_angle: float) -> Constan
     ``a_h = (v cos(gamma))^2 / R``, at most :data:`~uav_pursuit_env.sim.dynamics.MAX_ACCELERATION`."""
     speed = number(f"{name}: speed", speed, -MAX_SPEED, MAX_SPEED)
     radius = finite_positive(f"{name}: radius", radius)
-    a_h = (speed * np.cos(climb_angle)) ** 2 / radius
-    if a_h > MAX_ACCELERATION:
+    squared = (speed * np.cos(climb_angle)) ** 2
+    if squared > MAX_ACCELERATION * radius:  # a_h > MAX_ACCELERATION, without dividing by a tiny radius
         raise ValueError(f"{name}: the turn's acceleration (speed cos(climb_angle))^2 / radius must be at most "
-                         f"{MAX_ACCELERATION:g} m/s^2, got {a_h:g}: a larger radius")
-    return ConstantInput((speed, a_h, 0.0))
+                         f"{MAX_ACCELERATION:g} m/s^2, got {squared:g} m^2/s^2 over {radius:g} m: a larger radius")
+    return ConstantInput((speed, squared / radius, 0.0))
 
 
 @dataclass(frozen=True)

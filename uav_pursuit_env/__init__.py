@@ -4,7 +4,9 @@ framework based cooperative control and estimation of multiple UAVs for target t
 
 ``parallel_env(...)`` is the PettingZoo ParallelEnv, ``env(...)`` / ``raw_env(...)`` its AEC
 version (``pettingzoo.make("parallel" | "aec", "uav_pursuit_env/Cooperative-v0")``);
-``gymnasium.make("uav_pursuit_env/Pursuit-v0")`` the single-chaser Gymnasium env;
+``gymnasium.make("uav_pursuit_env/Pursuit-v0")`` the single-chaser Gymnasium env and
+``gymnasium.make("uav_pursuit_env/Evader-v0")`` the pursuit-evasion game's evader (``target_0``)
+against the scripted chasers;
 :class:`PursuitVecEnv` (Stable-Baselines3) and :class:`PursuitGymVectorEnv` (Gymnasium) the
 batched vector envs; :class:`ScriptedPolicy` the dissertation's controller acting on observations.
 The layers (``ARCHITECTURE.md``), from the bottom: ``sim`` (vehicles, targets, sensors, faults,
@@ -25,7 +27,7 @@ from .scenarios import PRESETS, Scenario, make_scenario
 __version__ = "0.1.0"
 
 __all__ = ["PursuitParallelEnv", "parallel_env", "env", "raw_env", "Scenario", "make_scenario", "PRESETS",
-           "ScriptedPolicy", "PursuitVecEnv", "PursuitGymVectorEnv", "GYM_ID", "PETTINGZOO_ID"]
+           "ScriptedPolicy", "PursuitVecEnv", "PursuitGymVectorEnv", "GYM_ID", "PETTINGZOO_ID", "EVADER_ID"]
 
 def __getattr__(name: str):
     """The vector envs load on first use (their module imports Stable-Baselines3 where installed)."""
@@ -44,6 +46,11 @@ if GYM_ID not in _gymnasium.registry:
     _gymnasium.register(id=GYM_ID, entry_point="uav_pursuit_env.envs.gym_env:PursuitEnv",
                         vector_entry_point="uav_pursuit_env.envs.vector:make_gym_vector_env",
                         max_episode_steps=PRESETS["pursuit"]().max_steps)
+#: The evader of the pursuit-evasion game against the scripted chasers (the ``pursuit_evasion`` task).
+EVADER_ID = "uav_pursuit_env/Evader-v0"
+if EVADER_ID not in _gymnasium.registry:
+    _gymnasium.register(id=EVADER_ID, entry_point="uav_pursuit_env.envs.gym_env:EvaderEnv",
+                        max_episode_steps=PRESETS["pursuit_evasion"]().max_steps)
 
 
 def _deprecated_pettingzoo_id(make: _Callable[..., _Any]) -> _Callable[..., _Any]:

@@ -1,4 +1,6 @@
-"""The single-chaser Gymnasium env (Chapter 3's problem): ``gymnasium.make("uav_pursuit_env/Pursuit-v0")``."""
+"""The single-agent Gymnasium envs: one chaser (Chapter 3's problem,
+``gymnasium.make("uav_pursuit_env/Pursuit-v0")``), and the evader of the pursuit-evasion game
+against a frozen team of chasers (``gymnasium.make("uav_pursuit_env/Evader-v0")``)."""
 
 from __future__ import annotations
 
@@ -8,7 +10,9 @@ import gymnasium
 import numpy as np
 
 from .parallel import PursuitParallelEnv
+from ..control.scripted import ScriptedPolicy
 from ..scenarios.config import Scenario
+from ..sim.agents import TARGET_AGENT
 
 
 class PursuitEnv(gymnasium.Env):
@@ -39,6 +43,9 @@ class PursuitEnv(gymnasium.Env):
         self._env = PursuitParallelEnv(scenario, render_mode=render_mode, obs_dtype=obs_dtype, **overrides)
         if self._env.scenario.n_chasers != 1:
             raise ValueError(f"the Gymnasium env needs a one-chaser scenario, got {self._env.scenario.n_chasers} chasers")
+        if self._env.world.target_agent:
+            raise ValueError("the Gymnasium chaser env flies a target program; its scenario has the target as an agent "
+                             "(AgentTarget): use the PettingZoo env, or EvaderEnv for the target's view")
         self._agent = self._env.possible_agents[0]
         self.render_mode = render_mode
         self.observation_space = self._env.observation_space(self._agent)
@@ -68,6 +75,71 @@ class PursuitEnv(gymnasium.Env):
 
     def render(self):
         """The current frame; before ``reset()`` or after ``close()`` a ``RuntimeError`` (no scene to draw)."""
+        return self._env.render()
+
+    def close(self) -> None:
+        self._env.close()
+
+
+class EvaderEnv(gymnasium.Env):
+    """The evader of the pursuit-evasion game (Gymnasium ``Env``): ``target_0`` of a scenario whose
+    target is an agent (default ``"pursuit_evasion"``), the chasers flown by a frozen policy inside.
+
+    Observation, action and reward are ``target_0``'s in :class:`PursuitParallelEnv`: the target's
+    own state and the chasers its sensor detects (:mod:`uav_pursuit_env.sim.target_view`), its
+    Eq. 2.6 command in ``[-1, 1]^3`` (:class:`~uav_pursuit_env.sim.targets.AgentTarget`), the
+    negative of the chasers' mean reward. Episodes end as the ParallelEnv's do.
+
+    ## Arguments
+    ``scenario``, ``chasers`` (the chasers' policy: anything with ``act_batch(obs (B, N, D)) ->
+    (B, N, A)`` and optionally ``reset()``; default the scripted policy,
+    :class:`~uav_pursuit_env.control.scripted.ScriptedPolicy`), ``render_mode``, ``obs_dtype`` and
+    any ``Scenario`` field as a keyword override.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+
+    def __init__(self, scenario: str | Scenario = "pursuit_evasion", chasers: Any = None,
+                 render_mode: str | None = None, obs_dtype: str = "float32", **overrides: Any) -> None:
+        self._env = PursuitParallelEnv(scenario, render_mode=render_mode, obs_dtype=obs_dtype, **overrides)
+        if not self._env.world.target_agent:
+            raise ValueError(f"EvaderEnv needs a scenario whose target is an agent (target_program AgentTarget, e.g. "
+                             f"'pursuit_evasion'); {self._env.scenario.name!r} flies "
+                             f"{type(self._env.scenario.target_program).__name__}")
+        self.chasers = ScriptedPolicy(self._env.scenario) if chasers is None else chasers
+        if not callable(getattr(self.chasers, "act_batch", None)):
+            raise TypeError(f"chasers must have act_batch(obs (B, N, D)) -> actions (B, N, A), got "
+                            f"{type(self.chasers).__name__}")
+        self.render_mode = render_mode
+        self.observation_space = self._env.observation_space(TARGET_AGENT)
+        self.action_space = self._env.action_space(TARGET_AGENT)
+        self._chaser_obs: np.ndarray | None = None
+
+    @property
+    def scenario(self) -> Scenario:
+        return self._env.scenario
+
+    def _hold(self, observations: dict[str, np.ndarray]) -> np.ndarray:
+        self._chaser_obs = np.stack([observations[a] for a in self._env.chasers])[None].astype(np.float64)
+        return observations[TARGET_AGENT]
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if callable(getattr(self.chasers, "reset", None)):
+            self.chasers.reset()
+        obs, infos = self._env.reset(seed=seed, options=options)
+        return self._hold(obs), infos[TARGET_AGENT]
+
+    def step(self, action: np.ndarray):
+        if self._chaser_obs is None:
+            raise RuntimeError("step() called before reset()")
+        chaser_actions = np.asarray(self.chasers.act_batch(self._chaser_obs))[0]
+        actions = {a: chaser_actions[i] for i, a in enumerate(self._env.chasers)}
+        actions[TARGET_AGENT] = action
+        obs, rewards, terms, truncs, infos = self._env.step(actions)
+        return self._hold(obs), rewards[TARGET_AGENT], terms[TARGET_AGENT], truncs[TARGET_AGENT], infos[TARGET_AGENT]
+
+    def render(self):
         return self._env.render()
 
     def close(self) -> None:

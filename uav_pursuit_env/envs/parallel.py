@@ -16,7 +16,8 @@ from ..sim.actions import check_actions
 from ..sim.observations import OBS_BOUND
 from ..sim.state import CHI
 from ..world import PursuitWorld, StepInfo
-from ..sim.agents import agent_names
+from ..sim.agents import TARGET_AGENT, agent_names
+from ..sim.targets.agent import TARGET_ACTION_DIM, target_reward
 
 
 def check_agent_action(action: Any, agent: str, dim: int) -> np.ndarray:
@@ -130,14 +131,20 @@ class PursuitParallelEnv(ParallelEnv):
         self.world = PursuitWorld(self.scenario, batch_size=1)
         self.layout = self.world.layout
         n = self.scenario.n_chasers
-        self.possible_agents = agent_names(n)
+        #: The chasers' names; with the target as an agent, ``possible_agents`` ends with :data:`TARGET_AGENT`.
+        self.chasers = agent_names(n)
+        self.possible_agents = self.chasers + ([TARGET_AGENT] if self.world.target_agent else [])
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         obs_space = gymnasium.spaces.Box(-OBS_BOUND, OBS_BOUND, (self.layout.size,), self.obs_dtype)
         act_space = gymnasium.spaces.Box(-1.0, 1.0, (self.world.action_dim,), np.float32)
         # one object per agent, returned by identity (PettingZoo's API test checks this)
-        self.observation_spaces = {a: obs_space for a in self.possible_agents}
-        self.action_spaces = {a: act_space for a in self.possible_agents}
+        self.observation_spaces = {a: obs_space for a in self.chasers}
+        self.action_spaces = {a: act_space for a in self.chasers}
+        if self.world.target_agent:
+            self.observation_spaces[TARGET_AGENT] = gymnasium.spaces.Box(
+                -OBS_BOUND, OBS_BOUND, (self.world.target_layout.size,), self.obs_dtype)
+            self.action_spaces[TARGET_AGENT] = gymnasium.spaces.Box(-1.0, 1.0, (TARGET_ACTION_DIM,), np.float32)
         self.state_space = gymnasium.spaces.Box(-OBS_BOUND, OBS_BOUND, (self.world.state_dim,), self.obs_dtype)
         self._seeded = False
         self._renderer = None
@@ -161,7 +168,10 @@ class PursuitParallelEnv(ParallelEnv):
             self._renderer.reset()
         infos = self._infos(self.world.info())
         self._record_frame()
-        return {a: obs[i] for i, a in enumerate(self.agents)}, infos
+        observations = dict(zip(self.chasers, obs))
+        if self.world.target_agent:
+            observations[TARGET_AGENT] = self.world.observe_target()[0].astype(self.obs_dtype)
+        return observations, infos
 
     def step(self, actions: dict[str, Any]):
         if not self.agents:
@@ -173,11 +183,15 @@ class PursuitParallelEnv(ParallelEnv):
         if missing or extra:
             raise ValueError(f"actions must have exactly one entry per live agent {self.agents}; "
                              f"missing {missing}, unexpected {extra}")
-        batch = stack_actions(actions, self.possible_agents, self.world.action_dim)
-        obs, rewards, terminated, truncated, info = self.world.step(batch[None], validated=True)
+        batch = stack_actions(actions, self.chasers, self.world.action_dim)
+        target = stack_actions(actions, [TARGET_AGENT], TARGET_ACTION_DIM) if self.world.target_agent else None
+        obs, rewards, terminated, truncated, info = self.world.step(batch[None], target_actions=target, validated=True)
         agents = self.agents
-        observations = dict(zip(agents, obs[0].astype(self.obs_dtype)))
-        reward = dict(zip(agents, rewards[0].tolist()))
+        observations = dict(zip(self.chasers, obs[0].astype(self.obs_dtype)))
+        reward = dict(zip(self.chasers, rewards[0].tolist()))
+        if target is not None:
+            observations[TARGET_AGENT] = self.world.observe_target()[0].astype(self.obs_dtype)
+            reward[TARGET_AGENT] = float(target_reward(rewards)[0])
         terminations = dict.fromkeys(agents, bool(terminated[0]))
         truncations = dict.fromkeys(agents, bool(truncated[0]))
         infos = self._infos(info)
@@ -195,8 +209,10 @@ class PursuitParallelEnv(ParallelEnv):
         rows = zip(info.distance_to_slot[0].tolist(), info.distance_to_target[0].tolist(),
                    info.action_clipped[0].tolist(), info.command_saturated[0].tolist(), info.collided[0].tolist(),
                    info.crashed[0].tolist(), (info.pinning[0] > 0).tolist(), info.effort[0].tolist())
+        if self.world.target_agent:
+            out[TARGET_AGENT] = {"distance_to_chasers": info.distance_to_target[0].copy()}
         for i, (a, (d_slot, d_target, clipped, saturated, collided, crashed, pinned, effort)) in enumerate(
-                zip(self.agents, rows)):
+                zip(self.chasers, rows)):
             out[a] = {
                 "distance_to_slot": d_slot,
                 "distance_to_target": d_target,
@@ -234,6 +250,9 @@ class PursuitParallelEnv(ParallelEnv):
         For autopilot chasers the course part is relative to the course ``course`` (default: the
         agent's current true course; a policy passes its own estimate).
         """
+        if agent not in self.chasers:
+            raise ValueError(f"agent must be one of the chasers {self.chasers}, got {agent!r} (the target's action is "
+                             "its Eq. 2.6 command scaled to [-1, 1]: AgentTarget)")
         i = self._index[agent]
         chi = self.world.chasers[0, i, CHI] if course is None else course
         return self.world.action_from_command(np.asarray(command, float), chi).astype(np.float32)
@@ -290,7 +309,7 @@ class PursuitAECEnv(parallel_to_aec_wrapper):
     def step(self, action: Any) -> None:
         agent = self.agent_selection
         if not (self.terminations[agent] or self.truncations[agent]):
-            action = check_agent_action(action, agent, self.env.world.action_dim)
+            action = check_agent_action(action, agent, self.env.action_space(agent).shape[0])
         super().step(action)
 
 

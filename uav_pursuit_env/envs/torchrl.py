@@ -136,6 +136,10 @@ class PursuitTorchRLEnv(EnvBase):
         self._dtype = check_dtype(dtype)
         self.scenario = make_scenario(scenario, **overrides)
         self.world = PursuitWorld(self.scenario, batch_size=num_envs)
+        if self.world.target_agent:
+            raise ValueError(f"scenario {self.scenario.name!r} has the target as an agent (AgentTarget); "
+                             "PursuitTorchRLEnv carries the chasers' group only: step it through the PettingZoo env "
+                             "(uav_pursuit_env.parallel_env), which lists target_0 beside the chasers")
         super().__init__(device=resolved, batch_size=torch.Size([num_envs]))
         self.n_agents = self.world.n
         self.agent_names = agent_names(self.n_agents)

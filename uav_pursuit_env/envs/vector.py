@@ -31,6 +31,7 @@ from ..scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
 from ..sim.actions import check_actions
 from ..sim.observations import OBS_BOUND, ObservationLayout
 from ..sim.streams import check_seed
+from ..sim.targets.agent import TARGET_ACTION_DIM, target_reward
 from ..world import PursuitWorld, StepInfo
 
 try:
@@ -76,8 +77,41 @@ class Transition:
     info: StepInfo
 
 
+#: The teams a vector env's sub-envs can be: the chasers (B x N sub-envs), or the target where it is
+#: an agent (B sub-envs, one per episode).
+TEAMS = ("chasers", "target")
+
+
+def checked_opponent(opponent: Any, world: PursuitWorld, team: str) -> Any:
+    """The frozen policy of the other team of a vector env whose sub-envs are ``team``: for the
+    chasers, the target agent's (``act_batch(target_obs (B, D)) -> (B, 3)``), required where the
+    target is an agent and refused elsewhere; for the target, the chasers'
+    (``act_batch(obs (B, N, D)) -> (B, N, A)``, e.g. the scripted policy), always required. Either
+    may have ``reset()``. A ``ValueError`` / ``TypeError`` naming ``team`` or ``opponent`` otherwise."""
+    if team not in TEAMS:
+        raise ValueError(f"team must be one of {TEAMS}, got {team!r}")
+    if team == "target" and not world.target_agent:
+        raise ValueError(f"team='target' trains the target agent; scenario {world.scenario.name!r} flies "
+                         f"{type(world.scenario.target_program).__name__} (a target agent is an AgentTarget, "
+                         "e.g. scenario 'pursuit_evasion')")
+    needed = world.target_agent
+    if needed and opponent is None:
+        other = ("the target's policy (act_batch(target_obs (B, D)) -> (B, 3))" if team == "chasers"
+                 else "the chasers' policy (act_batch(obs (B, N, D)) -> (B, N, A)), e.g. ScriptedPolicy(scenario)")
+        raise ValueError(f"scenario {world.scenario.name!r} has the target as an agent (AgentTarget): a vector env of "
+                         f"the {team} needs opponent=, {other}")
+    if not needed and opponent is not None:
+        raise ValueError(f"opponent= plays the other team of a pursuit-evasion game; scenario "
+                         f"{world.scenario.name!r} flies {type(world.scenario.target_program).__name__}, no target agent")
+    if opponent is not None and not callable(getattr(opponent, "act_batch", None)):
+        raise TypeError(f"opponent must have act_batch(observations) -> actions, got {type(opponent).__name__}")
+    return opponent
+
+
 class _FlatWorld:
-    """A :class:`PursuitWorld` of ``num_episodes`` episodes seen as ``B * N`` agent sub-envs.
+    """A :class:`PursuitWorld` of ``num_episodes`` episodes seen as ``B * n`` agent sub-envs: the
+    chasers' (``n = N``) or, in a pursuit-evasion game with ``team="target"``, the targets'
+    (``n = 1``), the other team played by ``opponent``.
 
     The one stepping / auto-reset routine of both vector views. ``same_step`` selects the
     autoreset rule: True resets episodes in the step that ends them (SB3, Gymnasium SAME_STEP);
@@ -86,37 +120,62 @@ class _FlatWorld:
     """
 
     def __init__(self, scenario: str | Scenario, num_episodes: int, same_step: bool, obs_dtype: str,
-                 overrides: dict) -> None:
+                 overrides: dict, opponent: Any = None, team: str = "chasers") -> None:
         num_episodes = positive_int("num_episodes", num_episodes)
         self.obs_dtype = observation_dtype(obs_dtype)
         self.scenario = make_scenario(scenario, **overrides)
         self.world = PursuitWorld(self.scenario, batch_size=num_episodes)
+        self.opponent = checked_opponent(opponent, self.world, team)
+        self.team = team
         self.num_episodes = B = self.world.batch_size
-        self.n_agents = N = self.world.n
+        self.n_agents = N = self.world.n if team == "chasers" else 1
         self.num_envs = B * N
         self.same_step = same_step
-        self.obs_dim = self.world.layout.size
-        self.action_shape = (self.num_envs, self.world.action_dim)
+        self.obs_dim = self.world.layout.size if team == "chasers" else self.world.target_layout.size
+        action_dim = self.world.action_dim if team == "chasers" else TARGET_ACTION_DIM
+        self.action_shape = (self.num_envs, action_dim)
         self.observation_space = gymnasium.spaces.Box(-OBS_BOUND, OBS_BOUND, (self.obs_dim,), self.obs_dtype)
-        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (self.world.action_dim,), np.float32)
+        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (action_dim,), np.float32)
         self.returns = np.zeros((B, N))
         self.pending = np.zeros(B, dtype=bool)  # next-step mode: episodes to reset at the next step
         self.last_info: StepInfo | None = None
 
-    def _flat(self, obs: np.ndarray) -> np.ndarray:
+    def _flat(self, chaser_obs: np.ndarray) -> np.ndarray:
+        """The team's observations ``(B*n, D)`` now: the chasers' ``chaser_obs`` ``(B, N, D)``, or the
+        target agent's (:meth:`~PursuitWorld.observe_target`)."""
+        obs = chaser_obs if self.team == "chasers" else self.world.observe_target()
         return obs.reshape(-1, self.obs_dim).astype(self.obs_dtype)
 
     def reset(self) -> np.ndarray:
-        """Start all B episodes; observations ``(B*N, D)`` in ``obs_dtype``."""
+        """Start all B episodes; observations ``(B*n, D)`` in ``obs_dtype``."""
         self.returns[:] = 0.0
         self.pending[:] = False
         self.last_info = None
+        if callable(getattr(self.opponent, "reset", None)):
+            self.opponent.reset()
         return self._flat(self.world.reset())
 
+    def _actions(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The chasers' ``(B, N, A)`` and the target agent's ``(B, 3)`` (or None) actions of a step:
+        the team's ``actions`` ``(B*n, A)``, the other team's from ``opponent``."""
+        B, world = self.num_episodes, self.world
+        if self.team == "target":
+            chasers = check_actions(self.opponent.act_batch(world.observation), (B, world.n, world.action_dim),
+                                    "(B, N, action_dim)", "the opponent's actions")
+            return chasers, actions.reshape(B, TARGET_ACTION_DIM)
+        if self.opponent is None:
+            return actions.reshape(B, world.n, -1), None
+        target = check_actions(self.opponent.act_batch(world.observe_target()), (B, TARGET_ACTION_DIM), "(B, 3)",
+                               "the opponent's actions")
+        return actions.reshape(B, world.n, -1), target
+
     def step(self, actions: np.ndarray) -> Transition:
-        """Step every episode under checked ``actions`` ``(B*N, A)`` and auto-reset (see class doc)."""
-        B, N = self.num_episodes, self.n_agents
-        obs, rewards, terminated, truncated, info = self.world.step(actions.reshape(B, N, -1), validated=True)
+        """Step every episode under checked ``actions`` ``(B*n, A)`` and auto-reset (see class doc)."""
+        N = self.n_agents
+        chasers, target = self._actions(actions)
+        obs, rewards, terminated, truncated, info = self.world.step(chasers, target_actions=target, validated=True)
+        if self.team == "target":
+            rewards = target_reward(rewards)[:, None]
         self.last_info = info
         self.returns += rewards
         finished = terminated | truncated
@@ -125,7 +184,7 @@ class _FlatWorld:
             episode_return = self.returns.reshape(-1).copy()
             episode_length = self.world.steps.copy()
             if self.same_step:
-                final_obs = self._flat(obs[finished])
+                final_obs = self._flat(obs).reshape(self.num_episodes, -1, self.obs_dim)[finished].reshape(-1, self.obs_dim)
         if self.same_step:
             to_reset = finished
         else:
@@ -191,6 +250,14 @@ class PursuitVecEnv(_Views, _SB3VecEnv):
     ``VecMonitor`` (which overwrites ``"episode"`` with its own, timed version) and ``VecNormalize``
     works too. Infos carry nothing else; the per-step diagnostics are :attr:`last_info`.
 
+    Where the target is an agent (``scenario="pursuit_evasion"``, an ``AgentTarget``) the sub-envs
+    are one team and ``opponent=`` plays the other, frozen (its ``reset()``, if any, is called at
+    :meth:`reset`): with ``team="chasers"`` (default) the opponent's ``act_batch(target_obs (B, D))``
+    gives the target's actions ``(B, 3)``; with ``team="target"`` the B targets are the sub-envs
+    (rewards: minus the chasers' mean) and the opponent's ``act_batch(obs (B, N, D))`` gives the
+    chasers' actions (``ScriptedPolicy(scenario)``, or a trained team). Without an opponent such a
+    scenario is refused, and with a target program an ``opponent`` is.
+
     Seeding: ``seed(s)`` (or ``seed=s`` here) seeds episode ``b`` of the batch with ``s + b`` at the
     next :meth:`reset` (SB3 convention): it is then bit for bit the episode
     ``parallel_env(...).reset(seed=s + b)`` runs alone, and the episodes an auto-reset starts
@@ -200,8 +267,9 @@ class PursuitVecEnv(_Views, _SB3VecEnv):
     """
 
     def __init__(self, scenario: str | Scenario = DEFAULT_SCENARIO, num_episodes: int = 1, seed: int | None = None,
-                 obs_dtype: str = "float32", **overrides: Any) -> None:
-        self._core = _FlatWorld(scenario, num_episodes, same_step=True, obs_dtype=obs_dtype, overrides=overrides)
+                 obs_dtype: str = "float32", opponent: Any = None, team: str = "chasers", **overrides: Any) -> None:
+        self._core = _FlatWorld(scenario, num_episodes, same_step=True, obs_dtype=obs_dtype, overrides=overrides,
+                                opponent=opponent, team=team)
         self.render_mode = None  # read by VecEnv.__init__ through get_attr
         self._next_seed: Any = _NO_SEED if seed is None else seed
         self._actions: np.ndarray | None = None
@@ -285,19 +353,20 @@ class PursuitGymVectorEnv(_Views, gymnasium.vector.VectorEnv):
     returns the new observation and puts the last one in ``infos["final_obs"]`` (object array,
     mask ``infos["_final_obs"]``). Infos carry nothing else (wrap in
     ``gymnasium.wrappers.vector.RecordEpisodeStatistics`` for episode statistics); diagnostics are
-    in :attr:`last_info`. ``reset(seed=s)`` seeds episode ``b`` with ``s + b``, as :class:`PursuitVecEnv` does;
+    in :attr:`last_info`. A pursuit-evasion game takes ``team=`` and ``opponent=`` as :class:`PursuitVecEnv` does.
+    ``reset(seed=s)`` seeds episode ``b`` with ``s + b``, as :class:`PursuitVecEnv` does;
     ``reset(seed=[s_0, ..., s_{B-1}])`` seeds episode ``b`` with ``s_b``.
     """
 
     def __init__(self, scenario: str | Scenario = DEFAULT_SCENARIO, num_episodes: int = 1,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, obs_dtype: str = "float32",
-                 **overrides: Any) -> None:
+                 opponent: Any = None, team: str = "chasers", **overrides: Any) -> None:
         modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
         mode = next((m for m in modes if autoreset_mode in (m, m.value)), None)
         if mode is None:
             raise ValueError(f"autoreset_mode must be one of {modes} (or their values), got {autoreset_mode!r}")
         self._core = _FlatWorld(scenario, num_episodes, same_step=mode is AutoresetMode.SAME_STEP, obs_dtype=obs_dtype,
-                                overrides=overrides)
+                                overrides=overrides, opponent=opponent, team=team)
         self.metadata = {"autoreset_mode": mode, "render_modes": []}
         self.num_envs = self._core.num_envs
         self.single_observation_space = self._core.observation_space

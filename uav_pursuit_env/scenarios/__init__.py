@@ -21,7 +21,7 @@ from ..sim.sensor_faults import SensorFaults
 from ..sim.sensors import NoiseConfig
 from ..sim.targets import RandomTarget
 from .config import OBS_MODES, EstimationConfig, FaultConfig, InitialConditions, Scenario, scenario_fields, team_size
-from .tasks import cooperative, pursuit, ring_offsets
+from .tasks import cooperative, pursuit, pursuit_evasion, ring_offsets
 from .thesis import THESIS_CASES, THESIS_PRIORS, EstimatorPrior
 
 __all__ = ["PRESETS", "DEFAULT_SCENARIO", "make_scenario", "ring_offsets", "Scenario", "ActionLimits",
@@ -31,6 +31,7 @@ __all__ = ["PRESETS", "DEFAULT_SCENARIO", "make_scenario", "ring_offsets", "Scen
 PRESETS: dict[str, Callable[[], Scenario]] = {
     "cooperative": cooperative,
     "pursuit": pursuit,
+    "pursuit_evasion": pursuit_evasion,
     **{factory.__name__: factory for factory in THESIS_CASES},
 }
 

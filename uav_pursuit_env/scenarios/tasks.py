@@ -1,11 +1,12 @@
-"""The RL tasks: Chapter 4's cooperative problem and Chapter 3's pursuit, randomised."""
+"""The RL tasks: Chapter 4's cooperative problem and Chapter 3's pursuit, randomised, and the
+cooperative problem as a pursuit-evasion game."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from ..sim import topology as topo
-from ..sim.targets import RandomTarget
+from ..sim.targets import AgentTarget, RandomTarget
 from .config import InitialConditions, Scenario
 
 
@@ -44,6 +45,18 @@ def cooperative() -> Scenario:
         collision_radius=1.0,
         ground_altitude=0.0,
     )
+
+
+def pursuit_evasion() -> Scenario:
+    """The cooperative task as a two-team game: the target is an agent (``target_0``) that evades.
+
+    The default cooperative scenario with the target flown by a policy
+    (:class:`~uav_pursuit_env.sim.targets.AgentTarget`: Eq. 2.6 within the random target's own
+    limits, 9-14 m/s, so that it cannot simply out-run the chasers), seeing every chaser within
+    300 m with the chasers' seeker noise, rewarded with the negative of the chasers' mean reward.
+    """
+    return cooperative().replace(name="pursuit_evasion", description=pursuit_evasion.__doc__.splitlines()[0],
+                                 target_program=AgentTarget())
 
 
 def pursuit() -> Scenario:

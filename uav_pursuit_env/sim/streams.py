@@ -54,6 +54,7 @@ class Stream(IntEnum):
     LINK_TRANSMIT = 8
     PROCESS_NOISE = 9
     TARGET_PROGRAM = 10
+    TARGET_SENSOR = 11
 
 
 class Kind(IntEnum):

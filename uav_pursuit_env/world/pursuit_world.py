@@ -44,6 +44,8 @@ from ..sim.sensors import SensorSuite
 from ..sim.state import CHI, GAMMA, STATE_DIM, acceleration, velocity, wrap_angle
 from ..sim.streams import EpisodeDraws, EpisodeSeeds, Stream
 from ..sim.target_estimate import ESTIMATE_PACKET_DIM, TRACK_DIM, pack_estimates, unpack_estimates
+from ..sim.target_view import TargetLayout, observe_chasers
+from ..sim.targets.agent import TARGET_ACTION_DIM, AgentTarget
 from ..sim.topology import TopologySchedule
 
 #: Stand-in for the seeker readings passed to :data:`~uav_pursuit_env.sim.observations.observe` outside measurement mode.
@@ -142,6 +144,14 @@ class PursuitWorld:
         self.done = np.zeros(B, dtype=bool)
         #: The latest observations (B, N, D), as :meth:`observe` last returned them.
         self.observation = np.zeros((B, N, self.layout.size))
+        #: Whether the target is an agent (:class:`~uav_pursuit_env.sim.targets.agent.AgentTarget`):
+        #: :meth:`step` then takes its actions and :meth:`observe_target` gives its observations.
+        self.target_agent = isinstance(sc.target_program, AgentTarget)
+        if self.target_agent:
+            program = sc.target_program
+            self.target_layout = TargetLayout(N)
+            sigma = program.sensor_sigma if program.sensor_sigma is not None else np.sqrt(sc.noise.seeker_variance)
+            self._target_sensor_sigma = np.asarray(sigma, dtype=float)
         self._build_parts()
 
     def _build_parts(self) -> None:
@@ -266,18 +276,30 @@ class PursuitWorld:
     # ------------------------------------------------------------------------------------------
     # step: one control period
     # ------------------------------------------------------------------------------------------
-    def step(self, actions: np.ndarray, *, validated: bool = False
+    def step(self, actions: np.ndarray, *, target_actions: np.ndarray | None = None, validated: bool = False
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, StepInfo]:
-        """Advance every episode by one control period under ``actions`` ``(B, N, action_dim)``.
+        """Advance every episode by one control period under ``actions`` ``(B, N, action_dim)`` (and,
+        where the target is an agent, its ``target_actions`` ``(B, 3)``, required there and refused
+        elsewhere).
 
-        ``actions`` are checked for type, shape and finiteness unless ``validated`` (the envs check
-        them once themselves); values outside [-1, 1] are clipped and flagged. Returns ``(obs,
-        rewards, terminated, truncated, info)``; episodes that are done stay frozen until
-        :meth:`reset`.
+        Actions are checked for type, shape and finiteness unless ``validated`` (the envs check
+        them once themselves); values outside [-1, 1] are clipped (the chasers' are flagged).
+        Returns ``(obs, rewards, terminated, truncated, info)``; episodes that are done stay frozen
+        until :meth:`reset`.
         """
         B, N = self.batch_size, self.n
         if not validated:
             actions = check_actions(actions, (B, N, self.action_dim), "(B, N, action_dim)")
+        if self.target_agent:
+            if target_actions is None:
+                raise ValueError(f"scenario {self.scenario.name!r} has the target as an agent (AgentTarget): step() "
+                                 f"needs target_actions of shape ({B}, {TARGET_ACTION_DIM})")
+            if not validated:
+                target_actions = check_actions(target_actions, (B, TARGET_ACTION_DIM), "(B, 3)", "target_actions")
+            np.copyto(self.program_state, np.clip(target_actions, -1.0, 1.0), where=~self.done[:, None])
+        elif target_actions is not None:
+            raise ValueError(f"target_actions apply only where the target is an agent (target_program AgentTarget); "
+                             f"scenario {self.scenario.name!r} flies {type(self.scenario.target_program).__name__}")
         actions = np.ascontiguousarray(actions, dtype=float)
         applied, action_clipped = np.empty_like(actions), np.empty((B, N), dtype=bool)
         clip_actions(actions, applied, action_clipped)
@@ -540,6 +562,16 @@ class PursuitWorld:
             nb[..., S["message"]] = held[..., PACKET_MESSAGE_START : PACKET_MESSAGE_START + self.scenario.message_dim]
         nb[..., S["age"]] = S.encode(self.links.ages(self.steps), "age")[..., None]
         nb *= linked[..., None]
+
+    def observe_target(self) -> np.ndarray:
+        """The target agent's observations ``(B, size)`` (:mod:`~uav_pursuit_env.sim.target_view`),
+        where the target is an agent; the sensor's noise is this period's draw of each episode."""
+        if not self.target_agent:
+            raise ValueError(f"scenario {self.scenario.name!r} has no target agent (target_program AgentTarget)")
+        program = self.scenario.target_program
+        return observe_chasers(self.target_layout, self.target, self.chasers, self.steps / self.scenario.max_steps,
+                               program.detection_range, self._target_sensor_sigma,
+                               self._draws(self._every_episode, Stream.TARGET_SENSOR))
 
     def state(self) -> np.ndarray:
         """Global state ``(B, state_dim)`` for centralised critics (the layout's ``state`` block):

@@ -5,7 +5,8 @@ constant input, the straight, circular and helical paths, Case 2's autopilot hol
 (its Chapter 5 lists "wild targets" as future work): random piecewise-constant maneuvers
 (:class:`RandomTarget`, the RL tasks' default), a target that flees the chasers
 (:class:`EvasiveTarget`), the Singer random-acceleration model (:class:`SingerTarget`) and a
-weave of sinusoidal lateral acceleration (:class:`WeaveTarget`).
+weave of sinusoidal lateral acceleration (:class:`WeaveTarget`), and a target flown by a policy
+(:class:`AgentTarget`, the pursuit-evasion game's evader).
 
 :data:`TARGET_PROGRAMS` names every program class; ``make_scenario(target_program="evasive")``
 takes a name from it (the program with its defaults). A new maneuver is a
@@ -23,6 +24,7 @@ from .base import (
     as_program,
     soft_gamma_limit,
 )
+from .agent import TARGET_ACTION_DIM, AgentTarget
 from .evasive import EvasiveTarget
 from .inputs import (
     THESIS_INPUT,
@@ -45,11 +47,12 @@ TARGET_PROGRAMS: dict[str, type[TargetProgram]] = {
     "evasive": EvasiveTarget,
     "singer": SingerTarget,
     "weave": WeaveTarget,
+    "agent": AgentTarget,
 }
 
 __all__ = [
     "TargetProgram", "InputProgram", "ManeuverStatistics", "GENERIC_MANEUVERS", "CONSTANT_MANEUVERS", "FunctionProgram", "as_program", "TARGET_PROGRAMS", "GAMMA_SOFT_LIMIT",
     "soft_gamma_limit", "ConstantInput", "THESIS_INPUT", "straight", "circle", "helix", "AutopilotHold",
     "PiecewiseConstant", "random_schedule", "random_maneuver", "RandomTarget", "EvasiveTarget", "SingerTarget",
-    "WeaveTarget",
+    "WeaveTarget", "AgentTarget", "TARGET_ACTION_DIM",
 ]

@@ -1,0 +1,205 @@
+"""The pursuit-evasion game: the target as an agent (``target_0``) beside the chasers, its action
+mapping, its observation, the zero-sum reward, the PettingZoo and Gymnasium contracts and the
+clear errors of a target-agent scenario."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import gymnasium
+import numpy as np
+import pytest
+from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
+
+import uav_pursuit_env
+from uav_pursuit_env.envs.gym_env import EvaderEnv, PursuitEnv
+from uav_pursuit_env.envs.vector import PursuitGymVectorEnv, PursuitVecEnv
+from uav_pursuit_env.scenarios import make_scenario
+from uav_pursuit_env.sim.agents import TARGET_AGENT
+from uav_pursuit_env.sim.target_view import TargetLayout, line_of_sight
+from uav_pursuit_env.sim.targets import AgentTarget, EvasiveTarget
+from uav_pursuit_env.world import PursuitWorld
+
+SHORT = {"max_steps": 40}
+
+
+class Hold:
+    """A target policy: the same action every step."""
+
+    def __init__(self, action=(0.0, 0.0, 0.0)) -> None:
+        self.action = np.asarray(action, dtype=float)
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(self.action, (obs.shape[0], 3)).copy()
+
+
+def test_pettingzoos_tests_pass_with_the_target_as_agent():
+    env = uav_pursuit_env.parallel_env("pursuit_evasion", **SHORT)
+    assert env.possible_agents == ["chaser_0", "chaser_1", "chaser_2", TARGET_AGENT]
+    assert env.observation_space(TARGET_AGENT).shape == (TargetLayout(3).size,)
+    assert env.action_space(TARGET_AGENT).shape == (3,)
+    parallel_api_test(env, num_cycles=60)
+    api_test(uav_pursuit_env.raw_env("pursuit_evasion", **SHORT), num_cycles=60)
+    parallel_seed_test(lambda: uav_pursuit_env.parallel_env("pursuit_evasion", max_steps=20))
+
+
+def test_the_action_maps_to_eq_2_6_within_the_targets_limits():
+    program = AgentTarget()
+    state = np.array([[-1.0, 0.0, 0.0], [1.0, 1.0, -1.0], [5.0, -3.0, 0.5]])  # the last one is clipped
+    target = np.array([[0.0, 0.0, 150.0, 12.0, 0.0, 0.0]] * 3)
+    command = program.command(state, np.zeros(3), target, np.zeros((3, 3, 6)))
+    assert np.allclose(command, [[9.0, 0.0, 0.0], [14.0, 2.0, -0.5], [14.0, -2.0, 0.25]])
+    low = target.copy()
+    low[:, 2] = 10.0  # below the floor it climbs, whatever it asks
+    assert np.all(program.command(state, np.zeros(3), low, np.zeros((3, 3, 6)))[:, 2] == 0.5)
+
+
+def test_the_target_flies_its_actions_and_the_reward_is_zero_sum():
+    world = PursuitWorld(make_scenario("pursuit_evasion", obs_mode="truth"), 2)
+    world.seed(0)
+    world.reset()
+    for _ in range(200):  # 10 s: the speed lag settles
+        _, rewards, *_ = world.step(np.zeros((2, 3, 3)), target_actions=np.array([[1.0, 0, 0], [-1.0, 0, 0]]))
+    assert world.target[0, 3] == pytest.approx(14.0, abs=0.05) and world.target[1, 3] == pytest.approx(9.0, abs=0.05)
+    env = uav_pursuit_env.parallel_env("pursuit_evasion", obs_mode="truth", **SHORT)
+    env.reset(seed=1)
+    _, reward, *_ = env.step({a: env.action_space(a).sample() for a in env.agents})
+    assert reward[TARGET_AGENT] == pytest.approx(-np.mean([reward[a] for a in env.chasers]))
+
+
+def test_the_target_sees_the_chasers_in_range_with_its_sensors_noise():
+    sigma = (2.0, 0.01, 0.02)
+    program = AgentTarget(detection_range=60.0, sensor_sigma=sigma)
+    world = PursuitWorld(make_scenario("pursuit_evasion", obs_mode="truth", target_program=program), 200)
+    world.seed(5)
+    world.reset()
+    obs = world.observe_target()
+    layout = world.target_layout
+    own, slots = layout.split(obs)
+    C = layout.chaser
+    sight = line_of_sight(world.target, world.chasers)
+    detected = sight[..., 0] <= 60.0
+    assert 0 < detected.mean() < 1  # both cases occur among the 200 starts
+    assert np.array_equal(slots[..., C["detected"]][..., 0], detected.astype(float))
+    assert np.all(slots[~detected] == 0)  # nothing of an undetected chaser
+    error = (C.decode(slots, "range")[..., 0] - sight[..., 0])[detected]
+    assert np.std(error) == pytest.approx(2.0, rel=0.15) and abs(np.mean(error)) < 0.3
+    az = (C.decode(slots, "azimuth")[..., 0] - sight[..., 1])[detected]
+    assert np.std(np.angle(np.exp(1j * az))) == pytest.approx(0.01, rel=0.15)
+    assert np.allclose(layout.own.decode(own, "position"), world.target[:, :3])
+    assert np.array_equal(world.observe_target(), obs)  # a function of the seed and the period
+
+
+def test_the_evader_env_passes_gymnasiums_checker_and_plays_against_the_scripted_chasers():
+    from gymnasium.utils.env_checker import check_env
+
+    env = gymnasium.make(uav_pursuit_env.EVADER_ID, max_steps=30, max_episode_steps=30)
+    check_env(env.unwrapped)
+    obs, _ = env.reset(seed=3)
+    total, steps = 0.0, 0
+    while True:
+        obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+        total, steps = total + reward, steps + 1
+        if terminated or truncated:
+            break
+    assert steps == 30 and np.isfinite(total) and total > 0  # the chasers are far from their slots: the target gains
+
+
+def test_episodes_are_the_same_across_processes():
+    code = ("import numpy as np, uav_pursuit_env\n"
+            "env = uav_pursuit_env.parallel_env('pursuit_evasion', max_steps=30)\n"
+            "obs, _ = env.reset(seed=11)\n"
+            "rows = []\n"
+            "for t in range(30):\n"
+            "    obs, r, *_ = env.step({a: np.full(env.action_space(a).shape, np.sin(t + k), np.float32)"
+            " for k, a in enumerate(env.agents)})\n"
+            "    rows.append(np.concatenate([obs[a] for a in sorted(obs)] + [[r[a] for a in sorted(r)]]))\n"
+            "print(np.array(rows).tobytes().hex())\n")
+    runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+            for _ in range(2)]
+    assert runs[0] == runs[1] and len(runs[0]) > 1000
+
+
+def test_the_vector_env_takes_the_other_team_as_a_frozen_opponent():
+    venv = PursuitVecEnv("pursuit_evasion", num_episodes=2, opponent=Hold((1.0, 0.0, 0.0)), obs_mode="truth", **SHORT)
+    venv.reset()
+    for _ in range(39):
+        venv.step(np.zeros((6, 3), np.float32))
+    assert np.all(venv.world.program_state[:, 0] == 1.0)  # the opponent's action flies the target
+    gym_venv = PursuitGymVectorEnv("pursuit_evasion", num_episodes=2, opponent=Hold(), obs_mode="truth", **SHORT)
+    gym_venv.reset(seed=0)
+    gym_venv.step(np.zeros((6, 3), np.float32))
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda: make_scenario("pursuit_evasion", target=make_scenario("thesis_3_1_case2").target), "acceleration-model"),
+    (lambda: AgentTarget(detection_range=0.0), "detection_range"),
+    (lambda: AgentTarget(detection_range=float("inf")), "detection_range"),
+    (lambda: AgentTarget(detection_range=float("nan")), "detection_range"),
+    (lambda: AgentTarget(reward="general_sum"), "reward"),
+    (lambda: AgentTarget(sensor_sigma=(1.0, -0.1, 0.1)), r"sensor_sigma\[1\]"),
+    (lambda: AgentTarget(sensor_sigma=2.0), "sensor_sigma"),
+    (lambda: PursuitVecEnv("pursuit_evasion", num_episodes=2), "opponent="),
+    (lambda: PursuitGymVectorEnv("pursuit_evasion", num_episodes=2), "opponent="),
+    (lambda: PursuitVecEnv("cooperative", num_episodes=2, opponent=Hold()), "opponent="),
+    (lambda: PursuitVecEnv("pursuit_evasion", num_episodes=2, opponent=object()), "act_batch"),
+    (lambda: EvaderEnv("cooperative"), "AgentTarget"),
+    (lambda: PursuitEnv(make_scenario("pursuit_evasion", n_chasers=1)), "EvaderEnv"),
+])
+def test_bad_input_of_a_target_agent_scenario_is_refused_naming_it(make, match):
+    with pytest.raises((ValueError, TypeError), match=match):
+        make()
+
+
+def test_the_world_refuses_a_missing_or_a_stray_target_action():
+    world = PursuitWorld(make_scenario("pursuit_evasion", obs_mode="truth"), 1)
+    world.reset()
+    with pytest.raises(ValueError, match="needs target_actions"):
+        world.step(np.zeros((1, 3, 3)))
+    with pytest.raises(ValueError, match="target_actions"):
+        world.step(np.zeros((1, 3, 3)), target_actions=np.full((1, 3), np.nan))
+    plain = PursuitWorld(make_scenario("cooperative", obs_mode="truth"), 1)
+    plain.reset()
+    with pytest.raises(ValueError, match="apply only where the target is an agent"):
+        plain.step(np.zeros((1, 3, 3)), target_actions=np.zeros((1, 3)))
+    with pytest.raises(ValueError, match="no target agent"):
+        plain.observe_target()
+    env = uav_pursuit_env.parallel_env("pursuit_evasion", **SHORT)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="target_0"):
+        env.step({a: env.action_space(a).sample() for a in env.chasers})
+
+
+def test_the_evasive_heuristic_and_the_scripted_chasers_still_fly_the_default_task():
+    """The target program of today's tasks is untouched: no target agent, no target action."""
+    env = uav_pursuit_env.parallel_env("cooperative", target_program=EvasiveTarget(), **SHORT)
+    obs, _ = env.reset(seed=0)
+    assert TARGET_AGENT not in env.possible_agents and TARGET_AGENT not in obs
+
+
+def test_the_vector_env_of_the_target_team_has_one_sub_env_per_episode():
+    """team='target': the B targets are the sub-envs, the scripted chasers the frozen opponent, the
+    reward minus the chasers' mean; an auto-reset hands back the new episode's first observation."""
+    from uav_pursuit_env.control.scripted import ScriptedPolicy
+
+    scenario = make_scenario("pursuit_evasion", max_steps=20)
+    venv = PursuitVecEnv(scenario, num_episodes=3, seed=4, team="target", opponent=ScriptedPolicy(scenario))
+    assert venv.num_envs == 3 and venv.observation_space.shape == (TargetLayout(3).size,)
+    obs = venv.reset()
+    assert obs.shape == (3, TargetLayout(3).size)
+    total = np.zeros(3)
+    for t in range(20):
+        obs, rewards, dones, infos = venv.step(np.tile([1.0, 0.5, 0.0], (3, 1)).astype(np.float32))
+        total += rewards
+    assert dones.all() and all("terminal_observation" in i for i in infos)
+    assert np.allclose([i["episode"]["r"] for i in infos], total, rtol=1e-5) and np.all(total > 0)
+    layout = TargetLayout(3)
+    assert np.all(venv.world.steps == 0) and np.all(obs[:, layout.own["time"]] == 0.0)  # the new episodes' first
+    assert not np.array_equal(infos[0]["terminal_observation"], obs[0])
+    with pytest.raises(ValueError, match="team='target' trains the target agent"):
+        PursuitVecEnv("cooperative", num_episodes=2, team="target", opponent=Hold())
+    with pytest.raises(ValueError, match="team must be one of"):
+        PursuitVecEnv("pursuit_evasion", num_episodes=2, team="evader", opponent=Hold())
+    with pytest.raises(ValueError, match="the chasers' policy"):
+        PursuitVecEnv("pursuit_evasion", num_episodes=2, team="target")

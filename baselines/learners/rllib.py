@@ -3,7 +3,21 @@
 
 ``python train.py --backend rllib`` uses :func:`train_rllib`. The env reaches RLlib through its own
 PettingZoo wrapper (``ray.rllib.env.wrappers.pettingzoo_env.ParallelPettingZooEnv``); every agent
-maps to the module ``"shared"``, so this is parameter sharing as in the SB3 path. Env runners are
+maps to the module ``"shared"``, so this is parameter sharing as in the SB3 path. The module
+learns from what the SB3 path's learners learn from (:class:`LearnerView`): the
+:func:`~baselines.features.egocentric_features` of each observation and the env's reward plus the
+training-only log-potential shaping (:mod:`baselines.shaping`), on networks of the SB3 path's
+size. Two differences from SB3, both for RLlib's sake:
+
+* no running observation normalisation: RLlib 2.60's ``MeanStdFilter`` connector merges the
+  statistics of its remote env runners with a bias (fed N(5, 2) through one remote runner, the
+  merged mean falls 4.9, 2.5, 1.9, ... 1.3 over six syncs), so it would feed the module a drifting
+  transform. The features are of order one already (heading-frame vectors, signed-log distances);
+* no reward normalisation (RLlib has none): the value loss is left unclipped (``vf_clip_param``),
+  since the returns span three orders of magnitude between the approach and the tracking.
+
+The returns RLlib logs per iteration (``history.json``) are the shaped ones; the evaluation table
+is the env's own. Env runners are
 Ray actors: ``address=None`` starts a local Ray instance, ``address="auto"`` joins the cluster of
 ``ray start --head`` (``ray start --address=HEAD:6379`` on the other machines).
 
@@ -30,7 +44,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import gymnasium
 import numpy as np
+from pettingzoo.utils import BaseParallelWrapper
 
 import uav_pursuit_env
 from uav_pursuit_env.checks import positive_int
@@ -39,19 +55,27 @@ from uav_pursuit_env.scenarios import Scenario, make_scenario
 from uav_pursuit_env.sim.actions import COMMAND_DIM
 from uav_pursuit_env.sim.agents import agent_names
 from uav_pursuit_env.sim.observations import ObservationLayout
+from uav_pursuit_env.sim.targets import AgentTarget
 
 from .. import rundir
+from ..features import egocentric_features
+from ..checks import choice
 from ..options import count, option, timesteps as checked_timesteps
 from ..policy import one_torch_thread
 from ..residual import ResidualOptions
 from ..rundir import write_json
+from ..shaping import SHAPINGS, potential, shaped_reward
 from . import Learner, Prepared, Request, SavedModel, Session, Trained
 
 MODULE_ID = "shared"
 ENV_NAME = "uav_pursuit_env"
 CONFIG_FILE = "uav_pursuit_rllib.json"
 #: Agent timesteps of a run (PPO sampling the ParallelEnv, one episode per env runner).
-DEFAULT_TIMESTEPS = 150_000
+DEFAULT_TIMESTEPS = 400_000
+#: What a checkpoint's module reads (written beside it; a checkpoint of the raw observation is refused).
+NETWORK_INPUT = "egocentric"
+#: PPO's value-loss clip: off in effect (RLlib's default of 10 assumes rewards of order one).
+VF_CLIP = 1e6
 #: Why ``--resume`` is refused for an RLlib run.
 NOT_RESUMABLE = ("train_rllib builds a new RLlib Algorithm for every run and restores no checkpoint into it (the "
                  "module's weights alone would not do: its optimiser, the env runners' state and the sampled-steps "
@@ -67,55 +91,135 @@ def _ppo_config():
     return PPOConfig
 
 
+class LearnerView(BaseParallelWrapper):
+    """The chasers' ParallelEnv as the learners see it: each observation as its
+    :func:`~baselines.features.egocentric_features`, and, with ``shaping="log"``, each reward plus
+    the potential-based shaping ``gamma Phi(s') - Phi(s)`` of the agent's true distance to its slot
+    (:mod:`baselines.shaping`; the env's infos carry the distance)."""
+
+    def __init__(self, env: Any, shaping: str = "log", shaping_scale: float = 1.0, gamma: float = 0.99) -> None:
+        super().__init__(env)
+        self.layout = ObservationLayout.for_scenario(env.unwrapped.scenario)
+        self.shaping, self.shaping_scale, self.gamma = shaping, shaping_scale, gamma
+        space = gymnasium.spaces.Box(-np.inf, np.inf, (feature_size(self.layout),), np.float32)
+        self.observation_spaces = dict.fromkeys(env.possible_agents, space)
+        self._phi: dict[str, float] = {}
+
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        return self.observation_spaces[agent]
+
+    def _features(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        agents = list(observations)
+        features = egocentric_features(np.stack([observations[a] for a in agents]), self.layout).astype(np.float32)
+        return dict(zip(agents, features))
+
+    def _potentials(self, infos: dict[str, dict[str, Any]]) -> dict[str, float]:
+        return {a: float(potential(info["distance_to_slot"], self.shaping_scale)) for a, info in infos.items()}
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        observations, infos = self.env.reset(seed=seed, options=options)
+        self._phi = self._potentials(infos)
+        return self._features(observations), infos
+
+    def step(self, actions: dict[str, Any]):
+        observations, rewards, terminations, truncations, infos = self.env.step(actions)
+        if self.shaping == "log":
+            phi = self._potentials(infos)
+            rewards = {a: float(shaped_reward(r, self._phi[a], phi[a], terminations[a], self.gamma))
+                       for a, r in rewards.items()}
+            self._phi = phi
+        return self._features(observations), rewards, terminations, truncations, infos
+
+
+def chasers_scenario(scenario: str, overrides: dict[str, Any]) -> Scenario:
+    """The scenario an RLlib run trains the chasers on; ``ValueError`` for one whose target is an
+    agent (the pursuit-evasion game: this learner has no opponent for it)."""
+    sc = make_scenario(scenario, **overrides)
+    if isinstance(sc.target_program, AgentTarget):
+        raise ValueError(f"the rllib backend trains the chasers against a target program; scenario {sc.name!r} has the "
+                         "target as an agent (AgentTarget), which it cannot play")
+    return sc
+
+
+def feature_size(layout: ObservationLayout) -> int:
+    """The width of :func:`egocentric_features` for ``layout``."""
+    return egocentric_features(np.zeros((1, layout.size)), layout).shape[-1]
+
+
 def make_env(env_config: dict[str, Any]):
-    """The PettingZoo ParallelEnv of ``env_config`` (``scenario``, optionally ``residual_scale``, and
-    Scenario overrides) for RLlib."""
+    """The PettingZoo ParallelEnv of ``env_config`` (``scenario``, optionally ``residual_scale``,
+    the :class:`LearnerView` settings ``shaping``, ``shaping_scale`` and ``gamma``, and Scenario
+    overrides) for RLlib."""
     from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 
     config = dict(env_config)
     scenario = config.pop("scenario", "cooperative")
     residual_scale = config.pop("residual_scale", None)
+    view = {k: config.pop(k) for k in ("shaping", "shaping_scale", "gamma") if k in config}
     env = uav_pursuit_env.parallel_env(scenario, **config)
     if residual_scale is not None:
         env = ResidualParallelEnv(env, residual_scale)
-    return ParallelPettingZooEnv(env)
+    return ParallelPettingZooEnv(LearnerView(env, **view))
 
 
 def build_config(env_config: dict[str, Any], num_env_runners: int = 1, seed: int = 0,
                  train_batch_size: int = 4000, minibatch_size: int = 500, num_epochs: int = 5,
-                 lr: float = 3e-4, gamma: float = 0.99):
-    """A PPO config with one module shared by all agents."""
+                 lr: float = 3e-4, gamma: float = 0.99, shaping: str = "log", shaping_scale: float = 1.0,
+                 vf_clip_param: float = VF_CLIP):
+    """A PPO config with one module shared by all agents, on the :class:`LearnerView` of the env
+    (``shaping``, ``shaping_scale``)."""
     PPOConfig = _ppo_config()
     from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 
+    # the SB3 path's networks: separate policy and value MLPs of 128 x 128 (RLlib's PPO default: 256 x 256)
+    model_config = {"fcnet_hiddens": [128, 128], "fcnet_activation": "tanh", "vf_share_layers": False}
+    choice("shaping", shaping, SHAPINGS)
+    if not (isinstance(shaping_scale, (int, float)) and np.isfinite(shaping_scale) and shaping_scale > 0):
+        raise ValueError(f"shaping_scale must be a positive number, got {shaping_scale!r}")
+    view = {"shaping": shaping, "shaping_scale": float(shaping_scale), "gamma": gamma}
     return (
         PPOConfig()
-        .environment(ENV_NAME, env_config=env_config)
+        .environment(ENV_NAME, env_config={**env_config, **view})
         # no sample timeout: RLlib drops the samples of an env runner slower than it, so a loaded machine
         # would train on fewer steps per iteration and the run would depend on the load
         .env_runners(num_env_runners=num_env_runners, num_envs_per_env_runner=1, sample_timeout_s=None)
         .multi_agent(policies={MODULE_ID}, policy_mapping_fn=lambda agent_id, *args, **kwargs: MODULE_ID)
-        .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs={MODULE_ID: RLModuleSpec()}))
+        .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs={MODULE_ID: RLModuleSpec(model_config=model_config)}))
         .training(train_batch_size_per_learner=train_batch_size, minibatch_size=minibatch_size,
-                  num_epochs=num_epochs, lr=lr, gamma=gamma)
+                  num_epochs=num_epochs, lr=lr, gamma=gamma, vf_clip_param=vf_clip_param)
         .debugging(seed=seed)
     )
 
 
-def read_env_config(checkpoint: str | Path) -> dict[str, Any]:
-    """``{"scenario": name, **overrides}`` a :func:`train_rllib` checkpoint was trained on; ``ValueError``
-    if ``checkpoint`` is not such a checkpoint directory."""
+def read_saved(checkpoint: str | Path) -> dict[str, Any]:
+    """What :func:`train_rllib` wrote beside a checkpoint: ``env_config`` (``{"scenario": name,
+    **overrides}`` and the :class:`LearnerView` settings) and ``network_input``; ``ValueError``
+    if ``checkpoint`` is not such a checkpoint directory, or one saved before the learner saw features."""
     config_path = Path(checkpoint) / CONFIG_FILE
     if not config_path.is_file():
         raise ValueError(f"{str(checkpoint)!r} is not a uav_pursuit_env RLlib checkpoint (no {CONFIG_FILE})")
-    return dict(json.loads(config_path.read_text())["env_config"])
+    saved = json.loads(config_path.read_text())
+    if saved.get("network_input") != NETWORK_INPUT:
+        raise ValueError(f"{str(checkpoint)!r} is an RLlib checkpoint of the raw observation, from before the learner "
+                         "saw egocentric features; train it again")
+    return saved
+
+
+def read_env_config(checkpoint: str | Path) -> dict[str, Any]:
+    """``{"scenario": name, **overrides}`` a :func:`train_rllib` checkpoint was trained on (the
+    :class:`LearnerView` settings left out); ``ValueError`` as :func:`read_saved`."""
+    config = dict(read_saved(checkpoint)["env_config"])
+    for key in ("shaping", "shaping_scale", "gamma"):
+        config.pop(key, None)
+    return config
 
 
 def _save(algo, path: Path, summary: dict[str, Any]) -> str:
-    """Checkpoint ``algo`` into ``path`` with the env config beside it (what :class:`RLlibPolicy` reads)."""
+    """Checkpoint ``algo`` into ``path`` with the env config and the network input beside it (what
+    :class:`RLlibPolicy` reads)."""
     checkpoint = algo.save(str(path.resolve())).checkpoint.path
-    write_json(Path(checkpoint) / CONFIG_FILE, summary)
+    write_json(Path(checkpoint) / CONFIG_FILE, {**summary, "network_input": NETWORK_INPUT})
     return checkpoint
 
 
@@ -140,7 +244,7 @@ def train_rllib(scenario: str = "cooperative", overrides: dict[str, Any] | None 
     env_config = {"scenario": scenario, **(overrides or {})}
     if residual_scale is not None:
         env_config["residual_scale"] = residual_scale
-    make_scenario(scenario, **(overrides or {}))  # clear errors before any Ray start-up
+    chasers_scenario(scenario, overrides or {})  # clear errors before any Ray start-up
     build_config(env_config, num_env_runners=num_env_runners, seed=seed, **ppo)  # bad PPO settings, too
     logdir = Path(logdir)
     logdir.mkdir(parents=True, exist_ok=True)
@@ -164,7 +268,8 @@ def train_rllib(scenario: str = "cooperative", overrides: dict[str, Any] | None 
                 "episode_return_mean": None if mean_return is None else float(mean_return)})
             if progress:
                 print(f"[rllib] iteration {summary['history'][-1]['iteration']}: {sampled} env steps, "
-                      f"mean episode return (summed over agents) {summary['history'][-1]['episode_return_mean']}", flush=True)
+                      f"mean episode return (shaped, summed over agents) "
+                      f"{summary['history'][-1]['episode_return_mean']}", flush=True)
             if checkpoint_freq and sampled // checkpoint_freq > before // checkpoint_freq and sampled < timesteps:
                 _save(algo, logdir / "checkpoints" / f"step_{sampled}", summary)
         summary["wall_time_s"] = time.perf_counter() - start
@@ -190,6 +295,7 @@ class RLlibPolicy:
         self._residual = None if residual_scale is None else ResidualController(scenario, residual_scale)
         self.action_dim = COMMAND_DIM + scenario.message_dim
         self.agents = agent_names(scenario.n_chasers)
+        self.layout = ObservationLayout.for_scenario(scenario)
 
     @classmethod
     def from_checkpoint(cls, checkpoint: str | Path) -> RLlibPolicy:
@@ -202,6 +308,11 @@ class RLlibPolicy:
         module = RLModule.from_checkpoint(str(Path(checkpoint) / "learner_group" / "learner" / "rl_module" / MODULE_ID))
         return cls(module, sc, overrides, residual_scale)
 
+    def network_input(self, obs: np.ndarray) -> np.ndarray:
+        """Observations ``(..., D)`` as the module saw them in training: the features of the
+        ParallelEnv's float32 observations (:class:`LearnerView`)."""
+        return egocentric_features(np.asarray(obs, dtype=np.float32), self.layout).astype(np.float32)
+
     def reset(self) -> None:
         """A residual policy forgets its scripted controller's state; a plain one is stateless."""
         if self._residual is not None:
@@ -212,7 +323,8 @@ class RLlibPolicy:
         from ray.rllib.core import Columns
 
         obs = np.asarray(obs)
-        flat = torch.as_tensor(obs.reshape(-1, obs.shape[-1]), dtype=torch.float32)
+        network_input = self.network_input(obs)
+        flat = torch.as_tensor(network_input.reshape(-1, network_input.shape[-1]))
         with torch.no_grad(), one_torch_thread():
             out = self.module.forward_inference({Columns.OBS: flat})
         mean = out[Columns.ACTION_DIST_INPUTS][:, : self.action_dim].numpy()
@@ -291,7 +403,7 @@ def prepare(request: Request, options: RLlibOptions) -> Prepared:
                      options.num_env_runners, request.seed, **ppo)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"--hp: {exc}") from None
-    n_chasers = make_scenario(request.scenario, **request.overrides).n_chasers
+    n_chasers = chasers_scenario(request.scenario, request.overrides).n_chasers
     # RLlib counts env steps; every chaser takes one agent step in each
     total = checked_timesteps("--timesteps", DEFAULT_TIMESTEPS if request.timesteps is None else request.timesteps)
     checkpoint_freq = options.checkpoint_freq or max(1, total // rundir.CHECKPOINTS)

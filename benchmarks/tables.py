@@ -605,9 +605,11 @@ def earlier_runs(sources: Sequence[Path]) -> list[tuple[str, str, int, Path]]:
         for logdir in logdirs:
             argv = list(rundir.read_manifest(logdir)["argv"])
             named = argparse.ArgumentParser(add_help=False)
-            for option in OWN_TRAINING_OPTIONS:
+            for option in ("--algo", "--seed", "--logdir"):
                 named.add_argument(option)
-            named.add_argument("--no-progress-bar", action="store_true")
+            named.add_argument("--resume", nargs="?")
+            for flag in ("--overwrite", "--no-progress-bar"):
+                named.add_argument(flag, action="store_true")
             own, variant = named.parse_known_args(argv)
             found.append((own.algo or "ppo", shlex.join(variant), int(own.seed or 0), logdir))
     return found

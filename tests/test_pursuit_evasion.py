@@ -55,6 +55,18 @@ def test_the_action_maps_to_eq_2_6_within_the_targets_limits():
     assert np.all(program.command(state, np.zeros(3), low, np.zeros((3, 3, 6)))[:, 2] == 0.5)
 
 
+def test_the_target_never_dives_into_the_ground():
+    """Full dive commands for a whole episode: the floor's pull-out keeps it above 30 m."""
+    world = PursuitWorld(make_scenario("pursuit_evasion", obs_mode="truth"), 4)
+    world.seed(2)
+    world.reset()
+    lowest = np.inf
+    for _ in range(world.scenario.max_steps):
+        world.step(np.zeros((4, 3, 3)), target_actions=np.tile([1.0, 0.3, -1.0], (4, 1)))
+        lowest = min(lowest, world.target[:, 2].min())
+    assert AgentTarget().floor_altitude - 1.0 < lowest < 60.0  # it does come down, to the floor
+
+
 def test_the_target_flies_its_actions_and_the_reward_is_zero_sum():
     world = PursuitWorld(make_scenario("pursuit_evasion", obs_mode="truth"), 2)
     world.seed(0)
@@ -127,9 +139,11 @@ def test_the_vector_env_takes_the_other_team_as_a_frozen_opponent():
     for _ in range(39):
         venv.step(np.zeros((6, 3), np.float32))
     assert np.all(venv.world.program_state[:, 0] == 1.0)  # the opponent's action flies the target
-    gym_venv = PursuitGymVectorEnv("pursuit_evasion", num_episodes=2, opponent=Hold(), obs_mode="truth", **SHORT)
+    gym_venv = PursuitGymVectorEnv("pursuit_evasion", num_episodes=2, opponent=Hold((-1.0, 0.0, 0.0)), obs_mode="truth",
+                                   **SHORT)
     gym_venv.reset(seed=0)
-    gym_venv.step(np.zeros((6, 3), np.float32))
+    _, rewards, *_ = gym_venv.step(np.zeros((6, 3), np.float32))
+    assert rewards.shape == (6,) and np.all(gym_venv.world.program_state[:, 0] == -1.0)
 
 
 @pytest.mark.parametrize("make, match", [

@@ -182,6 +182,8 @@ def test_gymnasium_reset_takes_one_seed_per_episode_as_gymnasiums_vector_envs_do
     counted = PursuitGymVectorEnv("cooperative", num_episodes=3, obs_mode="truth").reset(seed=7)[0]
     alone = PursuitGymVectorEnv("cooperative", num_episodes=1, obs_mode="truth").reset(seed=9)[0]
     assert np.array_equal(listed, counted) and np.array_equal(listed[6:], alone)
+    as_array = PursuitGymVectorEnv("cooperative", num_episodes=3, obs_mode="truth").reset(seed=np.array([7, 8, 9]))[0]
+    assert np.array_equal(as_array, listed)
     with pytest.raises(ValueError, match="one per episode"):  # one per sub-env is not one per episode
         PursuitGymVectorEnv("cooperative", num_episodes=3, obs_mode="truth").reset(seed=list(range(9)))
 

@@ -120,7 +120,9 @@ class EvaderEnv(gymnasium.Env):
         return self._env.scenario
 
     def _hold(self, observations: dict[str, np.ndarray]) -> np.ndarray:
-        self._chaser_obs = np.stack([observations[a] for a in self._env.chasers])[None].astype(np.float64)
+        """The target's observation; the chasers' policy acts on the world's float64 ones, as in
+        the vector env's ``team="target"`` view."""
+        self._chaser_obs = self._env.world.observation
         return observations[TARGET_AGENT]
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):

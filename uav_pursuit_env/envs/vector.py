@@ -381,6 +381,8 @@ class PursuitGymVectorEnv(_Views, gymnasium.vector.VectorEnv):
         of them: the N sub-envs of an episode are its chasers and share its seed)."""
         if options:
             raise ValueError(f"options are not supported (all episodes reset together), got {options!r}")
+        if isinstance(seed, np.ndarray) and seed.ndim == 1:
+            seed = seed.tolist()
         if isinstance(seed, Sequence) and not isinstance(seed, str):
             if len(seed) != self.num_episodes:
                 raise ValueError(f"seed must be an integer or a sequence of {self.num_episodes} seeds, one per episode "

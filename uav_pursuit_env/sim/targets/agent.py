@@ -35,9 +35,9 @@ class AgentTarget(TargetProgram):
     ``a_v = max_a_v a_2``, clipped to ``[-1, 1]`` first. Two guards keep the airframe flying as
     :class:`~uav_pursuit_env.sim.targets.RandomTarget` and
     :class:`~uav_pursuit_env.sim.targets.EvasiveTarget` do: the vertical command is reversed where
-    it points beyond the soft flight-path limit (:func:`~.base.soft_gamma_limit`), and below
-    ``floor_altitude`` the target climbs at ``max_a_v``. Before its first action (an episode's
-    start) the action is zero: the middle of the speed band, level.
+    it points beyond the soft flight-path limit (:func:`~.base.soft_gamma_limit`), and the target
+    climbs at ``max_a_v`` wherever a pull-out begun now would bottom out below ``floor_altitude``
+    (:meth:`pull_out_floor`), so it never dives into the ground.
 
     The target's sensor (:mod:`uav_pursuit_env.sim.target_view`) sees every chaser within
     ``detection_range`` (m); its white noise has the standard deviations ``sensor_sigma``
@@ -94,8 +94,16 @@ class AgentTarget(TargetProgram):
         cmd[..., 1] = self.max_a_h * action[..., 1]
         cmd[..., 2] = self.max_a_v * action[..., 2]
         soft_gamma_limit(cmd, target[..., GAMMA], GAMMA_SOFT_LIMIT)
-        cmd[..., 2] = np.where(target[..., Z] < self.floor_altitude, self.max_a_v, cmd[..., 2])
+        cmd[..., 2] = np.where(self.pull_out_floor(target) < self.floor_altitude, self.max_a_v, cmd[..., 2])
         return cmd
+
+    def pull_out_floor(self, target: np.ndarray) -> np.ndarray:
+        """The lowest altitude ``(...,)`` a pull-out at ``max_a_v`` started now reaches: the
+        altitude less ``v^2 (1 - cos gamma) / a_v`` when descending (a circular arc of radius
+        ``v^2 / a_v``), the altitude itself otherwise."""
+        v, gamma = target[..., 3], target[..., GAMMA]
+        drop = np.where(gamma < 0, v**2 * (1.0 - np.cos(gamma)) / max(self.max_a_v, MIN_PULL_OUT), 0.0)
+        return target[..., Z] - drop
 
 
 def target_reward(chaser_rewards: np.ndarray) -> np.ndarray:
@@ -104,6 +112,8 @@ def target_reward(chaser_rewards: np.ndarray) -> np.ndarray:
     return -np.mean(chaser_rewards, axis=-1)
 
 
+#: The smallest vertical acceleration (m/s^2) a pull-out is computed with (``max_a_v`` may be 0).
+MIN_PULL_OUT = 1e-3
 #: The time constant (s) the tracker assumes of a target agent's command.
 MANEUVER_TIME = 1.5
 

@@ -74,11 +74,45 @@ class Evaluation:
                 "episodes": {k: v.tolist() for k, v in self.metrics.items()}}
 
 
+def _metrics(length: np.ndarray, returns: np.ndarray, distance: np.ndarray, inside: np.ndarray, effort: np.ndarray,
+             collided: np.ndarray, crashed: np.ndarray) -> dict[str, np.ndarray]:
+    """The per-episode metrics (module docstring) of episodes of ``length`` steps ``(B,)`` from
+    their sums and their distance curves ``(B, T)``."""
+    B = len(length)
+    last_quarter = np.array([np.mean(distance[b, int(length[b]) - max(1, int(length[b]) // 4): int(length[b])])
+                             for b in range(B)])
+    return {
+        "return": returns,
+        "mean_distance": np.nanmean(distance, axis=1),
+        "last_quarter_distance": last_quarter,
+        "final_distance": distance[np.arange(B), length.astype(int) - 1],
+        "capture": inside / length,
+        "effort": effort / length,
+        "collisions": collided.astype(float),
+        "crashes": crashed.astype(float),
+        "length": length,
+    }
+
+
+def _check_target(world: PursuitWorld, target: Any) -> None:
+    """``target`` is a target policy where ``world``'s target is an agent and None elsewhere."""
+    sc = world.scenario
+    if world.target_agent != (target is not None):
+        raise ValueError(f"target= plays a target agent: scenario {sc.name!r} "
+                         + ("has one (AgentTarget), so it needs a target policy" if world.target_agent
+                            else f"flies {type(sc.target_program).__name__}, no target agent"))
+    if target is not None and not callable(getattr(target, "act_batch", None)):
+        raise TypeError(f"target must have act_batch(target_obs (B, D)) -> actions (B, 3), got {type(target).__name__}")
+
+
 def evaluate(policy: Any, scenario: str | Scenario = DEFAULT_SCENARIO, episodes: int = 20, seed: int = TEST_SEED,
-             capture_radius: float = CAPTURE_RADIUS, name: str | None = None, **overrides: Any) -> Evaluation:
+             capture_radius: float = CAPTURE_RADIUS, name: str | None = None, target: Any = None,
+             **overrides: Any) -> Evaluation:
     """Run ``policy`` on ``episodes`` episodes of ``scenario`` (plus ``overrides``) seeded with ``seed``.
 
-    See the module docstring for the metrics. ``policy`` needs ``act_batch`` (and optionally ``reset``).
+    See the module docstring for the metrics. ``policy`` needs ``act_batch`` (and optionally
+    ``reset``). Where the target is an agent (the pursuit-evasion game) ``target`` plays it:
+    ``act_batch(target_obs (B, D)) -> (B, 3)``, optionally ``reset()``; it is refused elsewhere.
     """
     episodes = positive_int("episodes", episodes)
     if not (isinstance(capture_radius, (int, float)) and math.isfinite(capture_radius) and capture_radius > 0):
@@ -87,9 +121,11 @@ def evaluate(policy: Any, scenario: str | Scenario = DEFAULT_SCENARIO, episodes:
         raise TypeError(f"policy must have act_batch(obs (B, N, D)) -> actions (B, N, A), got {type(policy).__name__}")
     sc = make_scenario(scenario, **overrides)
     world = PursuitWorld(sc, batch_size=episodes)
+    _check_target(world, target)
     world.seed(seed)
-    if callable(getattr(policy, "reset", None)):
-        policy.reset()
+    for player in (policy, target):
+        if callable(getattr(player, "reset", None)):
+            player.reset()
     obs = world.reset()
     B, N, T = episodes, sc.n_chasers, sc.max_steps
     returns = np.zeros(B)
@@ -106,7 +142,8 @@ def evaluate(policy: Any, scenario: str | Scenario = DEFAULT_SCENARIO, episodes:
         if actions.shape != (B, N, world.action_dim) or not np.all(np.isfinite(actions)):
             raise ValueError(f"policy returned actions of shape {actions.shape} (finite: {np.all(np.isfinite(actions))}); "
                              f"expected finite actions of shape {(B, N, world.action_dim)}")
-        obs, rewards, _, _, info = world.step(actions)
+        target_actions = None if target is None else target.act_batch(world.observe_target())
+        obs, rewards, _, _, info = world.step(actions, target_actions=target_actions)
         returns[live] += rewards[live].mean(axis=1)
         d = info.distance_to_slot[live]
         distance[live, t] = d.mean(axis=1)
@@ -114,21 +151,10 @@ def evaluate(policy: Any, scenario: str | Scenario = DEFAULT_SCENARIO, episodes:
         effort[live] += info.effort[live].mean(axis=1)
         collided[live] |= info.collided[live].any(axis=1)
         crashed[live] |= info.crashed[live].any(axis=1)
-    length = world.steps.astype(float)
-    last_quarter = np.array([np.mean(distance[b, int(length[b]) - max(1, int(length[b]) // 4): int(length[b])])
-                             for b in range(B)])
-    metrics = {
-        "return": returns,
-        "mean_distance": np.nanmean(distance, axis=1),
-        "last_quarter_distance": last_quarter,
-        "final_distance": distance[np.arange(B), length.astype(int) - 1],
-        "capture": inside / length,
-        "effort": effort / length,
-        "collisions": collided.astype(float),
-        "crashes": crashed.astype(float),
-        "length": length,
-    }
+    metrics = _metrics(world.steps.astype(float), returns, distance, inside, effort, collided, crashed)
     settings = {"scenario": sc.name, "obs_mode": ObsMode(sc.obs_mode).value, "message_dim": sc.message_dim,
                 "residual": getattr(policy, "residual_scale", None) is not None, "episodes": episodes,
-                "seed": seed, "capture_radius": capture_radius, "max_steps": T}
+                "seed": seed, "capture_radius": capture_radius, "max_steps": T,
+                "target": type(sc.target_program).__name__ if target is None
+                else getattr(target, "name", type(target).__name__)}
     return Evaluation(name or type(policy).__name__, metrics, distance, settings)

@@ -4,6 +4,8 @@ clear errors of a target-agent scenario."""
 
 from __future__ import annotations
 
+import json
+import pathlib
 import subprocess
 import sys
 
@@ -13,6 +15,8 @@ import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
 
 import uav_pursuit_env
+from baselines.episodes import evaluate
+from uav_pursuit_env.control.scripted import ScriptedPolicy
 from uav_pursuit_env.envs.gym_env import EvaderEnv, PursuitEnv
 from uav_pursuit_env.envs.vector import PursuitGymVectorEnv, PursuitVecEnv
 from uav_pursuit_env.scenarios import make_scenario
@@ -22,6 +26,7 @@ from uav_pursuit_env.sim.targets import AgentTarget, EvasiveTarget
 from uav_pursuit_env.world import PursuitWorld
 
 SHORT = {"max_steps": 40}
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 class Hold:
@@ -195,8 +200,6 @@ def test_the_evasive_heuristic_and_the_scripted_chasers_still_fly_the_default_ta
 def test_the_vector_env_of_the_target_team_has_one_sub_env_per_episode():
     """team='target': the B targets are the sub-envs, the scripted chasers the frozen opponent, the
     reward minus the chasers' mean; an auto-reset hands back the new episode's first observation."""
-    from uav_pursuit_env.control.scripted import ScriptedPolicy
-
     scenario = make_scenario("pursuit_evasion", max_steps=20)
     venv = PursuitVecEnv(scenario, num_episodes=3, seed=4, team="target", opponent=ScriptedPolicy(scenario))
     assert venv.num_envs == 3 and venv.observation_space.shape == (TargetLayout(3).size,)
@@ -217,3 +220,30 @@ def test_the_vector_env_of_the_target_team_has_one_sub_env_per_episode():
         PursuitVecEnv("pursuit_evasion", num_episodes=2, team="evader", opponent=Hold())
     with pytest.raises(ValueError, match="the chasers' policy"):
         PursuitVecEnv("pursuit_evasion", num_episodes=2, team="target")
+
+
+def test_the_evaluation_plays_a_target_policy_against_the_chasers():
+    """baselines.episodes.evaluate with target=: a target that flees at full speed and turns hard
+    keeps the scripted chasers farther from their slots than one that holds the slowest speed."""
+    scenario = make_scenario("pursuit_evasion", max_steps=120)
+    slow = evaluate(ScriptedPolicy(scenario), scenario, 2, 10_000, target=Hold((-1.0, 0.0, 0.0)))
+    weaving = evaluate(ScriptedPolicy(scenario), scenario, 2, 10_000, target=Hold((1.0, 1.0, 0.0)))
+    assert slow.settings["target"] == "Hold" and np.all(np.isfinite(slow.metrics["last_quarter_distance"]))
+    assert not np.array_equal(slow.metrics["return"], weaving.metrics["return"])
+    with pytest.raises(ValueError, match="needs a target policy"):
+        evaluate(ScriptedPolicy(scenario), scenario, 2, 10_000)
+    with pytest.raises(ValueError, match="no target agent"):
+        evaluate(ScriptedPolicy(make_scenario("cooperative")), "cooperative", 2, 10_000, target=Hold())
+
+
+def test_the_evaluation_matrix_runs_every_column_quick(tmp_path):
+    """benchmarks/evaluation_matrix.py --quick: a row per chaser policy, a column per target."""
+    out = tmp_path / "matrix.json"
+    subprocess.run([sys.executable, "benchmarks/evaluation_matrix.py", "--quick", "--evader", "hold", "weave",
+                    "--json", str(out)], cwd=ROOT, check=True, capture_output=True)
+    results = json.loads(out.read_text())
+    assert results["columns"] == ["thesis constant input", "random schedule", "heuristic evasive",
+                                  "target agent: hold", "target agent: weave"]
+    (cells,) = results["rows"].values()
+    assert len(cells) == 5 and all(np.isfinite(c["last_quarter_distance"][0]) for c in cells)
+    assert len({round(c["last_quarter_distance"][0], 6) for c in cells}) == 5  # each target flies its own episodes

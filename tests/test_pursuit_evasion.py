@@ -247,3 +247,34 @@ def test_the_evaluation_matrix_runs_every_column_quick(tmp_path):
     (cells,) = results["rows"].values()
     assert len(cells) == 5 and all(np.isfinite(c["last_quarter_distance"][0]) for c in cells)
     assert len({round(c["last_quarter_distance"][0], 6) for c in cells}) == 5  # each target flies its own episodes
+
+
+def test_the_torchrl_env_carries_the_target_as_a_second_group():
+    """As VMAS and BenchMARL carry two teams: a group map, each group its own specs and flags."""
+    pytest.importorskip("torchrl")
+    from torchrl.envs.utils import check_env_specs
+
+    from uav_pursuit_env.envs.torchrl import TARGET_GROUP, PursuitTorchRLEnv
+
+    env = PursuitTorchRLEnv("pursuit_evasion", num_envs=3, seed=0, max_steps=20)
+    assert env.group_map == {"chasers": ["chaser_0", "chaser_1", "chaser_2"], TARGET_GROUP: [TARGET_AGENT]}
+    check_env_specs(env)
+    env.set_seed(0)  # check_env_specs started episodes of its own
+    td = env.rollout(20, break_when_any_done=False)
+    assert td[TARGET_GROUP, "observation"].shape == (3, 20, 1, TargetLayout(3).size)
+    chasers = td["next", "chasers", "reward"][..., 0].mean(-1)
+    assert torch_allclose(td["next", TARGET_GROUP, "reward"][..., 0, 0], -chasers)
+    assert td["next", TARGET_GROUP, "done"][:, -1].all()
+    world = PursuitWorld(make_scenario("pursuit_evasion", max_steps=20), 3)  # the same episodes as the world's
+    world.seed(0)
+    world.reset()
+    assert np.allclose(td[TARGET_GROUP, "observation"][:, 0, 0].numpy(), world.observe_target(), atol=1e-5)
+    import train
+    with pytest.raises(SystemExit):  # MAPPO does not train the target's group yet, and says so
+        train.main(["--algo", "mappo", "--scenario", "pursuit_evasion", "--timesteps", "100", "--no-progress-bar"])
+
+
+def torch_allclose(a, b) -> bool:
+    import torch
+
+    return bool(torch.allclose(a, b, atol=1e-5))

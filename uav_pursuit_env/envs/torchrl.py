@@ -31,6 +31,12 @@ episodes, the others untouched. ``set_seed(s)`` seeds episode ``k`` of the batch
 ``parallel_env(...).reset(seed=s + k)`` runs alone, and the episodes a ``"_reset"`` mask starts
 continue their slot's own stream.
 
+Where the target is an agent (the pursuit-evasion game, ``scenario="pursuit_evasion"``) the env
+carries a second group, ``"target"`` (agent ``target_0``), as VMAS and BenchMARL carry two teams:
+``("target", "observation")`` ``(B, 1, 12 + 7 N)`` (:mod:`uav_pursuit_env.sim.target_view`),
+``("target", "action")`` ``(B, 1, 3)``, ``("target", "reward")`` ``(B, 1, 1)`` (minus the
+chasers' mean) and its done flags ``(B, 1, 1)``; a step takes both groups' actions.
+
 Importing this module needs TorchRL (the ``torchrl`` extra); ``import uav_pursuit_env`` does not
 import it.
 """
@@ -55,10 +61,13 @@ from ..scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
 from ..sim.actions import check_actions
 from ..sim.observations import OBS_BOUND
 from ..world import PursuitWorld, StepInfo
-from ..sim.agents import agent_names
+from ..sim.agents import TARGET_AGENT, agent_names
+from ..sim.targets.agent import TARGET_ACTION_DIM, target_reward
 
 #: The agent group of every chaser.
 GROUP = "chasers"
+#: The target's group where it is an agent (the pursuit-evasion game).
+TARGET_GROUP = "target"
 #: Per-agent diagnostics under ``("chasers", "info")``: name -> kind ("float" or "bool"), all (B, N, 1).
 INFO_FIELDS: dict[str, str] = {
     "distance_to_slot": "float",
@@ -136,14 +145,12 @@ class PursuitTorchRLEnv(EnvBase):
         self._dtype = check_dtype(dtype)
         self.scenario = make_scenario(scenario, **overrides)
         self.world = PursuitWorld(self.scenario, batch_size=num_envs)
-        if self.world.target_agent:
-            raise ValueError(f"scenario {self.scenario.name!r} has the target as an agent (AgentTarget); "
-                             "PursuitTorchRLEnv carries the chasers' group only: step it through the PettingZoo env "
-                             "(uav_pursuit_env.parallel_env), which lists target_0 beside the chasers")
         super().__init__(device=resolved, batch_size=torch.Size([num_envs]))
         self.n_agents = self.world.n
         self.agent_names = agent_names(self.n_agents)
         self.group_map = {GROUP: list(self.agent_names)}
+        if self.world.target_agent:
+            self.group_map[TARGET_GROUP] = [TARGET_AGENT]
         self._terminated = np.zeros(num_envs, dtype=bool)
         self._truncated = np.zeros(num_envs, dtype=bool)
         self._make_specs()
@@ -193,6 +200,16 @@ class PursuitTorchRLEnv(EnvBase):
             **{key: flags((B, 1)) for key in DONE_KEYS},
             GROUP: Composite({key: flags((*agents, 1)) for key in DONE_KEYS}, shape=agents, device=dev),
         }, shape=(B,), device=dev)
+        if self.world.target_agent:
+            one = (B, 1)
+            self.observation_spec[TARGET_GROUP] = Composite({"observation": Bounded(
+                -OBS_BOUND, OBS_BOUND, shape=(*one, self.world.target_layout.size), dtype=dt, device=dev)},
+                shape=one, device=dev)
+            self.action_spec[TARGET_GROUP] = Composite({"action": Bounded(
+                -1.0, 1.0, shape=(*one, TARGET_ACTION_DIM), dtype=dt, device=dev)}, shape=one, device=dev)
+            self.reward_spec[TARGET_GROUP] = Composite({"reward": Unbounded(shape=(*one, 1), dtype=dt, device=dev)},
+                                                       shape=one, device=dev)
+            self.done_spec[TARGET_GROUP] = Composite({key: flags((*one, 1)) for key in DONE_KEYS}, shape=one, device=dev)
 
     # ------------------------------------------------------------------------------------------
     # reset, step, seed
@@ -205,14 +222,15 @@ class PursuitTorchRLEnv(EnvBase):
         if tensordict is None:
             return None
         root = tensordict.get("_reset", None)
-        group = tensordict.get((GROUP, "_reset"), None)
-        if root is None and group is None:
+        groups = [tensordict.get((g, "_reset"), None) for g in self.group_map]
+        if root is None and all(g is None for g in groups):
             return None
         mask = np.zeros(self.num_envs, dtype=bool)
         if root is not None:
             mask |= root.reshape(self.num_envs).cpu().numpy()
-        if group is not None:
-            mask |= group.reshape(self.num_envs, -1).any(-1).cpu().numpy()
+        for group in groups:
+            if group is not None:
+                mask |= group.reshape(self.num_envs, -1).any(-1).cpu().numpy()
         return mask
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
@@ -229,7 +247,11 @@ class PursuitTorchRLEnv(EnvBase):
         world = self.world
         action = check_actions(tensordict.get((GROUP, "action")).cpu(), (self.num_envs, self.n_agents, world.action_dim),
                                "(B, N, action_dim)", name=f"({GROUP!r}, 'action')")
-        obs, rewards, terminated, truncated, step_info = world.step(action, validated=True)
+        target = None
+        if world.target_agent:
+            target = check_actions(tensordict.get((TARGET_GROUP, "action")).cpu().reshape(self.num_envs, -1),
+                                   (self.num_envs, TARGET_ACTION_DIM), "(B, 1, 3)", name=f"({TARGET_GROUP!r}, 'action')")
+        obs, rewards, terminated, truncated, step_info = world.step(action, target_actions=target, validated=True)
         self._terminated |= terminated
         self._truncated |= truncated
         return self._output(obs, rewards, self._step_info(step_info))
@@ -258,6 +280,12 @@ class PursuitTorchRLEnv(EnvBase):
         if rewards is not None:
             group["reward"] = self._tensor(rewards[..., None])
         out = {GROUP: TensorDict(group, batch_size=(B, N), device=self.device), **env_flags}
+        if self.world.target_agent:
+            target = {k: v[:, None, :].clone() for k, v in env_flags.items()}
+            target["observation"] = self._tensor(self.world.observe_target()[:, None])
+            if rewards is not None:
+                target["reward"] = self._tensor(target_reward(rewards)[:, None, None])
+            out[TARGET_GROUP] = TensorDict(target, batch_size=(B, 1), device=self.device)
         if self.has_state:
             out["state"] = self._tensor(self.world.state())
         return TensorDict(out, batch_size=(B,), device=self.device)

@@ -29,6 +29,9 @@ MAX_TIMESTEPS = 10**10
 #: ``MemoryError``, one just below it fails hours in, when it fills (or the run is killed); the rest
 #: is for the envs, the networks, the copies an update makes of the buffer and the machine's other work.
 MEMORY_FRACTION = 0.5
+#: The learning-rate schedules of every learner's ``lr_schedule`` hyperparameter: constant, or a
+#: linear decay to zero over the run.
+LR_SCHEDULES = ("constant", "linear")
 
 
 def option(default: Any = None, help: str = "", *, type: Callable[[str], Any] | None = None, flag: bool = False,

@@ -91,7 +91,7 @@ from ..checks import choice
 from ..devices import torch_device
 from ..features import FEATURES, egocentric_features
 from ..normalisation import CLIP, Statistics
-from ..options import check_memory, count, option, timesteps, whole_rollouts
+from ..options import LR_SCHEDULES, check_memory, count, option, timesteps, whole_rollouts
 from ..policy import BatchPolicy, one_torch_thread
 from ..policy_config import PolicyConfig, check_layout
 from ..residual import ResidualOptions
@@ -312,9 +312,6 @@ def default_hyperparameters(algo: str, residual: bool = False) -> dict[str, Any]
     return {"buffer_size": 300_000, "learning_starts": 10_000, "batch_size": 256, "gamma": 0.99, "tau": 0.005,
             "train_freq": 1, "gradient_steps": 4, "learning_rate": 3e-4, "lr_schedule": "constant",
             "policy_kwargs": {"net_arch": [256, 256]}}
-
-
-LR_SCHEDULES = ("constant", "linear")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -84,7 +84,7 @@ from .. import rundir
 from ..checks import choice
 from ..devices import torch_device
 from ..normalisation import CLIP, EPSILON, Statistics
-from ..options import check_memory, option, timesteps as checked_timesteps, whole_rollouts
+from ..options import LR_SCHEDULES, check_memory, option, timesteps as checked_timesteps, whole_rollouts
 from ..policy import BatchPolicy, one_torch_thread
 from ..policy_config import PolicyConfig, check_layout
 from ..shaping import SHAPINGS, potential, shaped_reward
@@ -101,7 +101,6 @@ DEFAULT_N_ENVS = 32
 DEFAULT_OVERRIDES = {"obs_mode": ObsMode.ESTIMATE.value}
 CHECKPOINT_FORMAT = 1
 CHECKPOINT_KIND = "uav_pursuit_env/torchrl-ppo"
-LR_SCHEDULES = ("constant", "linear")
 #: What MAPPO's centralised critic reads beside the agent's own features (:func:`default_hyperparameters`).
 CRITIC_INPUTS = ("state", "team")
 FEATURES_KEY = (GROUP, "features")

@@ -43,6 +43,7 @@ from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS, Scenario, make_
 from uav_pursuit_env.sim.actions import COMMAND_DIM
 from uav_pursuit_env.sim.agents import agent_names
 from uav_pursuit_env.sim.observations import ObsMode
+from uav_pursuit_env.sim.targets import TARGET_PROGRAMS, AgentTarget
 
 from . import learners
 from .episodes import CAPTURE_RADIUS, TEST_SEED, Evaluation, evaluate
@@ -295,6 +296,10 @@ def record_video(policy: Any, path: str | Path, scenario: str | Scenario = DEFAU
 # ---------------------------------------------------------------------------------------------
 # CLI
 # ---------------------------------------------------------------------------------------------
+#: ``--target``: the named target programs (a target agent needs a policy to fly it).
+TARGET_CHOICES = sorted(name for name, program in TARGET_PROGRAMS.items() if program is not AgentTarget)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m baselines.evaluate", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -304,6 +309,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default=DEFAULT_SCENARIO, choices=sorted(PRESETS))
     p.add_argument("--obs-mode", choices=[mode.value for mode in ObsMode], default=None,
                    help="observation mode (default: a saved model's, else the scenario's)")
+    p.add_argument("--target", choices=TARGET_CHOICES, default=None,
+                   help="the target program the chasers face (default: the scenario's; the heuristic evader is "
+                        "'evasive'); a target flown by a policy is benchmarks/evaluation_matrix.py's")
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--seed", type=int, default=TEST_SEED, help=f"seed of the evaluation episodes (default {TEST_SEED})")
     p.add_argument("--capture-radius", type=float, default=CAPTURE_RADIUS)
@@ -365,6 +373,8 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
         check_outputs(args)
         obs_mode = args.obs_mode or _default_obs_mode(args.policy)
         overrides = {} if obs_mode is None else {"obs_mode": obs_mode}
+        if args.target is not None:
+            overrides["target_program"] = args.target
         loaded = [load(spec, args.scenario, device=args.device, **overrides) for spec in args.policy]
     except (ValueError, OSError, TypeError, RuntimeError, ImportError) as exc:
         parser.error(str(exc))

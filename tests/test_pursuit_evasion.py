@@ -278,3 +278,17 @@ def torch_allclose(a, b) -> bool:
     import torch
 
     return bool(torch.allclose(a, b, atol=1e-5))
+
+
+def test_the_evaluation_cli_puts_the_chasers_against_a_named_target_program(tmp_path):
+    from baselines.evaluate import main as evaluate_main
+
+    out = tmp_path / "evasive.json"
+    (fled,) = evaluate_main(["--policy", "scripted", "--target", "evasive", "--obs-mode", "truth", "--episodes", "2",
+                             "--json", str(out)])
+    (plain,) = evaluate_main(["--policy", "scripted", "--obs-mode", "truth", "--episodes", "2"])
+    assert fled.settings["target"] == "EvasiveTarget" and plain.settings["target"] == "RandomTarget"
+    assert json.loads(out.read_text())[0]["settings"]["target"] == "EvasiveTarget"
+    assert not np.array_equal(fled.metrics["return"], plain.metrics["return"])
+    with pytest.raises(SystemExit):  # a target agent needs a policy, not a name
+        evaluate_main(["--policy", "scripted", "--target", "agent", "--episodes", "1"])

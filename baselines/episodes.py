@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from uav_pursuit_env.checks import positive_int
+from uav_pursuit_env.checks import batch_policy, positive_int
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
 from uav_pursuit_env.sim.observations import ObsMode
 from uav_pursuit_env.world import PursuitWorld
@@ -101,8 +101,8 @@ def _check_target(world: PursuitWorld, target: Any) -> None:
         raise ValueError(f"target= plays a target agent: scenario {sc.name!r} "
                          + ("has one (AgentTarget), so it needs a target policy" if world.target_agent
                             else f"flies {type(sc.target_program).__name__}, no target agent"))
-    if target is not None and not callable(getattr(target, "act_batch", None)):
-        raise TypeError(f"target must have act_batch(target_obs (B, D)) -> actions (B, 3), got {type(target).__name__}")
+    if target is not None:
+        batch_policy("target", target, "(target_obs (B, D)) -> actions (B, 3)")
 
 
 def evaluate(policy: Any, scenario: str | Scenario = DEFAULT_SCENARIO, episodes: int = 20, seed: int = TEST_SEED,
@@ -117,8 +117,7 @@ def evaluate(policy: Any, scenario: str | Scenario = DEFAULT_SCENARIO, episodes:
     episodes = positive_int("episodes", episodes)
     if not (isinstance(capture_radius, (int, float)) and math.isfinite(capture_radius) and capture_radius > 0):
         raise ValueError(f"capture_radius must be a positive number of metres, got {capture_radius!r}")
-    if not callable(getattr(policy, "act_batch", None)):
-        raise TypeError(f"policy must have act_batch(obs (B, N, D)) -> actions (B, N, A), got {type(policy).__name__}")
+    batch_policy("policy", policy, "(obs (B, N, D)) -> actions (B, N, A)")
     sc = make_scenario(scenario, **overrides)
     world = PursuitWorld(sc, batch_size=episodes)
     _check_target(world, target)

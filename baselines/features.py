@@ -28,6 +28,11 @@ def _slog(metres: np.ndarray) -> np.ndarray:
     return np.sign(metres) * np.log1p(np.abs(metres))
 
 
+def feature_size(layout: ObservationLayout) -> int:
+    """The width of :func:`egocentric_features` for ``layout``."""
+    return egocentric_features(np.zeros((1, layout.size)), layout).shape[-1]
+
+
 def egocentric_features(obs: np.ndarray, layout: ObservationLayout) -> np.ndarray:
     """The network input of ``features="egocentric"`` policies: ``(..., D) -> (..., F)``.
 

@@ -592,6 +592,12 @@ def earlier_runs(sources: Sequence[Path]) -> list[tuple[str, str, int, Path]]:
     """``(algo, variant, seed, logdir)`` of every finished train.py run in ``sources``: run
     directories themselves, or ``rl`` outputs (``DIR/rl/runs/*`` or ``DIR/runs/*``); read from each
     run's manifest."""
+    named = argparse.ArgumentParser(add_help=False)  # the options tables.py sets itself, taken out of argv
+    for option in ("--algo", "--seed", "--logdir"):
+        named.add_argument(option)
+    named.add_argument("--resume", nargs="?")
+    for flag in ("--overwrite", "--no-progress-bar"):
+        named.add_argument(flag, action="store_true")
     found = []
     for source in sources:
         if (source / "results.json").is_file():
@@ -604,12 +610,6 @@ def earlier_runs(sources: Sequence[Path]) -> list[tuple[str, str, int, Path]]:
                              f"{source}/rl/runs or {source}/runs")
         for logdir in logdirs:
             argv = list(rundir.read_manifest(logdir)["argv"])
-            named = argparse.ArgumentParser(add_help=False)
-            for option in ("--algo", "--seed", "--logdir"):
-                named.add_argument(option)
-            named.add_argument("--resume", nargs="?")
-            for flag in ("--overwrite", "--no-progress-bar"):
-                named.add_argument(flag, action="store_true")
             own, variant = named.parse_known_args(argv)
             found.append((own.algo or "ppo", shlex.join(variant), int(own.seed or 0), logdir))
     return found

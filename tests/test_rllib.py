@@ -13,8 +13,8 @@ import train
 import uav_pursuit_env
 from baselines.episodes import TEST_SEED
 from baselines.evaluate import evaluate_many, load
-from baselines.features import egocentric_features
-from baselines.learners.rllib import CONFIG_FILE, LearnerView, RLlibPolicy, feature_size
+from baselines.features import egocentric_features, feature_size
+from baselines.learners.rllib import CONFIG_FILE, LearnerView, RLlibPolicy
 from baselines.shaping import potential
 from pettingzoo.test import parallel_api_test
 from uav_pursuit_env.scenarios import make_scenario

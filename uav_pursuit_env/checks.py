@@ -103,6 +103,14 @@ def finite_positive(name: str, value: Any) -> float:
     return float(value)
 
 
+def batch_policy(name: str, value: Any, signature: str) -> Any:
+    """``value`` if it has a callable ``act_batch`` (a policy over a batch of episodes), else a
+    ``TypeError`` naming ``name`` and the ``signature`` expected of it."""
+    if not callable(getattr(value, "act_batch", None)):
+        raise TypeError(f"{name} must have act_batch{signature}, got {type(value).__name__}")
+    return value
+
+
 def number(name: str, value: Any, low: float = -np.inf, high: float = np.inf, *, integer: bool = False,
            low_open: bool = False, high_open: bool = False, why: str = "") -> float | int:
     """A finite real number (an integer with ``integer``) in ``[low, high]`` (open at ``low`` with

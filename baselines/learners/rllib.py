@@ -49,17 +49,16 @@ import numpy as np
 from pettingzoo.utils import BaseParallelWrapper
 
 import uav_pursuit_env
-from uav_pursuit_env.checks import positive_int
+from uav_pursuit_env.checks import finite_positive, positive_int
 from uav_pursuit_env.envs.wrappers import ResidualController, ResidualParallelEnv
 from uav_pursuit_env.scenarios import Scenario, make_scenario
 from uav_pursuit_env.sim.actions import COMMAND_DIM
 from uav_pursuit_env.sim.agents import agent_names
 from uav_pursuit_env.sim.observations import ObservationLayout
-from uav_pursuit_env.sim.targets import AgentTarget
 
 from .. import rundir
-from ..features import egocentric_features
-from ..checks import choice
+from ..features import egocentric_features, feature_size
+from ..checks import chasers_task, choice
 from ..options import count, option, timesteps as checked_timesteps
 from ..policy import one_torch_thread
 from ..residual import ResidualOptions
@@ -72,6 +71,8 @@ ENV_NAME = "uav_pursuit_env"
 CONFIG_FILE = "uav_pursuit_rllib.json"
 #: Agent timesteps of a run (PPO sampling the ParallelEnv, one episode per env runner).
 DEFAULT_TIMESTEPS = 400_000
+#: The env-config keys of the :class:`LearnerView` (beside the scenario and its overrides).
+VIEW_SETTINGS = ("shaping", "shaping_scale", "gamma")
 #: What a checkpoint's module reads (written beside it; a checkpoint of the raw observation is refused).
 NETWORK_INPUT = "egocentric"
 #: PPO's value-loss clip: off in effect (RLlib's default of 10 assumes rewards of order one).
@@ -134,16 +135,7 @@ class LearnerView(BaseParallelWrapper):
 def chasers_scenario(scenario: str, overrides: dict[str, Any]) -> Scenario:
     """The scenario an RLlib run trains the chasers on; ``ValueError`` for one whose target is an
     agent (the pursuit-evasion game: this learner has no opponent for it)."""
-    sc = make_scenario(scenario, **overrides)
-    if isinstance(sc.target_program, AgentTarget):
-        raise ValueError(f"the rllib backend trains the chasers against a target program; scenario {sc.name!r} has the "
-                         "target as an agent (AgentTarget), which it cannot play")
-    return sc
-
-
-def feature_size(layout: ObservationLayout) -> int:
-    """The width of :func:`egocentric_features` for ``layout``."""
-    return egocentric_features(np.zeros((1, layout.size)), layout).shape[-1]
+    return chasers_task(make_scenario(scenario, **overrides), "the rllib backend")
 
 
 def make_env(env_config: dict[str, Any]):
@@ -155,7 +147,7 @@ def make_env(env_config: dict[str, Any]):
     config = dict(env_config)
     scenario = config.pop("scenario", "cooperative")
     residual_scale = config.pop("residual_scale", None)
-    view = {k: config.pop(k) for k in ("shaping", "shaping_scale", "gamma") if k in config}
+    view = {k: config.pop(k) for k in VIEW_SETTINGS if k in config}
     env = uav_pursuit_env.parallel_env(scenario, **config)
     if residual_scale is not None:
         env = ResidualParallelEnv(env, residual_scale)
@@ -175,9 +167,7 @@ def build_config(env_config: dict[str, Any], num_env_runners: int = 1, seed: int
     # the SB3 path's networks: separate policy and value MLPs of 128 x 128 (RLlib's PPO default: 256 x 256)
     model_config = {"fcnet_hiddens": [128, 128], "fcnet_activation": "tanh", "vf_share_layers": False}
     choice("shaping", shaping, SHAPINGS)
-    if not (isinstance(shaping_scale, (int, float)) and np.isfinite(shaping_scale) and shaping_scale > 0):
-        raise ValueError(f"shaping_scale must be a positive number, got {shaping_scale!r}")
-    view = {"shaping": shaping, "shaping_scale": float(shaping_scale), "gamma": gamma}
+    view = dict(zip(VIEW_SETTINGS, (shaping, finite_positive("shaping_scale", shaping_scale), gamma)))
     return (
         PPOConfig()
         .environment(ENV_NAME, env_config={**env_config, **view})
@@ -210,7 +200,7 @@ def read_env_config(checkpoint: str | Path) -> dict[str, Any]:
     """``{"scenario": name, **overrides}`` a :func:`train_rllib` checkpoint was trained on (the
     :class:`LearnerView` settings left out); ``ValueError`` as :func:`read_saved`."""
     config = dict(read_saved(checkpoint)["env_config"])
-    for key in ("shaping", "shaping_scale", "gamma"):
+    for key in VIEW_SETTINGS:
         config.pop(key, None)
     return config
 

@@ -89,7 +89,7 @@ from uav_pursuit_env.sim.observations import ObservationLayout
 from .. import rundir
 from ..checks import choice
 from ..devices import torch_device
-from ..features import FEATURES, egocentric_features
+from ..features import FEATURES, egocentric_features, feature_size
 from ..normalisation import CLIP, Statistics
 from ..options import LR_SCHEDULES, check_memory, count, option, timesteps, whole_rollouts
 from ..policy import BatchPolicy, one_torch_thread
@@ -149,7 +149,7 @@ class FeatureObservations(VecEnvWrapper):
 
     def __init__(self, venv: VecEnv, layout: ObservationLayout) -> None:
         self.layout = layout
-        size = egocentric_features(np.zeros((1, layout.size)), layout).shape[-1]
+        size = feature_size(layout)
         space = gymnasium.spaces.Box(-np.inf, np.inf, (size,), np.float32)
         super().__init__(venv, observation_space=space)
 

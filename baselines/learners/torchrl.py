@@ -78,10 +78,9 @@ from uav_pursuit_env.envs.torchrl import GROUP, PursuitTorchRLEnv, check_device
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO
 from uav_pursuit_env.sim.agents import agent_names
 from uav_pursuit_env.sim.observations import ObservationLayout, ObsMode
-from uav_pursuit_env.sim.targets import AgentTarget
 
 from .. import rundir
-from ..checks import choice
+from ..checks import chasers_task, choice
 from ..devices import torch_device
 from ..normalisation import CLIP, EPSILON, Statistics
 from ..options import LR_SCHEDULES, check_memory, option, timesteps as checked_timesteps, whole_rollouts
@@ -602,9 +601,7 @@ def resolve(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides: Ma
     """Check every argument of :func:`train`: nothing is created, written or trained (``logdir``
     must exist and take new files, or be creatable)."""
     config = make_config(algo, scenario, overrides, hyperparameters)
-    if isinstance(config.make_scenario().target_program, AgentTarget):
-        raise ValueError(f"{algo} trains the chasers against a target program; scenario {scenario!r} has the target "
-                         "as an agent (AgentTarget), whose group it does not train yet")
+    chasers_task(config.make_scenario(), algo)
     timesteps = positive_int("timesteps", DEFAULT_TIMESTEPS if timesteps is None else timesteps)
     n_envs = positive_int("n_envs", DEFAULT_N_ENVS if n_envs is None else n_envs)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:

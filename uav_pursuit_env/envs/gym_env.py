@@ -10,6 +10,7 @@ import gymnasium
 import numpy as np
 
 from .parallel import PursuitParallelEnv
+from ..checks import batch_policy
 from ..control.scripted import ScriptedPolicy
 from ..scenarios.config import Scenario
 from ..sim.agents import TARGET_AGENT
@@ -106,10 +107,8 @@ class EvaderEnv(gymnasium.Env):
             raise ValueError(f"EvaderEnv needs a scenario whose target is an agent (target_program AgentTarget, e.g. "
                              f"'pursuit_evasion'); {self._env.scenario.name!r} flies "
                              f"{type(self._env.scenario.target_program).__name__}")
-        self.chasers = ScriptedPolicy(self._env.scenario) if chasers is None else chasers
-        if not callable(getattr(self.chasers, "act_batch", None)):
-            raise TypeError(f"chasers must have act_batch(obs (B, N, D)) -> actions (B, N, A), got "
-                            f"{type(self.chasers).__name__}")
+        self.chasers = (ScriptedPolicy(self._env.scenario) if chasers is None
+                        else batch_policy("chasers", chasers, "(obs (B, N, D)) -> actions (B, N, A)"))
         self.render_mode = render_mode
         self.observation_space = self._env.observation_space(TARGET_AGENT)
         self.action_space = self._env.action_space(TARGET_AGENT)

@@ -26,7 +26,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from ..checks import observation_dtype, positive_int
+from ..checks import batch_policy, observation_dtype, positive_int
 from ..scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
 from ..sim.actions import check_actions
 from ..sim.observations import OBS_BOUND, ObservationLayout
@@ -103,9 +103,7 @@ def checked_opponent(opponent: Any, world: PursuitWorld, team: str) -> Any:
     if not needed and opponent is not None:
         raise ValueError(f"opponent= plays the other team of a pursuit-evasion game; scenario "
                          f"{world.scenario.name!r} flies {type(world.scenario.target_program).__name__}, no target agent")
-    if opponent is not None and not callable(getattr(opponent, "act_batch", None)):
-        raise TypeError(f"opponent must have act_batch(observations) -> actions, got {type(opponent).__name__}")
-    return opponent
+    return None if opponent is None else batch_policy("opponent", opponent, "(observations) -> actions")
 
 
 class _FlatWorld:

@@ -12,17 +12,17 @@ every learner's default budget on 2 CPU cores: measured in the README). Examples
     python train.py --vec supersuit --timesteps 20000 # the SuperSuit parameter-sharing path
     python train.py --backend rllib                   # RLlib PPO, env runners on a local Ray instance
     python train.py --backend rllib --address auto    # ... on the cluster of `ray start --head`
+    python train.py --team target                     # the pursuit-evasion game's evader vs the scripted chasers
+    python train.py --self-play 2 --residual          # two rounds: evader, then (residual) chasers against it
 
 The learners (:mod:`baselines.learners`: ``--algo`` and ``--backend``, implied for mappo and ippo)
 say in their modules' docstrings how they train and what they save; each declares the options
 only it takes (``--vec`` ... of :mod:`baselines.learners.sb3`, ``--address`` ... of
 :mod:`baselines.learners.rllib`), and another learner refuses them, naming who takes them.
 
-Why ``estimate`` by default: the policy then sees the env-run EKFs' estimates, the same
-information the scripted controller acts on in that mode, so the comparison is like for like and
-the learner does the control, not the filtering. In ``truth`` mode the scripted controller tracks
-to centimetres (noise-free); in ``measurement`` mode a feed-forward network would have to filter
-raw GPS and seeker readings itself.
+Why ``estimate`` by default: the policy sees the env-run filters' estimates, what the scripted
+controller acts on in that mode, so the learner does the control, not the filtering (``truth``:
+noise-free; ``measurement``: a feed-forward network would have to filter raw readings itself).
 
 What makes PPO track: the network sees :func:`egocentric features
 <baselines.features.egocentric_features>` of its observation (relative vectors in its heading frame,
@@ -45,9 +45,8 @@ checkpoints, to the timesteps it was started with, with the arguments it was sta
 runs only) or ``--overwrite`` (remove that run's outputs first; a directory holding anything
 train.py did not write is refused). The first line printed says which: a new run, a replaced one,
 or a resumed one. ``--resume MODEL`` starts a new run from a saved model instead (SB3 ``.zip``,
-TorchRL ``.pt``; RLlib runs cannot be resumed, and say why). A run holds the logdir's lock file
-``run.lock`` while it runs: a second run into it is refused naming the holder, even one started
-at the same moment into the same empty directory (:mod:`baselines.rundir`).
+TorchRL ``.pt``; RLlib runs cannot be resumed, and say why). A run holds the logdir's lock file ``run.lock``: a
+second run into it is refused naming the holder, even one started at the same moment.
 
 Ctrl-C stops training at the next step (TorchRL: after the current iteration): the final model and
 the evaluation curve so far are saved, the manifest says ``interrupted`` and the command that
@@ -95,7 +94,8 @@ def common_parser(add_help: bool = False) -> argparse.ArgumentParser:
     implied = "; ".join(f"{backend} for {', '.join(algos)}" for backend, algos in defaults.items())
     p.add_argument("--backend", default=None, help=f"one of {learners.backends()} (default: {implied})")
     p.add_argument("--algo", default="ppo", help=f"one of {learners.algorithms()}")
-    p.add_argument("--scenario", default=DEFAULT_SCENARIO, help=f"scenario preset, one of {sorted(PRESETS)}")
+    p.add_argument("--scenario", default=None, help=f"scenario preset, one of {sorted(PRESETS)} (default: "
+                                                    f"{DEFAULT_SCENARIO}; pursuit_evasion for --team target)")
     p.add_argument("--timesteps", type=options.count, default=None,
                    help=f"agent timesteps to train, rounded up to whole rollouts (default: the learner's; "
                         f"at most {options.MAX_TIMESTEPS:.0e})")
@@ -115,6 +115,10 @@ def common_parser(add_help: bool = False) -> argparse.ArgumentParser:
                    help="override a hyperparameter, e.g. --hp n_steps=1024 --hp 'policy_kwargs={\"net_arch\":[64,64]}'")
     p.add_argument("--eval-episodes", type=int, default=20, help="episodes of the final evaluation (held-out seeds)")
     p.add_argument("--no-progress-bar", action="store_true")
+    p.add_argument("--self-play", type=int, default=None, metavar="ROUNDS",
+                   help="alternate ROUNDS rounds of the pursuit-evasion game: the evader against the latest chasers "
+                        "(the scripted ones first), then the chasers against that evader, each a run of its own in "
+                        "LOGDIR/round<k>-<team> (default LOGDIR: runs/selfplay-s<seed>); a completed one is reused")
     return p
 
 
@@ -181,6 +185,7 @@ def resolve(args: argparse.Namespace, rest: Sequence[str], argv: Sequence[str],
     if args.resume is not None and learner.not_resumable:
         raise ValueError(f"--resume: {learners.resume_refused(learner)}")
     opts = learner_options(args, rest, argv, learner)
+    args.scenario = args.scenario or getattr(opts, "default_scenario", DEFAULT_SCENARIO)
     choice("--scenario", args.scenario, PRESETS)
     choice("--obs-mode", args.obs_mode, [m.value for m in ObsMode])
     positive_int("--eval-episodes", args.eval_episodes)
@@ -202,7 +207,7 @@ def resume_args(args: argparse.Namespace, rest: Sequence[str],
     if given:
         raise ValueError(f"--resume continues a run with the arguments it was started with; it takes only --logdir "
                          f"and --no-progress-bar, got {', '.join(given)}")
-    logdir = args.logdir or Path("runs") / f"{args.algo}-{args.scenario}-{args.obs_mode}-s{args.seed}"
+    logdir = args.logdir or Path("runs") / f"{args.algo}-{args.scenario or DEFAULT_SCENARIO}-{args.obs_mode}-s{args.seed}"
     manifest, learner = rundir.read_manifest(logdir), None
     if manifest is not None:
         old = parser.parse_known_args(manifest["argv"])[0]
@@ -229,6 +234,44 @@ def prepare(argv: Sequence[str]) -> tuple[learners.Learner, learners.Prepared, l
     return (*resolve(args, rest, argv, continuing), list(argv), args.eval_episodes)
 
 
+def _without(argv: Sequence[str], valued: Sequence[str], flags: Sequence[str] = ()) -> list[str]:
+    """``argv`` without the options in ``valued`` (with their values) and the ``flags``."""
+    kept, skip = [], False
+    for token in argv:
+        if skip or token.split("=")[0] in valued:
+            skip = not skip and "=" not in token
+        elif token not in flags:
+            kept.append(token)
+    return kept
+
+
+def self_play(argv: Sequence[str], parser: argparse.ArgumentParser) -> dict[str, Any]:
+    """``--self-play ROUNDS``: the rounds' runs, alternately the target's and the chasers', each
+    against the other team's latest model; the rest of ``argv`` applies to every run (``--residual``
+    to the chasers' only)."""
+    args, _ = parser.parse_known_args(argv)
+    for name in ("team", "opponent", "resume"):
+        if any(token == f"--{name}" or token.startswith(f"--{name}=") for token in argv):
+            parser.error(f"--self-play sets --team and --opponent of each run itself; --{name} cannot be given")
+    if args.scenario not in (None, "pursuit_evasion") or args.self_play < 1:
+        parser.error("--self-play needs a positive number of rounds, on the pursuit_evasion scenario")
+    logdir = args.logdir or Path("runs") / f"selfplay-s{args.seed}"
+    rest = {"chasers": _without(argv, ("--self-play", "--logdir"))}
+    rest["target"] = _without(rest["chasers"], ("--residual-scale",), ("--residual",))
+    latest, runs = {"chasers": "scripted"}, {}
+    for k in range(1, args.self_play + 1):
+        for team, other in (("target", "chasers"), ("chasers", "target")):
+            run = logdir / f"round{k}-{team}"
+            manifest = rundir.read_manifest(run)
+            if manifest is not None and manifest["status"] == "completed":
+                print(f"[self-play] {run}: completed, reused", flush=True)
+            else:
+                main([*rest[team], "--scenario", "pursuit_evasion", "--team", team, "--opponent", latest[other],
+                      "--logdir", str(run)])
+            latest[team] = runs[run.name] = str(run / "final_model.zip")
+    return {"runs": runs}
+
+
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     """Check everything, build the env and the model, then open the logdir and train (see the
     module docstring); bad input exits with status 2 before anything is written."""
@@ -236,6 +279,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     if "-h" in argv or "--help" in argv:
         build_parser().parse_args(argv)
     parser = common_parser()
+    if parser.parse_known_args(argv)[0].self_play is not None:
+        return self_play(argv, parser)
     try:
         learner, prepared, recorded, eval_episodes = prepare(argv)
     except (ValueError, TypeError, FileNotFoundError, ImportError) as exc:

@@ -149,13 +149,36 @@ def load(spec: str, scenario: str = DEFAULT_SCENARIO, seed: int = 0, device: str
     return policy.name, policy, {**overrides, **policy.overrides}
 
 
+def load_target(spec: str, scenario: str = "pursuit_evasion", device: str = "cpu", **overrides: Any) -> Any:
+    """The target agent's policy a learner saved at ``spec`` (``train.py --team target``), checked
+    against ``scenario`` (whose target must be an agent); a ``ValueError`` naming ``--target`` otherwise."""
+    try:
+        learner = learners.reader(spec)
+    except ValueError as exc:
+        raise ValueError(f"--target must be a target program {TARGET_CHOICES} or a saved target agent's model: "
+                         f"{exc}") from None
+    if getattr(learner.load_policy(Path(spec), device=device), "team", "chasers") != "target":
+        raise ValueError(f"--target {spec!r} is a chasers' policy; a saved target is a `train.py --team target` model")
+    return learner.load_policy(Path(spec), scenario=make_scenario(scenario, **overrides), device=device)
+
+
+def _trained_scenario(target: str) -> str:
+    """The scenario the saved ``--target`` was trained on."""
+    try:
+        return learners.reader(target).inspect(Path(target)).scenario.name
+    except ValueError as exc:
+        raise ValueError(f"--target must be a target program {TARGET_CHOICES} or a saved target agent's model: "
+                         f"{exc}") from None
+
+
 def _evaluate_chunk(spec: str, scenario: str, episodes: int, seed: int, capture_radius: float, device: str,
-                    overrides: dict[str, Any]) -> Evaluation:
-    """One task of :func:`evaluate_many`: load ``spec`` and evaluate it on one batch of episodes
-    (a network policy acts on one torch thread, :func:`baselines.policy.one_torch_thread`, so a
-    task's numbers do not depend on the worker it ran on)."""
+                    overrides: dict[str, Any], target: str | None = None) -> Evaluation:
+    """One task of :func:`evaluate_many`: load ``spec`` (and the ``target`` agent's saved policy, if
+    any) and evaluate it on one batch of episodes (a network policy acts on one torch thread,
+    :func:`baselines.policy.one_torch_thread`, so a task's numbers do not depend on the worker it ran on)."""
     name, policy, env_overrides = load(spec, scenario, device=device, **overrides)
-    return evaluate(policy, scenario, episodes, seed, capture_radius, name=name, **env_overrides)
+    evader = None if target is None else load_target(target, scenario, device, **env_overrides)
+    return evaluate(policy, scenario, episodes, seed, capture_radius, name=name, target=evader, **env_overrides)
 
 
 def chunks(episodes: int, chunk_size: int | None) -> list[int]:
@@ -167,10 +190,11 @@ def chunks(episodes: int, chunk_size: int | None) -> list[int]:
 
 def evaluate_many(specs: Sequence[str], scenario: str = DEFAULT_SCENARIO, episodes: int = 20, seed: int = TEST_SEED,
                   capture_radius: float = CAPTURE_RADIUS, chunk_size: int | None = None, backend: str = "local",
-                  jobs: int = 1, address: str | None = None, device: str = "cpu",
+                  jobs: int = 1, address: str | None = None, device: str = "cpu", target: str | None = None,
                   **overrides: Any) -> list[Evaluation]:
     """:func:`evaluate` every policy of ``specs`` (names or saved-model paths, see :func:`load`) as
-    independent tasks on ``backend`` (see :func:`uav_pursuit_env.experiments.backends.run_tasks`).
+    independent tasks on ``backend`` (see :func:`uav_pursuit_env.experiments.backends.run_tasks`);
+    in a pursuit-evasion game against the target agent's saved policy ``target`` (:func:`load_target`).
 
     Each policy's ``episodes`` are split into batches of ``chunk_size``; the batch that starts at
     episode ``j`` is seeded ``seed + j``, so episode ``j`` is the episode ``evaluate(policy, ...,
@@ -182,7 +206,7 @@ def evaluate_many(specs: Sequence[str], scenario: str = DEFAULT_SCENARIO, episod
     """
     sizes = chunks(episodes, chunk_size)
     starts = np.cumsum([0] + sizes[:-1])
-    tasks = [(spec, scenario, n, seed + int(start), capture_radius, device, dict(overrides))
+    tasks = [(spec, scenario, n, seed + int(start), capture_radius, device, dict(overrides), target)
              for spec in specs for start, n in zip(starts, sizes)]
     if backend == "ray":
         init_ray(address, num_cpus=jobs, py_modules=[Path(__file__).resolve().parent])
@@ -306,12 +330,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", nargs="+", action="extend", metavar="{scripted,random,SAVED_MODEL}",
                    help="policies to compare, in table order, by name or as a saved model (a learner's .zip, .pt "
                         "or RLlib checkpoint directory); repeatable (default: scripted random)")
-    p.add_argument("--scenario", default=DEFAULT_SCENARIO, choices=sorted(PRESETS))
+    p.add_argument("--scenario", default=None, choices=sorted(PRESETS),
+                   help=f"default: {DEFAULT_SCENARIO}, or the scenario a saved --target was trained on")
     p.add_argument("--obs-mode", choices=[mode.value for mode in ObsMode], default=None,
                    help="observation mode (default: a saved model's, else the scenario's)")
-    p.add_argument("--target", choices=TARGET_CHOICES, default=None,
-                   help="the target program the chasers face (default: the scenario's; the heuristic evader is "
-                        "'evasive'); a target flown by a policy is benchmarks/evaluation_matrix.py's")
+    p.add_argument("--target", default=None, metavar="{" + ",".join(TARGET_CHOICES) + ",SAVED_TARGET}",
+                   help="the target the chasers face: a target program (default: the scenario's; the heuristic "
+                        "evader is 'evasive') or a target agent's model saved by `train.py --team target`")
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--seed", type=int, default=TEST_SEED, help=f"seed of the evaluation episodes (default {TEST_SEED})")
     p.add_argument("--capture-radius", type=float, default=CAPTURE_RADIUS)
@@ -373,13 +398,22 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
         check_outputs(args)
         obs_mode = args.obs_mode or _default_obs_mode(args.policy)
         overrides = {} if obs_mode is None else {"obs_mode": obs_mode}
-        if args.target is not None:
+        evader = None if args.target is None or args.target in TARGET_CHOICES else args.target
+        if evader is None and args.target is not None:
             overrides["target_program"] = args.target
+        if args.scenario is None:
+            args.scenario = DEFAULT_SCENARIO if evader is None else _trained_scenario(evader)
+        if evader is not None:  # the game as the target was trained on it (its episode length), unless told otherwise
+            overrides = {**load_target(evader, args.scenario, args.device).overrides, **overrides}
         loaded = [load(spec, args.scenario, device=args.device, **overrides) for spec in args.policy]
+        if evader is not None:
+            load_target(evader, args.scenario, args.device, **loaded[0][2])
+            if args.video:
+                raise ValueError("--video records the chasers against a target program; not against a saved --target")
     except (ValueError, OSError, TypeError, RuntimeError, ImportError) as exc:
         parser.error(str(exc))
     evaluations = evaluate_many(args.policy, args.scenario, args.episodes, args.seed, args.capture_radius,
-                                args.chunk_size, args.backend, jobs, args.address, args.device, **overrides)
+                                args.chunk_size, args.backend, jobs, args.address, args.device, evader, **overrides)
     table = format_table(evaluations)
     settings = evaluations[0].settings
     print(f"scenario {settings['scenario']!r}, obs_mode {str(settings['obs_mode'])!r}, {args.episodes} episodes, "

@@ -1,7 +1,8 @@
 """The network input of the learned policies: the observation re-expressed in the agent's heading frame.
 
 ``features="egocentric"`` policies (every learner's default) see :func:`egocentric_features` of
-their observation; ``features="raw"`` ones the observation itself. Nothing here depends on a
+their observation -- a target agent's policy (the pursuit-evasion game) :func:`target_features`
+of its own -- and ``features="raw"`` ones the observation itself. Nothing here depends on a
 learner's library: the Stable-Baselines3 wrappers, the TorchRL transform and the saved policies'
 :meth:`~baselines.policy_config.PolicyConfig.network_input` all call it.
 """
@@ -12,6 +13,7 @@ import numpy as np
 
 from uav_pursuit_env.sim.observations import POSITION_SCALE, ObservationLayout, ObsMode
 from uav_pursuit_env.sim.sensors import seeker_h_inverse
+from uav_pursuit_env.sim.target_view import TargetLayout
 
 FEATURES = ("egocentric", "raw")
 
@@ -76,4 +78,32 @@ def egocentric_features(obs: np.ndarray, layout: ObservationLayout) -> np.ndarra
         implied = rot(nb[..., N["rel_position"]] - nb[..., N["rel_offset"]]) * POSITION_SCALE * linked
         parts += [linked.reshape(lead + (-1,)), vectors.reshape(lead + (-1,)), (implied / POSITION_SCALE).reshape(lead + (-1,)),
                   _slog(implied).reshape(lead + (-1,)), nb[..., N["rel_offset"].stop :].reshape(lead + (-1,))]
+    return np.concatenate(parts, axis=-1).astype(np.float32)
+
+
+def target_features(obs: np.ndarray, layout: TargetLayout) -> np.ndarray:
+    """The network input of a target agent's ``features="egocentric"`` policy: ``(..., D) -> (..., F)``.
+
+    As :func:`egocentric_features` does for a chaser, and from what the target observes alone: its
+    speed, flight path and the elapsed time; per chaser the detection bit, the sensed line of
+    sight as a relative position (range, azimuth and elevation through
+    :func:`~uav_pursuit_env.sim.sensors.seeker_h_inverse`) and the relative velocity, both in the
+    target's heading frame (x along its course); and the mean of those over the detected chasers
+    (the formation's centre, whose lag behind the target is what the chasers' distance to their
+    slots is made of). Positions in units of ``POSITION_SCALE`` and in signed-log metres; the
+    absolute position and course are dropped (the game is invariant under translation and yaw).
+    """
+    own, chasers = layout.split(np.asarray(obs, dtype=np.float64))
+    O, C = layout.own, layout.chaser
+    lead = own.shape[:-1]
+    sin_chi, cos_chi = own[..., O.start("sin_chi")], own[..., O.start("cos_chi")]
+    detected = chasers[..., C.start("detected")]
+    sight = np.concatenate([C.decode(chasers, name) for name in ("range", "azimuth", "elevation")], axis=-1)
+    position = _yaw_frame(seeker_h_inverse(sight), sin_chi, cos_chi) * detected[..., None]
+    rel_velocity = _yaw_frame(chasers[..., C["rel_velocity"]], sin_chi, cos_chi)  # scaled: a rotation is linear
+    count = np.maximum(detected.sum(axis=-1, keepdims=True), 1.0)
+    centre, centre_velocity = position.sum(axis=-2) / count, rel_velocity.sum(axis=-2) / count
+    parts = [own[..., O.start("speed") : O["cos_gamma"].stop], own[..., O["time"]], detected,
+             position.reshape(lead + (-1,)) / POSITION_SCALE, _slog(position).reshape(lead + (-1,)),
+             rel_velocity.reshape(lead + (-1,)), centre / POSITION_SCALE, _slog(centre), centre_velocity]
     return np.concatenate(parts, axis=-1).astype(np.float32)

@@ -19,19 +19,28 @@ import numpy as np
 
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, PRESETS, Scenario, make_scenario
 from uav_pursuit_env.sim.actions import COMMAND_DIM
+from uav_pursuit_env.sim.agents import TEAMS
 from uav_pursuit_env.sim.observations import ObservationLayout, ObsMode
+from uav_pursuit_env.sim.target_view import TargetLayout
+from uav_pursuit_env.sim.targets import AgentTarget
+from uav_pursuit_env.sim.targets.agent import TARGET_ACTION_DIM
 
 from .checks import choice
-from .features import FEATURES, egocentric_features
+from .features import FEATURES, egocentric_features, target_features
 
 FORMAT = 2
 #: Scenario fields a saved policy may override (JSON scalars; they define the MDP it was trained on).
 OVERRIDABLE = ("obs_mode", "max_steps", "message_dim")
 
 
-def layout_of(scenario: Scenario) -> dict[str, Any]:
-    """What a policy's input and output look like in ``scenario``: the :class:`ObservationLayout`
-    fields (chasers, observation mode, message width, ...) and the observation and action dimensions."""
+def layout_of(scenario: Scenario, team: str = "chasers") -> dict[str, Any]:
+    """What a policy of ``team`` looks like in ``scenario``: for the chasers the
+    :class:`ObservationLayout` fields (chasers, observation mode, message width, ...), for a target
+    agent the number of chasers it faces (:class:`~uav_pursuit_env.sim.target_view.TargetLayout`),
+    and the observation and action dimensions."""
+    if team == "target":
+        return {"n_chasers": scenario.n_chasers, "observation_dim": TargetLayout(scenario.n_chasers).size,
+                "action_dim": TARGET_ACTION_DIM}
     layout = ObservationLayout.for_scenario(scenario)
     return {**_fields(layout), "observation_dim": layout.size, "action_dim": COMMAND_DIM + scenario.message_dim}
 
@@ -51,7 +60,8 @@ class PolicyConfig:
     """Everything needed to rebuild the MDP a policy was trained on and to feed it observations.
 
     ``scenario`` is a preset name and ``overrides`` the :data:`OVERRIDABLE` fields changed from it;
-    ``residual_scale`` is ``None`` or the scale of a residual policy's correction of the scripted
+    ``team`` the team the policy flies (``"chasers"``, or ``"target"``: the target agent of a
+    pursuit-evasion game); ``residual_scale`` is ``None`` or the scale of a residual policy's correction of the scripted
     controller (:mod:`uav_pursuit_env.envs.wrappers`: what its actions mean);
     ``layout`` is :func:`layout_of` the resulting scenario; ``features`` the network input
     (:data:`~baselines.features.FEATURES`: ``"egocentric"``, see
@@ -71,30 +81,39 @@ class PolicyConfig:
     versions: dict[str, str] = field(default_factory=dict)
     features: str = "egocentric"
     residual_scale: float | None = None
+    team: str = "chasers"
 
     @classmethod
     def create(cls, algo: str, scenario: str = DEFAULT_SCENARIO, overrides: Mapping[str, Any] | None = None,
                hyperparameters: Mapping[str, Any] | None = None, train: Mapping[str, Any] | None = None,
                features: str = "egocentric", residual_scale: float | None = None,
-               versions: Mapping[str, str] | None = None) -> PolicyConfig:
-        """A validated config (scenario, overrides, features, residual scale); ``layout`` is filled
-        in. The learner checks ``algo`` and ``hyperparameters``."""
+               versions: Mapping[str, str] | None = None, team: str = "chasers") -> PolicyConfig:
+        """A validated config (scenario, overrides, features, residual scale, team); ``layout`` is
+        filled in. The learner checks ``algo`` and ``hyperparameters``."""
         choice("features", features, FEATURES)
         choice("scenario", scenario, PRESETS)
+        choice("team", team, TEAMS)
         overrides = dict(overrides or {})
         unknown = sorted(set(overrides) - set(OVERRIDABLE))
         if unknown:
             raise ValueError(f"overrides may only set {list(OVERRIDABLE)}, got {unknown}")
         sc = make_scenario(scenario, **overrides)
+        if team == "target":
+            check_target_agent(sc, "team 'target'")
+            if residual_scale is not None:
+                raise ValueError("a residual policy corrects the scripted chasers; the target has no scripted controller")
         if residual_scale is not None:
             from uav_pursuit_env.envs.wrappers import ResidualController  # imports the vector envs: only when asked
 
             residual_scale = ResidualController(sc, residual_scale).scale  # validated
-        return cls(algo, scenario, overrides, layout_of(sc), dict(hyperparameters or {}), dict(train or {}),
-                   None, dict(versions or {}), features, residual_scale)
+        return cls(algo, scenario, overrides, layout_of(sc, team), dict(hyperparameters or {}), dict(train or {}),
+                   None, dict(versions or {}), features, residual_scale, team)
 
     @property
     def observation_layout(self) -> ObservationLayout:
+        """The chasers' observation layout of a chasers' policy."""
+        if self.team != "chasers":
+            raise ValueError(f"a {self.team} policy's observations have no chasers' ObservationLayout")
         # fields missing from an older config take the layout's defaults
         names = {f.name for f in dataclasses.fields(ObservationLayout)}
         return ObservationLayout(**{k: v for k, v in self.layout.items() if k in names})
@@ -102,6 +121,8 @@ class PolicyConfig:
     def network_input(self, obs: np.ndarray) -> np.ndarray:
         """The env's observations ``(..., D)`` as the network sees them before normalisation."""
         obs = np.asarray(obs, dtype=np.float64)
+        if self.features == "egocentric" and self.team == "target":
+            return target_features(obs, TargetLayout(int(self.layout["n_chasers"])))
         if self.features == "egocentric":
             return egocentric_features(obs, self.observation_layout)
         return obs.astype(np.float32)
@@ -134,8 +155,22 @@ def _jsonable(value: Any) -> Any:
     return str(value)
 
 
+def check_target_agent(scenario: Scenario, what: str) -> None:
+    """Raise ``ValueError`` unless ``scenario``'s target is an agent (what ``what`` needs)."""
+    if not isinstance(scenario.target_program, AgentTarget):
+        raise ValueError(f"{what} needs a scenario whose target is an agent (AgentTarget, e.g. 'pursuit_evasion'); "
+                         f"{scenario.name!r} flies the target program {type(scenario.target_program).__name__}")
+
+
 def check_layout(config: PolicyConfig, scenario: Scenario, source: str = "the policy") -> None:
-    """Raise ``ValueError`` unless ``config``'s observation/action layout is ``scenario``'s."""
+    """Raise ``ValueError`` unless ``config``'s observation/action layout is ``scenario``'s (for a
+    target's policy: the scenario's target is an agent facing as many chasers)."""
+    if config.team == "target":
+        check_target_agent(scenario, f"{source} (a target agent's policy)")
+        if layout_of(scenario, "target") != config.layout:
+            raise ValueError(f"{source} was trained as the target facing {config.layout['n_chasers']} chasers; "
+                             f"scenario {scenario.name!r} has {scenario.n_chasers}")
+        return
     actual = layout_of(scenario)
     saved = {**_fields(config.observation_layout), "observation_dim": config.layout["observation_dim"],
              "action_dim": config.layout["action_dim"]}

@@ -22,7 +22,7 @@ from uav_pursuit_env.scenarios import make_scenario
 
 from . import learners, rundir
 from .evaluate import plot_learning_curves
-from .results import report
+from .results import report, report_target
 from .validation import CURVE
 
 
@@ -41,9 +41,15 @@ def train(learner: learners.Learner, prepared: learners.Prepared, argv: Sequence
                 _stop_interrupted(run, learner)
         scenario = make_scenario(prepared.scenario, **prepared.overrides)
         policy = learner.load_policy(Path(trained.model), scenario=scenario, device="cpu")
-        results = report(run.path, prepared.label, learner.backend, prepared.scenario, prepared.overrides, policy,
-                         trained.model, episodes=eval_episodes, description=trained.description,
-                         train_seconds=trained.train_seconds, record=trained.record)
+        settings = {"episodes": eval_episodes, "description": trained.description,
+                    "train_seconds": trained.train_seconds, "record": trained.record}
+        if prepared.team == "target":
+            results = report_target(run.path, prepared.label, learner.backend, prepared.scenario, prepared.overrides,
+                                    policy, trained.model, chasers=prepared.opponent, **settings)
+        else:
+            target = None if prepared.opponent is None else learners.load_opponent(prepared.opponent, scenario, "chasers")
+            results = report(run.path, prepared.label, learner.backend, prepared.scenario, prepared.overrides, policy,
+                             trained.model, target=target, **settings)
         run.finish("completed")
         return results
 

@@ -28,12 +28,17 @@ VALIDATIONS = 10
 class Validation:
     """Validations of one run in ``logdir``: ``label`` names its curve; ``scenario`` and ``overrides``
     the episodes (those the policy trains on); ``t0`` the clock origin of the curve's wall-clock
-    times. With ``resume``, the curve already in ``logdir`` is continued, its best return kept."""
+    times. With ``resume``, the curve already in ``logdir`` is continued, its best return kept.
+
+    In a pursuit-evasion game the policy flies ``team`` against the frozen ``opponent``: a target's
+    curve has its own return (the negative of the chasers', the zero-sum reward) and the chasers'
+    distances."""
 
     def __init__(self, logdir: Path, label: str, scenario: str, overrides: Mapping[str, Any], episodes: int,
-                 t0: float, resume: bool = False) -> None:
+                 t0: float, resume: bool = False, team: str = "chasers", opponent: Any = None) -> None:
         self.path = Path(logdir) / CURVE
         self.scenario, self.overrides, self.episodes, self.t0 = scenario, dict(overrides), episodes, t0
+        self.team, self.opponent = team, opponent
         self.history: dict[str, Any] = json.loads(self.path.read_text()) if resume and self.path.is_file() else \
             {"label": label, "timesteps": [], "wall_clock": []}
         self.best = max(self.history.get("return", {}).get("mean", []), default=-math.inf)
@@ -52,7 +57,11 @@ class Validation:
     def __call__(self, policy: Any, timesteps: int, save_best: Callable[[], Any]) -> dict[str, tuple[float, float]]:
         """Validate ``policy`` trained for ``timesteps``; ``save_best()`` saves the model when its mean
         return is the best yet. Returns the summary (``{metric: (mean, std)}``)."""
-        summary = evaluate(policy, self.scenario, self.episodes, VALIDATION_SEED, **self.overrides).summary()
+        chasers, target = (self.opponent, policy) if self.team == "target" else (policy, self.opponent)
+        summary = evaluate(chasers, self.scenario, self.episodes, VALIDATION_SEED, target=target, **self.overrides).summary()
+        if self.team == "target":
+            mean, std = summary["return"]
+            summary["return"] = (-mean, std)
         self.history["timesteps"].append(int(timesteps))
         self.history["wall_clock"].append(round(time.time() - self.t0, 1))
         for key, (mean, std) in summary.items():

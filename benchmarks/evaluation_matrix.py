@@ -5,9 +5,10 @@ minute per cell in estimate mode on one core; ``--quick``: 2 episodes of 60 step
 chaser policies (``scripted``, or any model ``baselines.evaluate`` loads), columns the targets they
 face on the default cooperative task: the dissertation's constant input (Sections 3.1-4.3), the
 task's random piecewise-constant schedule, the heuristic evader (``EvasiveTarget``, which flees
-the nearest chasers at 16 m/s), and, with ``--evader SCENARIO:POLICY``, a target agent of the
+the nearest chasers at 16 m/s), and, with ``--evader POLICY ...``, a target agent of the
 pursuit-evasion game (``AgentTarget``) flown by ``POLICY``: ``hold`` (level at the top of its
-speed band) or ``weave`` (full-rate turns, reversed every 4 s).
+speed band), ``weave`` (full-rate turns, reversed every 4 s) or a learned evader (a model saved
+by ``train.py --team target``).
 
 Each cell flies the same 20 held-out episodes (seed 10000) and gives the chasers' last-quarter
 distance to their slots (m, mean ± std over the episodes) and the fraction of chaser-steps within
@@ -30,7 +31,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # the repo-only baselines package
 
 from baselines.episodes import TEST_SEED, evaluate  # noqa: E402
-from baselines.evaluate import load  # noqa: E402
+from baselines.evaluate import load, load_target  # noqa: E402
 from uav_pursuit_env.sim.targets import THESIS_INPUT, EvasiveTarget, RandomTarget  # noqa: E402
 
 #: The target programs of the matrix's columns: (column, the ``target_program`` of the default task).
@@ -83,13 +84,22 @@ def cell(chasers: str, episodes: int, max_steps: int | None, target: Any = None,
             "capture": float(np.mean(capture)), "collisions": float(np.mean(result.metrics["collisions"]))}
 
 
+def evader(spec: str) -> tuple[str, Any]:
+    """A column's header and target-agent policy: a policy of :data:`EVADERS` by name, or a learned
+    evader's saved model."""
+    if spec in EVADERS:
+        return f"target agent: {spec}", EVADERS[spec]()
+    return f"learned evader ({Path(spec).parent.name})", load_target(spec)
+
+
 def matrix(chasers: Sequence[str], evaders: Sequence[str], episodes: int, max_steps: int | None) -> dict[str, Any]:
     """Every chaser policy against every target column: ``{"columns", "rows": {spec: [cell, ...]}}``."""
-    columns = [name for name, _ in PROGRAMS] + [f"target agent: {e}" for e in evaders]
+    agents = [evader(spec) for spec in evaders]
+    columns = [name for name, _ in PROGRAMS] + [name for name, _ in agents]
     rows = {}
     for spec in chasers:
         cells = [cell(spec, episodes, max_steps, target_program=program) for _, program in PROGRAMS]
-        cells += [cell(spec, episodes, max_steps, target=EVADERS[e](), scenario="pursuit_evasion") for e in evaders]
+        cells += [cell(spec, episodes, max_steps, target=policy, scenario="pursuit_evasion") for _, policy in agents]
         rows[spec] = cells
         print(f"[matrix] {spec}: " + "; ".join(f"{c}: {x['last_quarter_distance'][0]:.3g} m"
                                                 for c, x in zip(columns, cells)), flush=True)
@@ -112,8 +122,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     p = argparse.ArgumentParser(prog="python benchmarks/evaluation_matrix.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--chasers", nargs="+", default=["scripted"], metavar="POLICY",
                    help="chaser policies: scripted or saved models (default: scripted)")
-    p.add_argument("--evader", nargs="*", default=[], choices=sorted(EVADERS),
-                   help="target-agent policies of the pursuit-evasion game to add as columns")
+    p.add_argument("--evader", nargs="*", default=[], metavar="{" + ",".join(sorted(EVADERS)) + ",SAVED_TARGET}",
+                   help="target-agent policies of the pursuit-evasion game to add as columns: by name, or a model "
+                        "saved by train.py --team target")
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--quick", action="store_true", help="2 episodes of 60 steps: the whole path, not a measurement")
     p.add_argument("--json", type=Path, help="write the matrix as JSON")

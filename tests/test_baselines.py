@@ -180,8 +180,8 @@ def test_egocentric_features_hold_the_true_slot_error_in_the_heading_frame():
     k = found[0][0]
     np.testing.assert_allclose(feats[:, 0, k:k + 3], slog, atol=1e-4)
     np.testing.assert_allclose(feats[:, 1:, k:k + 3], 0.0)  # unpinned agents hear no target
-    assert feats.shape[-1] == sb3.FeatureObservations(sb3.make_vec_env("cooperative", 1, 0, features="raw", obs_mode="truth"),
-                                                      world.layout).observation_space.shape[0]
+    raw = sb3.make_vec_env("cooperative", 1, 0, features="raw", obs_mode="truth")
+    assert feats.shape[-1] == sb3.FeatureObservations(raw, sb3.network_features(world.scenario)).observation_space.shape[0]
 
 
 # ---------------------------------------------------------------------------------------------

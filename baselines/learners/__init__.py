@@ -95,7 +95,8 @@ class Prepared:
     ``versions`` and the agent timesteps (``requested``, ``target``, done from ``start``) in its
     manifest, prints ``notes`` and hands ``job`` (the learner's own typed settings) to
     :attr:`Learner.learn`. ``label`` names the trained policy in tables; ``scenario`` and
-    ``overrides`` are the episodes it is evaluated on."""
+    ``overrides`` are the episodes it is evaluated on; ``team`` the team it flies in a
+    pursuit-evasion game and ``opponent`` the frozen other team's spec (:func:`load_opponent`)."""
 
     plan: rundir.Plan
     label: str
@@ -109,6 +110,8 @@ class Prepared:
     target: int
     job: Any
     notes: tuple[str, ...] = ()
+    team: str = "chasers"
+    opponent: str | None = None
 
 
 @dataclass(frozen=True)
@@ -234,6 +237,29 @@ def reader(path: str | Path) -> Learner:
     forms = ", ".join(dict.fromkeys(learner.saves for learner in available()))
     absent = f" (not installed: {'; '.join(dict.fromkeys(missing))})" if missing else ""
     raise ValueError(f"{str(path)!r} is not a saved model: expected {forms}{absent}")
+
+
+def load_opponent(spec: str, scenario: Scenario, team: str) -> Any:
+    """The frozen other team a ``team`` policy trains or is evaluated against in the pursuit-evasion
+    ``scenario``: ``"scripted"`` (the chasers'
+    :class:`~uav_pursuit_env.control.scripted.ScriptedPolicy`) or a model a learner saved of the
+    other team; a ``ValueError`` naming ``--opponent`` otherwise."""
+    other = "target" if team == "chasers" else "chasers"
+    if spec == "scripted":
+        if other != "chasers":
+            raise ValueError("--opponent scripted flies the chasers; the chasers face a target agent: give a model of "
+                             "one (train.py --team target saves it)")
+        from uav_pursuit_env.control.scripted import ScriptedPolicy
+
+        return ScriptedPolicy(scenario)
+    try:
+        policy = reader(spec).load_policy(Path(spec), scenario=scenario)
+    except (ValueError, FileNotFoundError) as exc:
+        raise ValueError(f"--opponent: {exc}") from None
+    flies = getattr(policy, "team", "chasers")
+    if flies != other:
+        raise ValueError(f"--opponent {spec!r} flies the {flies}; --team {team} trains against the {other}")
+    return policy
 
 
 def resume_source(learner: Learner, algo: str, path: Path) -> SavedModel:

@@ -83,21 +83,23 @@ import uav_pursuit_env
 from uav_pursuit_env.checks import atomic_path, atomic_write, number, positive_int
 from uav_pursuit_env.envs.wrappers import ResidualController, ResidualParallelEnv, ResidualVecEnv
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
-from uav_pursuit_env.sim.agents import agent_names
+from uav_pursuit_env.sim.agents import TARGET_AGENT, TEAMS, agent_names
 from uav_pursuit_env.sim.observations import ObservationLayout
+from uav_pursuit_env.sim.target_view import TargetLayout
+from uav_pursuit_env.sim.targets import AgentTarget
 
 from .. import rundir
 from ..checks import choice
 from ..devices import torch_device
-from ..features import FEATURES, egocentric_features, feature_size
+from ..features import FEATURES, egocentric_features, target_features
 from ..normalisation import CLIP, Statistics
 from ..options import LR_SCHEDULES, check_memory, count, option, timesteps, whole_rollouts
 from ..policy import BatchPolicy, one_torch_thread
-from ..policy_config import PolicyConfig, check_layout
+from ..policy_config import PolicyConfig, check_layout, check_target_agent
 from ..residual import ResidualOptions
 from ..shaping import SHAPINGS, potential, shaped_reward
 from ..validation import VALIDATIONS, Validation
-from . import Learner, Prepared, Request, SavedModel, Session, Trained
+from . import Learner, Prepared, Request, SavedModel, Session, Trained, load_opponent
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": stable_baselines3.PPO, "sac": stable_baselines3.SAC}
 VEC_BACKENDS = ("native", "supersuit")
@@ -106,18 +108,24 @@ CONFIG_ENTRY = "uav_pursuit_config.json"
 REWARD_STATISTICS_ENTRY = "uav_pursuit_reward_statistics.json"
 #: Agent timesteps per algorithm (each chaser's step counts once); their run times: measured in the README.
 DEFAULT_TIMESTEPS = {"ppo": 3_000_000, "sac": 400_000}
+#: The target agent's (``--team target``: target steps).
+TARGET_TIMESTEPS = {"ppo": 1_500_000, "sac": 400_000}
 DEFAULT_N_ENVS = {"ppo": 16, "sac": 8}
+#: The target agent's PPO hyperparameters (``--team target``; :func:`default_hyperparameters`).
+TARGET_PPO: dict[str, Any] = {"n_steps": 256, "batch_size": 1024, "n_epochs": 10, "gamma": 0.99, "gae_lambda": 0.95,
+                              "learning_rate": 3e-4, "lr_schedule": "constant", "clip_range": 0.2, "ent_coef": 0.0,
+                              "max_grad_norm": 0.5, "use_sde": True, "policy_kwargs": {"net_arch": [128, 128]}}
 
 
 def make_config(algo: str, scenario: str = DEFAULT_SCENARIO, overrides: Mapping[str, Any] | None = None,
                 hyperparameters: Mapping[str, Any] | None = None, train: Mapping[str, Any] | None = None,
-                features: str = "egocentric", residual_scale: float | None = None) -> PolicyConfig:
+                features: str = "egocentric", residual_scale: float | None = None, team: str = "chasers") -> PolicyConfig:
     """A validated :class:`~baselines.policy_config.PolicyConfig` of an SB3 ``algo`` (``"ppo"`` or
-    ``"sac"``), with the package versions that train it."""
+    ``"sac"``) of ``team``, with the package versions that train it."""
     choice("algo", algo, ALGORITHMS)
     versions = {"uav_pursuit_env": uav_pursuit_env.__version__, "stable_baselines3": stable_baselines3.__version__,
                 "torch": torch.__version__, "python": platform.python_version()}
-    return PolicyConfig.create(algo, scenario, overrides, hyperparameters, train, features, residual_scale, versions)
+    return PolicyConfig.create(algo, scenario, overrides, hyperparameters, train, features, residual_scale, versions, team)
 
 
 def read_config(path: str | Path) -> PolicyConfig:
@@ -145,23 +153,34 @@ def read_config(path: str | Path) -> PolicyConfig:
 
 
 class FeatureObservations(VecEnvWrapper):
-    """Feed the policy :func:`egocentric_features` of the env's observations (``terminal_observation`` too)."""
+    """Feed the policy the network input ``features(obs)`` of the env's observations
+    (``terminal_observation`` too): :func:`egocentric_features` for the chasers,
+    :func:`target_features` for a target agent (:func:`network_features`)."""
 
-    def __init__(self, venv: VecEnv, layout: ObservationLayout) -> None:
-        self.layout = layout
-        size = feature_size(layout)
+    def __init__(self, venv: VecEnv, features: Callable[[np.ndarray], np.ndarray]) -> None:
+        self.features = features
+        size = features(np.zeros((1, venv.observation_space.shape[0]))).shape[-1]
         space = gymnasium.spaces.Box(-np.inf, np.inf, (size,), np.float32)
         super().__init__(venv, observation_space=space)
 
     def reset(self) -> np.ndarray:
-        return egocentric_features(self.venv.reset(), self.layout)
+        return self.features(self.venv.reset())
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
         for info in infos:
             if "terminal_observation" in info:
-                info["terminal_observation"] = egocentric_features(np.asarray(info["terminal_observation"]), self.layout)
-        return egocentric_features(obs, self.layout), rewards, dones, infos
+                info["terminal_observation"] = self.features(np.asarray(info["terminal_observation"])[None])[0]
+        return self.features(obs), rewards, dones, infos
+
+
+def network_features(scenario: Scenario, team: str = "chasers") -> Callable[[np.ndarray], np.ndarray]:
+    """The egocentric network input of ``team``'s observations in ``scenario``."""
+    if team == "target":
+        layout = TargetLayout(scenario.n_chasers)
+        return lambda obs: target_features(obs, layout)
+    chasers = ObservationLayout.for_scenario(scenario)
+    return lambda obs: egocentric_features(obs, chasers)
 
 
 class _SuperSuitSeeding(VecEnvWrapper):
@@ -231,8 +250,11 @@ class PotentialShaping(VecEnvWrapper):
 
 
 def make_vec_env(scenario: str = DEFAULT_SCENARIO, n_envs: int = 8, seed: int | None = 0, vec: str = "native",
-                 features: str = "egocentric", residual_scale: float | None = None, **overrides: Any) -> VecEnv:
-    """An SB3 ``VecEnv`` of ``n_envs`` episodes x N chasers (one sub-env per chaser), unnormalised.
+                 features: str = "egocentric", residual_scale: float | None = None, team: str = "chasers",
+                 opponent: Any = None, **overrides: Any) -> VecEnv:
+    """An SB3 ``VecEnv`` of ``n_envs`` episodes x N chasers (one sub-env per chaser), unnormalised;
+    in a pursuit-evasion game, of ``team``'s agents (``"target"``: one sub-env per episode), the
+    other team flown by the frozen ``opponent`` (native vector env only).
 
     ``vec`` is ``"native"`` (:class:`~uav_pursuit_env.envs.vector.PursuitVecEnv`) or ``"supersuit"``
     (ParallelEnv -> ``pettingzoo_env_to_vec_env_v1`` -> ``concat_vec_envs_v1``, with ``VecMonitor``
@@ -243,10 +265,13 @@ def make_vec_env(scenario: str = DEFAULT_SCENARIO, n_envs: int = 8, seed: int | 
     choice("vec", vec, VEC_BACKENDS)
     choice("features", features, FEATURES)
     positive_int("n_envs (episodes stepped together)", n_envs)
+    if opponent is not None and vec != "native":
+        raise ValueError("a pursuit-evasion game's opponent plays inside the native vector env: use vec='native'")
     if vec == "native":
         from uav_pursuit_env.envs.vector import PursuitVecEnv
 
-        venv: VecEnv = PursuitVecEnv(scenario, num_episodes=int(n_envs), seed=seed, **overrides)
+        venv: VecEnv = PursuitVecEnv(scenario, num_episodes=int(n_envs), seed=seed, opponent=opponent, team=team,
+                                     **overrides)
         if residual_scale is not None:
             venv = ResidualVecEnv(venv, residual_scale)
     else:
@@ -261,7 +286,7 @@ def make_vec_env(scenario: str = DEFAULT_SCENARIO, n_envs: int = 8, seed: int | 
         if seed is not None:
             venv.seed(seed)
     if features == "egocentric":
-        venv = FeatureObservations(venv, ObservationLayout.for_scenario(make_scenario(scenario, **overrides)))
+        venv = FeatureObservations(venv, network_features(make_scenario(scenario, **overrides), team))
     return venv
 
 
@@ -290,8 +315,9 @@ def read_reward_statistics(path: str | Path) -> dict[str, Any] | None:
 
 
 
-def default_hyperparameters(algo: str, residual: bool = False) -> dict[str, Any]:
-    """Hyperparameters train.py uses unless told otherwise (tuned on the cooperative scenario).
+def default_hyperparameters(algo: str, residual: bool = False, team: str = "chasers") -> dict[str, Any]:
+    """Hyperparameters train.py uses unless told otherwise (tuned on the cooperative scenario; the
+    target's, ``team="target"``, on the pursuit-evasion game).
 
     Besides SB3's own keys: ``speed_log_std`` (PPO) sets the initial exploration of the speed
     command apart from ``policy_kwargs["log_std_init"]`` of the others, and ``lr_schedule``
@@ -302,8 +328,14 @@ def default_hyperparameters(algo: str, residual: bool = False) -> dict[str, Any]
     PPO never learns to slow down to the target's speed -- the chasers keep the mid-range 22 m/s
     and orbit their slots. Residual policies start narrower still, so that early corrections do
     not wreck the scripted controller they correct.
+
+    The target explores with generalised state-dependent noise (``use_sde``, Raffin et al. 2022):
+    what it learns is to swing its speed and course over seconds, and independent noise every
+    20 Hz step averages out before the chasers feel it.
     """
     choice("algo", algo, ALGORITHMS)
+    if algo == "ppo" and team == "target":
+        return {**TARGET_PPO, "policy_kwargs": dict(TARGET_PPO["policy_kwargs"])}
     if algo == "ppo":
         return {"n_steps": 512, "batch_size": 2048, "n_epochs": 10, "gamma": 0.99, "gae_lambda": 0.95,
                 "learning_rate": 5e-4, "lr_schedule": "constant", "clip_range": 0.2, "ent_coef": 0.0,
@@ -456,8 +488,8 @@ def _check_buffer_memory(config: PolicyConfig, sub_envs: int, n_envs: int) -> No
     input_dim = config.network_input(np.zeros((1, layout["observation_dim"]))).shape[-1]
     estimate = buffer_bytes(config.algo, hyper, sub_envs, input_dim, layout["action_dim"])
     if config.algo == "ppo":
-        source = (f"--hp n_steps={hyper.get('n_steps', 2048)} x {sub_envs} sub-envs (--n-envs {n_envs} x "
-                  f"{layout['n_chasers']} chasers)")
+        agents = f"{layout['n_chasers']} chasers" if config.team == "chasers" else "1 target"
+        source = f"--hp n_steps={hyper.get('n_steps', 2048)} x {sub_envs} sub-envs (--n-envs {n_envs} x {agents})"
         what = f"PPO's rollout buffer ({input_dim} inputs, {layout['action_dim']} actions, 6 numbers a step, float32)"
     else:
         source = f"--hp buffer_size={hyper.get('buffer_size', 1_000_000)}"
@@ -553,7 +585,9 @@ class SB3Policy(BatchPolicy):
     """A trained SB3 model with the scripted policy's interface.
 
     ``act(observations: dict[agent, obs]) -> dict[agent, action]`` for one PettingZoo episode and
-    ``act_batch(obs (B, N, D)) -> (B, N, A)``; deterministic (the distribution's mode) by default.
+    ``act_batch(obs (B, N, D)) -> (B, N, A)``; a target agent's policy (``team == "target"``)
+    ``act_batch(target_obs (B, D)) -> (B, 3)`` and ``act`` of ``target_0``'s observation;
+    deterministic (the distribution's mode) by default.
     Observations are normalised with the training statistics
     (:class:`~baselines.normalisation.Statistics`): ``obs_rms`` is a live ``RunningMeanStd`` (a
     model being trained) or None, else ``config.obs_norm`` is used. ``overrides`` are the scenario
@@ -564,17 +598,19 @@ class SB3Policy(BatchPolicy):
                  obs_rms: RunningMeanStd | None = None, name: str | None = None) -> None:
         self.model = model
         self.config = config
+        self.team = config.team
         self.overrides = dict(config.overrides)
         self.deterministic = deterministic
-        self.name = name or (config.algo + (" residual" if config.residual_scale is not None else ""))
+        self.name = name or (config.algo + (" residual" if config.residual_scale is not None else "")
+                             + (" evader" if config.team == "target" else ""))
         self.residual_scale = config.residual_scale
         self._residual = (None if config.residual_scale is None
                           else ResidualController(config.make_scenario(), config.residual_scale))
-        self.n = int(config.layout["n_chasers"])
+        self.n = int(config.layout["n_chasers"]) if self.team == "chasers" else 1
         self.obs_dim = int(config.layout["observation_dim"])
         self.input_dim = int(model.observation_space.shape[0])
         self.action_dim = int(config.layout["action_dim"])
-        self.agents = agent_names(self.n)
+        self.agents = agent_names(self.n) if self.team == "chasers" else [TARGET_AGENT]
         self._live = obs_rms
         self._saved = None if config.obs_norm is None else Statistics.from_dict(config.obs_norm)
         expected = config.network_input(np.zeros((1, self.obs_dim))).shape[1:]
@@ -594,17 +630,25 @@ class SB3Policy(BatchPolicy):
         if self._residual is not None:
             self._residual.reset()
 
+    def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        if self.team == "chasers":
+            return super().act(observations)
+        if TARGET_AGENT not in observations:
+            raise ValueError(f"observations must hold the target agent {TARGET_AGENT!r}")
+        return {TARGET_AGENT: self.act_batch(np.asarray(observations[TARGET_AGENT])[None])[0]}
+
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64)
-        if obs.ndim != 3 or obs.shape[1:] != (self.n, self.obs_dim):
-            raise ValueError(f"obs must have shape (B, {self.n}, {self.obs_dim}), got {obs.shape}")
+        shape = (self.n, self.obs_dim) if self.team == "chasers" else (self.obs_dim,)
+        if obs.ndim != 1 + len(shape) or obs.shape[1:] != shape:
+            raise ValueError(f"obs must have shape (B, {', '.join(map(str, shape))}), got {obs.shape}")
         flat = self.config.network_input(obs.reshape(-1, self.obs_dim)).astype(np.float64)
         statistics = self._statistics()
         if statistics is not None:
             flat = statistics.normalise(flat)
         with one_torch_thread():
             actions, _ = self.model.predict(flat.astype(np.float32), deterministic=self.deterministic)
-        actions = np.asarray(actions, dtype=np.float32).reshape(obs.shape[0], self.n, self.action_dim)
+        actions = np.asarray(actions, dtype=np.float32).reshape(obs.shape[:-1] + (self.action_dim,))
         if self._residual is not None:  # the network's action corrects the scripted controller's
             return self._residual.compose(obs, actions.astype(np.float64))[0]
         return actions
@@ -641,11 +685,26 @@ class SB3Options(ResidualOptions):
     checkpoint_freq: int | None = option(None, f"timesteps between checkpoints, whole rollouts (default: "
                                                f"1/{rundir.CHECKPOINTS} of the run)", type=count)
     resume: Path | None = option(None, "a model saved by train.py (.zip) to start a new run from", type=Path)
+    team: str = option("chasers", "sb3: the team trained in a pursuit-evasion game: chasers or target (the "
+                                  "evader; its --scenario defaults to pursuit_evasion) (default: chasers)")
+    opponent: str | None = option(None, "sb3: the other team of a pursuit-evasion game, frozen: scripted (the "
+                                        "chasers; --team target's default) or a model train.py saved of the other "
+                                        "team (--team chasers needs one: a --team target run's final_model.zip)")
 
     def __post_init__(self) -> None:
         super().__post_init__()
         choice("--vec", self.vec, VEC_BACKENDS)
         choice("--features", self.features, FEATURES)
+        choice("--team", self.team, TEAMS)
+        if self.team == "target" and self.residual:
+            raise ValueError("--residual corrects the scripted chasers' command; --team target has no scripted "
+                             "controller to correct")
+        if self.team == "target" and self.shaping_kind != "none":
+            raise ValueError(f"--shaping {self.shaping_kind} shapes the chasers' distance to slot; --team target "
+                             "trains on its zero-sum reward alone (--shaping none)")
+        if (self.opponent is not None or self.team == "target") and self.vec != "native":
+            raise ValueError("--opponent plays inside the native vector env (the other team of a pursuit-evasion "
+                             "game): use --vec native")
         choice("--shaping", self.shaping_kind, SHAPINGS)
         if self.shaping_kind != "none" and self.vec != "native":
             raise ValueError(f"--shaping {self.shaping_kind} needs --vec native (it reads the true distances from the "
@@ -661,8 +720,14 @@ class SB3Options(ResidualOptions):
 
     @property
     def shaping_kind(self) -> str:
-        """``--shaping``, by default ``log`` with the native vector env (it sees the true distances)."""
-        return self.shaping or ("log" if self.vec == "native" else "none")
+        """``--shaping``, by default ``log`` for the chasers with the native vector env (it sees the
+        true distances), none for the target."""
+        return self.shaping or ("log" if self.vec == "native" and self.team == "chasers" else "none")
+
+    @property
+    def default_scenario(self) -> str:
+        """The scenario of a run that names none: the pursuit-evasion game for the target."""
+        return "pursuit_evasion" if self.team == "target" else DEFAULT_SCENARIO
 
 
 @dataclass(frozen=True)
@@ -680,33 +745,73 @@ class SB3Job:
 def prepare(request: Request, options: SB3Options) -> Prepared:
     """Check every argument of an SB3 run and build its env and model (anything SB3 refuses at
     construction is a ``ValueError`` here); nothing is written."""
-    algo = request.algo
-    requested = timesteps("--timesteps", DEFAULT_TIMESTEPS[algo] if request.timesteps is None else request.timesteps)
+    algo, team = request.algo, options.team
+    default = (TARGET_TIMESTEPS if team == "target" else DEFAULT_TIMESTEPS)[algo]
+    requested = timesteps("--timesteps", default if request.timesteps is None else request.timesteps)
     n_envs = DEFAULT_N_ENVS[algo] if options.n_envs is None else options.n_envs
     device = torch_device(request.device)
-    scenario = make_scenario(request.scenario, **request.overrides)
-    sub_envs = n_envs * scenario.n_chasers
-    hyper = default_hyperparameters(algo, options.residual)
+    overrides, broadcast = _opponents_broadcast(options, request.scenario, request.overrides)
+    scenario = make_scenario(request.scenario, **overrides)
+    opponent = opponent_of(options, scenario)
+    sub_envs = n_envs * (scenario.n_chasers if team == "chasers" else 1)
+    hyper = default_hyperparameters(algo, options.residual, team)
     hyper.update(request.hyperparameters)
     hyper = check_hyperparameters(algo, hyper, sub_envs)
     start = _check_resume_model(options, scenario) if options.resume is not None else 0
     rollout = rollout_timesteps(algo, hyper, sub_envs)
     schedule = _schedule(algo, options, hyper, requested, rollout, start, request.continuing)
-    residual = "-residual" if options.residual else ""
-    logdir, plan = request.plan(f"{algo}{residual}-{request.scenario}-{request.overrides['obs_mode']}-s{request.seed}")
+    residual = "-residual" if options.residual else "-target" if team == "target" else ""
+    logdir, plan = request.plan(f"{algo}{residual}-{request.scenario}-{overrides['obs_mode']}-s{request.seed}")
     train = {"timesteps": schedule["timesteps"], "requested_timesteps": requested, "n_envs": n_envs,
              "seed": request.seed, "vec": options.vec, "device": device, "threads": request.threads,
              "shaping": options.shaping_kind, "shaping_scale": options.shaping_scale,
              "resume": None if options.resume is None else str(options.resume), "eval_freq": schedule["eval_freq"],
-             "checkpoint_freq": schedule["checkpoint_freq"], "val_episodes": options.val_episodes}
-    config = make_config(algo, request.scenario, request.overrides, hyper, train, options.features, options.scale)
+             "checkpoint_freq": schedule["checkpoint_freq"], "val_episodes": options.val_episodes,
+             "opponent": opponent}
+    config = make_config(algo, request.scenario, overrides, hyper, train, options.features, options.scale, team)
     _check_buffer_memory(config, sub_envs, n_envs)
-    label = f"{algo.upper()}{' residual' if options.residual else ''}"
+    label = f"{algo.upper()}{' residual' if options.residual else ' evader' if team == 'target' else ''}"
     venv, model = _build(config)
-    notes = [*schedule["notes"], *_restore_replay_buffer(model, config.train["resume"])]
+    notes = [*broadcast, *schedule["notes"], *_restore_replay_buffer(model, config.train["resume"])]
     return Prepared(plan, label, config.scenario, config.overrides, json.loads(config.to_json()), request.seed,
                     config.versions, requested, start, start + schedule["timesteps"], SB3Job(config, venv, model, label, start),
-                    tuple(notes))
+                    tuple(notes), team, opponent)
+
+
+def _opponents_broadcast(options: SB3Options, scenario: str, overrides: Mapping[str, Any]) -> tuple[dict[str, Any], list[str]]:
+    """The scenario overrides of a target trained against the scripted chasers, with the broadcast
+    width their consensus needs where the scenario has none (``truth`` mode: the target observes no
+    message, so its MDP is the same); the note saying so."""
+    overrides = dict(overrides)
+    if options.team != "target" or options.opponent not in (None, "scripted") or "message_dim" in overrides:
+        return overrides, []
+    from uav_pursuit_env.control.scripted import message_dim_for
+
+    needed = message_dim_for(make_scenario(scenario, **overrides))
+    if needed == make_scenario(scenario, **overrides).message_dim:
+        return overrides, []
+    return {**overrides, "message_dim": needed}, [f"--message-dim {needed}: the scripted chasers' consensus broadcasts "
+                                                  f"on {needed} channels in {overrides['obs_mode']!r} mode"]
+
+
+def opponent_of(options: SB3Options, scenario: Scenario) -> str | None:
+    """The ``--opponent`` of a run of ``options.team`` in ``scenario``, checked by loading it once:
+    ``"scripted"`` chasers by default for the target, required (a saved target) for the chasers
+    of a pursuit-evasion game, refused where the target is a program."""
+    game = isinstance(scenario.target_program, AgentTarget)
+    if options.team == "target":
+        check_target_agent(scenario, "--team target")
+    spec = options.opponent or ("scripted" if options.team == "target" else None)
+    if not game and spec is not None:
+        raise ValueError(f"--opponent plays the other team of a pursuit-evasion game; --scenario {scenario.name!r} "
+                         f"flies its target as the program {type(scenario.target_program).__name__}")
+    if game and spec is None:
+        raise ValueError(f"--scenario {scenario.name!r} is a pursuit-evasion game: --team chasers trains against a "
+                         "frozen target, --opponent SAVED_TARGET_MODEL (a `train.py --team target` run's "
+                         "final_model.zip)")
+    if spec is not None:
+        load_opponent(spec, scenario, options.team)
+    return spec
 
 
 def _check_resume_model(options: SB3Options, scenario: Scenario) -> int:
@@ -753,8 +858,9 @@ def _build(config: PolicyConfig) -> tuple[VecNormalize, BaseAlgorithm]:
     ``--resume`` model; what SB3 and torch refuse of the hyperparameters is a ``ValueError``."""
     tr = config.train
     torch.set_num_threads(tr["threads"])
+    opponent = None if tr.get("opponent") is None else load_opponent(tr["opponent"], config.make_scenario(), config.team)
     venv = make_vec_env(config.scenario, tr["n_envs"], tr["seed"], tr["vec"], config.features, config.residual_scale,
-                        **config.overrides)
+                        config.team, opponent, **config.overrides)
     gamma = config.hyperparameters.get("gamma", 0.99)
     if tr["shaping"] != "none":
         venv = PotentialShaping(venv, gamma, tr["shaping_scale"])
@@ -881,10 +987,14 @@ def learn(job: SB3Job, session: Session) -> Trained:
     tr, logdir = config.train, session.run.path
     t0 = time.time() - Validation.elapsed(logdir)
     model.tensorboard_log = str(logdir / "tb")
-    print(f"[train] {job.label} on {config.scenario!r} ({config.overrides}), {tr['timesteps']:,} agent timesteps "
-          f"from {job.start:,}, {venv.num_envs} sub-envs ({tr['n_envs']} episodes x "
-          f"{config.layout['n_chasers']} chasers, {tr['vec']}), device {tr['device']}, logdir {logdir}", flush=True)
-    validation = Validation(logdir, job.label, config.scenario, config.overrides, tr["val_episodes"], t0, resume=True)
+    agents = f"{config.layout['n_chasers']} chasers" if config.team == "chasers" else "1 target"
+    against = "" if tr.get("opponent") is None else f" against {tr['opponent']}"
+    print(f"[train] {job.label} on {config.scenario!r} ({config.overrides}){against}, {tr['timesteps']:,} agent "
+          f"timesteps from {job.start:,}, {venv.num_envs} sub-envs ({tr['n_envs']} episodes x {agents}, {tr['vec']}), "
+          f"device {tr['device']}, logdir {logdir}", flush=True)
+    opponent = None if tr.get("opponent") is None else load_opponent(tr["opponent"], config.make_scenario(), config.team)
+    validation = Validation(logdir, job.label, config.scenario, config.overrides, tr["val_episodes"], t0, resume=True,
+                            team=config.team, opponent=opponent)
     progress = Progress(config, session.run, validation, session.stop)
     if tr["timesteps"] > 0:
         model.learn(tr["timesteps"], callback=progress, progress_bar=session.progress_bar, tb_log_name=config.algo,
@@ -894,7 +1004,7 @@ def learn(job: SB3Job, session: Session) -> Trained:
     done = int(model.num_timesteps)
     final = _save_resumable(model, logdir / "final_model.zip", config, session.run, done)
     venv.close()
-    line = f"{done:,} agent timesteps, {tr['n_envs']} episodes x {config.layout['n_chasers']} chasers, seed {tr['seed']}"
+    line = f"{done:,} agent timesteps, {tr['n_envs']} episodes x {agents}, seed {tr['seed']}"
     return Trained(str(final), done, line, time.time() - t0, {"config": json.loads(config.to_json()), "timesteps": done},
                    interrupted=session.stop())
 

@@ -29,6 +29,7 @@ from gymnasium.vector.utils import batch_space
 from ..checks import batch_policy, observation_dtype, positive_int
 from ..scenarios import DEFAULT_SCENARIO, Scenario, make_scenario
 from ..sim.actions import check_actions
+from ..sim.agents import TEAMS
 from ..sim.observations import OBS_BOUND, ObservationLayout
 from ..sim.streams import check_seed
 from ..sim.targets.agent import TARGET_ACTION_DIM, target_reward
@@ -75,11 +76,6 @@ class Transition:
     episode_return: np.ndarray | None
     episode_length: np.ndarray | None
     info: StepInfo
-
-
-#: The teams a vector env's sub-envs can be: the chasers (B x N sub-envs), or the target where it is
-#: an agent (B sub-envs, one per episode).
-TEAMS = ("chasers", "target")
 
 
 def checked_opponent(opponent: Any, world: PursuitWorld, team: str) -> Any:

@@ -6,6 +6,8 @@ from __future__ import annotations
 AGENT_PREFIX = "chaser_"
 #: The target's name where it is an agent (PettingZoo lists it after the chasers).
 TARGET_AGENT = "target_0"
+#: The teams of a pursuit-evasion game, as a learner trains one of them: the chasers or the target.
+TEAMS = ("chasers", "target")
 
 
 def agent_names(n: int) -> list[str]:

@@ -114,7 +114,8 @@ def render(results: dict[str, Any]) -> str:
     for spec, cells in results["rows"].items():
         shown = [f"{c['last_quarter_distance'][0]:.3g} ± {c['last_quarter_distance'][1]:.2g} m, {c['capture']:.2f}"
                  for c in cells]
-        lines.append(f"| {cells[0]['chasers']} | " + " | ".join(shown) + " |")
+        run = f" ({Path(spec).parent.name})" if Path(spec).is_file() else ""  # tells training seeds apart
+        lines.append(f"| {cells[0]['chasers']}{run} | " + " | ".join(shown) + " |")
     return "\n".join(lines)
 
 

@@ -131,9 +131,11 @@ def test_the_evaluation_cli_and_the_matrix_take_a_saved_evader(evader, tmp_path)
         train.main(["--scenario", "pursuit_evasion", "--opponent", model, "--logdir", str(chasers), *TINY])
         load_target(str(chasers / "final_model.zip"))
     out = tmp_path / "matrix.json"
-    subprocess.run([sys.executable, "benchmarks/evaluation_matrix.py", "--quick", "--evader", model, "--json", str(out)],
-                   cwd=ROOT, check=True, capture_output=True)
+    shown = subprocess.run([sys.executable, "benchmarks/evaluation_matrix.py", "--quick", "--chasers", "scripted",
+                            str(chasers / "final_model.zip"), "--evader", model, "--json", str(out)],
+                           cwd=ROOT, check=True, capture_output=True, text=True).stdout
     assert json.loads(out.read_text())["columns"][-1] == "learned evader (evader)"
+    assert "| scripted |" in shown and "| ppo (chasers) |" in shown  # a saved model's row names its run
 
 
 def test_self_play_alternates_the_teams_and_reuses_completed_rounds(tmp_path, capsys):

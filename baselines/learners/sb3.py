@@ -109,7 +109,7 @@ REWARD_STATISTICS_ENTRY = "uav_pursuit_reward_statistics.json"
 #: Agent timesteps per algorithm (each chaser's step counts once); their run times: measured in the README.
 DEFAULT_TIMESTEPS = {"ppo": 3_000_000, "sac": 400_000}
 #: The target agent's (``--team target``: target steps).
-TARGET_TIMESTEPS = {"ppo": 1_500_000, "sac": 400_000}
+TARGET_TIMESTEPS = {"ppo": 1_130_000, "sac": 400_000}
 DEFAULT_N_ENVS = {"ppo": 16, "sac": 8}
 #: The target agent's PPO hyperparameters (``--team target``; :func:`default_hyperparameters`).
 TARGET_PPO: dict[str, Any] = {"n_steps": 256, "batch_size": 1024, "n_epochs": 10, "gamma": 0.99, "gae_lambda": 0.95,

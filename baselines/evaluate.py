@@ -157,6 +157,7 @@ def load_target(spec: str, scenario: str = "pursuit_evasion", device: str = "cpu
     except ValueError as exc:
         raise ValueError(f"--target must be a target program {TARGET_CHOICES} or a saved target agent's model: "
                          f"{exc}") from None
+    # the team first, unchecked against the scenario: a chasers' model is refused as one, not by its layout
     if getattr(learner.load_policy(Path(spec), device=device), "team", "chasers") != "target":
         raise ValueError(f"--target {spec!r} is a chasers' policy; a saved target is a `train.py --team target` model")
     return learner.load_policy(Path(spec), scenario=make_scenario(scenario, **overrides), device=device)

@@ -787,8 +787,9 @@ def _opponents_broadcast(options: SB3Options, scenario: str, overrides: Mapping[
         return overrides, []
     from uav_pursuit_env.control.scripted import message_dim_for
 
-    needed = message_dim_for(make_scenario(scenario, **overrides))
-    if needed == make_scenario(scenario, **overrides).message_dim:
+    game = make_scenario(scenario, **overrides)
+    needed = message_dim_for(game)
+    if needed == game.message_dim:
         return overrides, []
     return {**overrides, "message_dim": needed}, [f"--message-dim {needed}: the scripted chasers' consensus broadcasts "
                                                   f"on {needed} channels in {overrides['obs_mode']!r} mode"]
@@ -992,6 +993,7 @@ def learn(job: SB3Job, session: Session) -> Trained:
     print(f"[train] {job.label} on {config.scenario!r} ({config.overrides}){against}, {tr['timesteps']:,} agent "
           f"timesteps from {job.start:,}, {venv.num_envs} sub-envs ({tr['n_envs']} episodes x {agents}, {tr['vec']}), "
           f"device {tr['device']}, logdir {logdir}", flush=True)
+    # validation flies its own instance: a scripted opponent holds the training episodes' filter states
     opponent = None if tr.get("opponent") is None else load_opponent(tr["opponent"], config.make_scenario(), config.team)
     validation = Validation(logdir, job.label, config.scenario, config.overrides, tr["val_episodes"], t0, resume=True,
                             team=config.team, opponent=opponent)

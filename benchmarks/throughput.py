@@ -213,9 +213,9 @@ def vecenv_case(mode: str, B: int, section: str = "batched") -> Case:
     return Case(section, "uav PursuitVecEnv", mode, B, 3, make)
 
 
-def world_case(mode: str, B: int, N: int = 3, section: str = "batched") -> Case:
+def world_case(mode: str, B: int, N: int = 3, section: str = "batched", scenario: str = SCENARIO) -> Case:
     def make(counter):
-        world = PursuitWorld(make_scenario(SCENARIO, obs_mode=mode, n_chasers=N), batch_size=B)
+        world = PursuitWorld(make_scenario(scenario, obs_mode=mode, n_chasers=N), batch_size=B)
         world.seed(0)
         world.reset()
         rng = np.random.default_rng(0)
@@ -440,18 +440,24 @@ def slope(x: list[float], y: list[float]) -> float:
     return float(np.polyfit(np.log(x), np.log(y), 1)[0])
 
 
+#: The scaling section's axes: (name, scenario, what varies). ``N`` is the team of ``SCENARIO`` at N
+#: chasers (one neighbour slot per other chaser, every chaser hearing every other), ``N bounded``
+#: the swarm task at N (the 4 nearest heard: ``Scenario.neighbor_slots``), ``B`` the batch at N = 3.
+SCALING_AXES = (("N", SCENARIO, "N"), ("N bounded", "swarm", "N"), ("B", SCENARIO, "B"))
+
+
 def scaling(modes: list[str], ns: list[int], bs: list[int], b_fixed: int, budget: float, reps: int) -> dict[str, Any]:
     rows, fits = [], {}
     for mode in modes:
-        for axis, values in (("N", ns), ("B", bs)):
-            times = []
+        for axis, scenario, varies in SCALING_AXES:
+            times, values = [], ns if varies == "N" else bs
             for v in values:
-                B, N = (b_fixed, v) if axis == "N" else (v, 3)
-                r = run_case(world_case(mode, B, N, section="scaling"), budget, reps, mem_steps=2)
+                B, N = (b_fixed, v) if varies == "N" else (v, 3)
+                r = run_case(world_case(mode, B, N, section="scaling", scenario=scenario), budget, reps, mem_steps=2)
                 times.append(r.ms_per_call)
                 rows.append({"mode": mode, "axis": axis, "B": B, "N": N, "ms_per_step": r.ms_per_call,
                              "us_per_agent_step": 1e3 * r.ms_per_call / (B * N), "peak_mib": r.peak_mib})
-                print(f"  scaling {mode:11s} B={B:5d} N={N:4d}: {r.ms_per_call:9.3f} ms/step  "
+                print(f"  scaling {mode:11s} {axis:9s} B={B:5d} N={N:4d}: {r.ms_per_call:9.3f} ms/step  "
                       f"{1e3 * r.ms_per_call / (B * N):8.3f} us/agent-step", flush=True)
             fits[f"{mode}_{axis}"] = {"slope": slope(values, times),
                                       "slope_last_two": slope(values[-2:], times[-2:])}
@@ -532,14 +538,19 @@ def print_ratios(rat: dict[str, dict[str, Any]]) -> None:
 def print_scaling(sc: dict[str, Any]) -> None:
     print("\nScaling of the bare PursuitWorld step (ms per step of B episodes):")
     for mode in sorted({row["mode"] for row in sc["rows"]}):
-        for axis in ("N", "B"):
+        for axis, _, varies in SCALING_AXES:
             rows = [r for r in sc["rows"] if r["mode"] == mode and r["axis"] == axis]
             if not rows:
                 continue
             fit = sc["fits"][f"{mode}_{axis}"]
-            cells = "  ".join(f"{axis}={r[axis]}: {r['ms_per_step']:.3f}" for r in rows)
-            print(f"  {mode:11s} vs {axis} ({'B' if axis == 'N' else 'N'}={rows[0]['B' if axis == 'N' else 'N']}): "
-                  f"{cells}   slope {fit['slope']:.2f} (last two points {fit['slope_last_two']:.2f})")
+            fixed = "B" if varies == "N" else "N"
+            cells = "  ".join(f"{varies}={r[varies]}: {r['ms_per_step']:.3f}" for r in rows)
+            print(f"  {mode:11s} vs {axis:9s} ({fixed}={rows[0][fixed]}): {cells}   slope {fit['slope']:.2f} "
+                  f"(last two points {fit['slope_last_two']:.2f})")
+            if varies == "N":
+                per_agent = [r["us_per_agent_step"] for r in rows]
+                print(f"  {'':11s}    per agent-step: " + "  ".join(f"N={r['N']}: {u:.2f} us" for r, u in zip(rows, per_agent))
+                      + f"   N={rows[-1]['N']} / N={rows[0]['N']}: {per_agent[-1] / per_agent[0]:.2f}x")
 
 
 def have(module: str) -> bool:

@@ -14,6 +14,7 @@ from uav_pursuit_env.estimation import consistency, ekf, fusion, kalman, kinemat
 from uav_pursuit_env.estimation.literal import ThesisTargetFilter
 from uav_pursuit_env.scenarios import ActionLimits, FaultConfig, LinkFaults, RewardConfig, SensorFaults, make_scenario
 from uav_pursuit_env.sim import actions, rewards, sensors, streams
+from uav_pursuit_env.sim import observations as obs_schema
 from uav_pursuit_env.sim import dynamics as dyn
 from uav_pursuit_env.sim import state as st
 from uav_pursuit_env.sim.observations import ObservationLayout
@@ -362,24 +363,24 @@ def reference_observation(world):
     t[..., 2] = world.sensors.seeker[..., 1] / np.pi
     t[..., 3] = world.sensors.seeker[..., 2] / (np.pi / 2)
     t *= pinned
-    others = world._others
-    for i in range(world.n):
-        for k, j in enumerate(others[i]):
-            m = (A[:, i, j] > 0)[:, None]
-            nb[:, i, k, 0:1] = m
-            nb[:, i, k, 1:4] = (nav[:, j, :3] - nav[:, i, :3]) / 100.0 * m
-            nb[:, i, k, 4:7] = (vel[:, j] - vel[:, i]) / 20.0 * m
-            nb[:, i, k, 7:10] = (np.asarray(sc.offsets)[j] - np.asarray(sc.offsets)[i]) / 100.0 * m
-            nb[:, i, k, 10:] = world.messages[:, j] * m
+    slots = world.neighbour_slots()
+    for e, i, k in np.ndindex(slots.shape):
+        j = slots[e, i, k]
+        if j < 0:
+            continue
+        m = float(A[e, i, j] > 0)
+        nb[e, i, k, 0] = m
+        nb[e, i, k, 1:4] = (nav[e, j, :3] - nav[e, i, :3]) / 100.0 * m
+        nb[e, i, k, 4:7] = (vel[e, j] - vel[e, i]) / 20.0 * m
+        nb[e, i, k, 7:10] = (np.asarray(sc.offsets)[j] - np.asarray(sc.offsets)[i]) / 100.0 * m
+        nb[e, i, k, 10:] = world.messages[e, j] * m
     return np.clip(out, -1000.0, 1000.0)
 
 
-
-
 @pytest.mark.parametrize("path", compiled.PATHS)
-@pytest.mark.parametrize("n_chasers,B", [(1, 1), (3, 1), (4, 5)])
-def test_observe_matches_the_layout(path, n_chasers, B):
-    sc = make_scenario("cooperative", obs_mode="measurement", n_chasers=n_chasers)
+@pytest.mark.parametrize("n_chasers,B,slots", [(1, 1, None), (3, 1, None), (4, 5, None), (1, 2, 3), (5, 3, 2), (6, 4, 8)])
+def test_observe_matches_the_layout(path, n_chasers, B, slots):
+    sc = make_scenario("cooperative", obs_mode="measurement", n_chasers=n_chasers, neighbor_slots=slots)
     with compiled.using(path):
         world = PursuitWorld(sc, batch_size=B)
         world.seed(0)
@@ -389,6 +390,28 @@ def test_observe_matches_the_layout(path, n_chasers, B):
             obs, *_ = world.step(rng.uniform(-1, 1, (B, n_chasers, world.action_dim)))
     np.testing.assert_allclose(obs, reference_observation(world), rtol=1e-15, atol=1e-15)
     assert ObservationLayout.for_scenario(sc).size == obs.shape[-1]
+
+
+@pytest.mark.parametrize("K", [1, 3, 7])
+def test_nearest_slots_list_the_linked_chasers_nearest_first(K):
+    """Both paths against a sort: each row the K nearest linked others, ties to the lower index."""
+    rng = np.random.default_rng(K)
+    B, N = 7, 6
+    nav = rng.normal(0, 50, (B, N, 6))
+    nav[0, 2, :3] = nav[0, 4, :3] = nav[0, 0, :3] + 10.0  # a tie: chasers 2 and 4 equally far from 0
+    adjacency = (rng.uniform(size=(2, N, N)) < 0.7).astype(float)
+    topology = rng.integers(0, 2, B)
+    got = {}
+    for path in compiled.PATHS:
+        out = np.zeros((B, N, K), dtype=np.int64)
+        with compiled.using(path):
+            obs_schema.nearest_slots(nav, topology, adjacency, out)
+        got[path] = out
+    np.testing.assert_array_equal(got["compiled"], got["reference"])
+    for b, i in np.ndindex(B, N):
+        linked = [j for j in range(N) if j != i and adjacency[topology[b], i, j] > 0]
+        expected = sorted(linked, key=lambda j: (np.sum((nav[b, j, :3] - nav[b, i, :3]) ** 2), j))[:K]
+        assert got["compiled"][b, i].tolist() == expected + [-1] * (K - len(expected))
 
 
 # -- whole episodes on both paths -------------------------------------------------------------------

@@ -547,7 +547,7 @@ class ScriptedPolicy:
         self._unseen = np.zeros((B, self.n))  # seconds since each agent's seeker last measured
         self._acquired = np.zeros((B, self.n), dtype=bool)  # has held an estimate (without fusion: or heard someone)
         self._pinning = TopologySchedule(sc.topology, B)
-        self._slot_age = np.full((B, self.n, self.n - 1), np.inf)  # the neighbour slots' ages a step ago
+        self._slot_age = np.full((B, self.n, self.layout.n_neighbors), np.inf)  # the neighbour slots' ages a step ago
 
     def _filter(self, r: _Reading):
         """Measurement mode: own and target EKFs on the observed readings (``measured``,

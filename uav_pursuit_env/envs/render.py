@@ -9,7 +9,8 @@ episode 0 into an RGB frame. The scene shows
 * every chaser (one colour each, labelled ``chaser_i``) with its trail, and its formation slot
   (hollow circle at target + offset, in the chaser's colour);
 * the communication links in force, directed: a thin line from the heard agent j to the listener
-  i for every ``A[i, j] > 0``, drawn in the listener's colour with a thick "head" near the listener;
+  i for every ``A[i, j] > 0`` (with bounded neighbour slots, only those in i's slots: the chasers it
+  hears), drawn in the listener's colour with a thick "head" near the listener;
 * the pinning: dashed red lines from the target to the pinned chasers (``b[i] > 0``), which with
   an onboard seeker are the seekers' lines of sight; with a ground seeker the line of sight from
   the seeker site to the target is drawn dash-dotted (cut at the edge of the view box);
@@ -200,9 +201,16 @@ class SceneRenderer:
             )
         time = np.asarray(world.time, dtype=float)
         adjacency, pinning = world.topology_at(time)
+        adjacency = np.array(adjacency[0], dtype=float)
+        if getattr(getattr(world, "scenario", None), "neighbor_slots", None) is not None:  # the links heard
+            slots = world.neighbour_slots()[0]
+            listener, slot = np.nonzero(slots >= 0)
+            heard = np.zeros_like(adjacency)
+            heard[listener, slots[listener, slot]] = 1.0
+            adjacency *= heard
         self._target_trail.append(np.array(world.target[0, :3], dtype=float))
         self._chaser_trail.append(np.array(chasers[0, :, :3], dtype=float))
-        self._latest = (float(time[0]), np.array(adjacency[0], dtype=float), np.array(pinning[0], dtype=float))
+        self._latest = (float(time[0]), adjacency, np.array(pinning[0], dtype=float))
 
     @property
     def trails(self) -> tuple[np.ndarray, np.ndarray]:

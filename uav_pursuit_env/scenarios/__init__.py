@@ -21,7 +21,7 @@ from ..sim.sensor_faults import SensorFaults
 from ..sim.sensors import NoiseConfig
 from ..sim.targets import RandomTarget
 from .config import OBS_MODES, EstimationConfig, FaultConfig, InitialConditions, Scenario, scenario_fields, team_size
-from .tasks import cooperative, pursuit, pursuit_evasion, ring_offsets
+from .tasks import cooperative, pursuit, pursuit_evasion, ring_offsets, swarm, team_overrides
 from .thesis import THESIS_CASES, THESIS_PRIORS, EstimatorPrior
 
 __all__ = ["PRESETS", "DEFAULT_SCENARIO", "make_scenario", "ring_offsets", "Scenario", "ActionLimits",
@@ -32,6 +32,7 @@ PRESETS: dict[str, Callable[[], Scenario]] = {
     "cooperative": cooperative,
     "pursuit": pursuit,
     "pursuit_evasion": pursuit_evasion,
+    "swarm": swarm,
     **{factory.__name__: factory for factory in THESIS_CASES},
 }
 
@@ -41,9 +42,10 @@ DEFAULT_SCENARIO = "cooperative"
 def make_scenario(scenario: str | Scenario = DEFAULT_SCENARIO, **overrides) -> Scenario:
     """A preset by name (or a given :class:`Scenario`) with keyword overrides applied.
 
-    Besides the :class:`Scenario` fields, ``n_chasers=N`` rebuilds the team for N chasers
-    (chain topology pinned at agent 0, nominal initial states repeated with 20 m spacing,
-    ring offsets) unless ``topology``/``initial`` are overridden too. Any other name raises
+    Besides the :class:`Scenario` fields, ``n_chasers=N`` rebuilds the team for N chasers by
+    :func:`~.tasks.team_overrides` (ring slots, every chaser able to hear every other, every third
+    pinned, each starting behind its slot), keeping whichever of ``initial``, ``topology`` and
+    ``offsets`` are overridden too. Any other name raises
     Python's ``TypeError`` (``make_scenario() got an unexpected keyword argument 'x'``), so the env
     constructors, which pass their keyword overrides here, refuse them in the same words.
     """
@@ -66,14 +68,4 @@ def make_scenario(scenario: str | Scenario = DEFAULT_SCENARIO, **overrides) -> S
 
 
 def _resize_team(base: Scenario, n: int, overrides: dict) -> dict:
-    overrides = dict(overrides)
-    if "initial" not in overrides:
-        nominal = np.asarray(base.initial.chasers)
-        rows = [nominal[i % len(nominal)] + np.array([0.0, 20.0 * (i // len(nominal)), 0, 0, 0, 0]) for i in range(n)]
-        overrides["initial"] = dataclasses.replace(base.initial, chasers=tuple(map(tuple, rows)))
-    if "topology" not in overrides:
-        overrides["topology"] = topo.chain(n)
-    if "offsets" not in overrides:
-        radius = max(15.0, 3.0 * n)
-        overrides["offsets"] = ring_offsets(n, radius) if n > 1 else None
-    return overrides
+    return {**team_overrides(base, n), **overrides}

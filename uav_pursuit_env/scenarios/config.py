@@ -186,6 +186,13 @@ class Scenario:
     in ``measurement`` mode with fusion and more than one chaser, zero otherwise. An integer sets
     any width; in ``measurement`` mode with fusion a team needs at least the estimate message. A
     width sized by default is sized again by :meth:`replace`, from the replaced fields.
+
+    ``neighbor_slots`` bounds what a chaser hears: ``None`` (the default) gives one neighbour slot
+    per other chaser, in index order, each masked by the graph's link; an integer ``K >= 1`` gives
+    ``K`` slots holding the ``K`` nearest chasers the graph links to the agent, nearest first, the
+    rest masked empty -- the same layout for every team size (docs/environment.md#any-team-size).
+    Only the chasers in its slots are heard: their estimates are the ones fused, their states the
+    ones the consensus reads.
     """
 
     name: str
@@ -210,6 +217,7 @@ class Scenario:
     faults: FaultConfig | None = None
     estimation: EstimationConfig = field(default_factory=EstimationConfig)
     formation_frame: FormationFrame = FormationFrame.WORLD
+    neighbor_slots: int | None = None
 
     def __post_init__(self) -> None:
         for name in ("name", "description"):
@@ -269,10 +277,25 @@ class Scenario:
         self._check_reward()
         self._check_faults(n)
         object.__setattr__(self, "formation_frame", FormationFrame.parse("formation_frame", self.formation_frame))
+        self._check_neighbor_slots()
         if self.estimation.fuses and self.obs_mode.takes_readings and not np.any(self.topology.union().pinning > 0):
             raise ValueError("estimation.fusion needs at least one pinned agent (a chaser that measures the target); "
                              "the topology pins none: pin one, or use fusion='none'")
         self._check_memory()
+
+    def _check_neighbor_slots(self) -> None:
+        """``neighbor_slots`` is ``None`` or an integer from 1 to :data:`MAX_CHASERS`, and not combined
+        with link faults (a faulty link's slots hold the packets of fixed senders)."""
+        k = self.neighbor_slots
+        if k is None:
+            return
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= MAX_CHASERS:
+            raise ValueError(f"neighbor_slots must be None (one slot per other chaser) or an integer from 1 to "
+                             f"{MAX_CHASERS} (the nearest neighbours heard), got {k!r}")
+        object.__setattr__(self, "neighbor_slots", int(k))
+        if self.link_faults is not None:
+            raise ValueError("neighbor_slots cannot be combined with faults.links: a faulty link's slots hold the "
+                             "last packet of each sender; use neighbor_slots=None with link faults")
 
     def _check_reach(self, offsets: np.ndarray) -> None:
         """The formation slots ``offsets`` ``(N, 3)`` and the ground site lie within :data:`MAX_POSITION`."""
@@ -339,8 +362,9 @@ class Scenario:
             part = f"link packets (n_chasers {n}, message_dim {self.message_dim}, faults.links.delay {links.delay})"
             floats[part] = ((links.delay + 1) * n + LINK_COPIES * n * (n - 1)) * packet
         if fusing:
-            floats[f"fused estimates (n_chasers {n}, estimation.fusion)"] = \
-                FUSION_COPIES * n * (n - 1) * TRACK_DIM * (TRACK_DIM + 1)
+            heard = n - 1 if self.neighbor_slots is None else min(n - 1, self.neighbor_slots)
+            floats[f"fused estimates (n_chasers {n}, neighbor_slots {self.neighbor_slots}, estimation.fusion)"] = \
+                FUSION_COPIES * n * heard * TRACK_DIM * (TRACK_DIM + 1)
         if self.sensor_faults is not None:
             latency = self.sensor_faults.seeker_latency
             floats[f"seeker readings in flight (faults.sensors.seeker_latency {latency})"] = (latency + 1) * n * 4
@@ -387,9 +411,11 @@ class Scenario:
         mode's env carries its filters' estimates over its links itself; ``truth`` mode and
         ``fusion="none"`` have no target estimate to send (a policy that spreads one of its own
         sets its channel: the scripted policy's consensus feedforward needs
-        :data:`uav_pursuit_env.control.scripted.MESSAGE_DIM`); one chaser has nobody to tell.
+        :data:`uav_pursuit_env.control.scripted.MESSAGE_DIM`); one chaser has nobody to tell, unless
+        ``neighbor_slots`` bounds the slots (the layout is then the same for every team size).
         """
-        sends = self.obs_mode.observes_readings and self.estimation.fuses and self.n_chasers > 1
+        team = self.n_chasers > 1 or self.neighbor_slots is not None
+        sends = self.obs_mode.observes_readings and self.estimation.fuses and team
         return ESTIMATE_MESSAGE_DIM if sends else 0
 
     def _check_speed(self) -> None:

@@ -1,7 +1,10 @@
-"""The RL tasks: Chapter 4's cooperative problem and Chapter 3's pursuit, randomised, and the
-cooperative problem as a pursuit-evasion game."""
+"""The RL tasks: Chapter 4's cooperative problem and Chapter 3's pursuit, randomised, the
+cooperative problem as a pursuit-evasion game and for any team size, and the recipe that sizes a
+task's team."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -14,6 +17,38 @@ def ring_offsets(n: int, radius: float, altitude: float = 0.0) -> tuple[tuple[fl
     """Formation slots evenly spaced on a horizontal circle of ``radius`` around the target."""
     angles = 2 * np.pi * np.arange(n) / n
     return tuple((radius * np.cos(a), radius * np.sin(a), altitude) for a in angles)
+
+
+#: The neighbour slots of the task for any team size (:func:`swarm`).
+SWARM_NEIGHBOR_SLOTS = 4
+#: Every how many chasers one measures the target, in a team of any size (:func:`team_overrides`).
+PIN_EVERY = 3
+#: Where a chaser of a team of any size starts, relative to its slot (m): behind it, as the default
+#: task's chasers start about 40 m behind the target; altitudes staggered by 10 m.
+START_BEHIND_SLOT = (-40.0, 0.0, 0.0)
+START_ALTITUDE_STEP = 10.0
+
+
+def team_overrides(base: Scenario, n: int) -> dict:
+    """The fields that make ``base`` a task for ``n`` chasers (``make_scenario(..., n_chasers=n)``).
+
+    The recipe, the same for every ``n`` (docs/environment.md#any-team-size): formation slots on a
+    horizontal ring of radius ``max(15, 3 n)`` m about the target (neighbours at least 18.8 m
+    apart); every chaser able to hear every other (:func:`~uav_pursuit_env.sim.topology.complete`)
+    with every :data:`PIN_EVERY`-th chaser (0, 3, 6, ...) measuring the target, so that with the
+    slots ring-ordered every unpinned chaser has a pinned one beside it; each chaser's nominal
+    start :data:`START_BEHIND_SLOT` from its slot about the target's nominal start, altitudes
+    staggered by :data:`START_ALTITUDE_STEP` (-10, 0, +10 m), with the speed, flight path and
+    course of ``base``'s first chaser and ``base``'s spreads.
+    """
+    offsets = ring_offsets(n, max(15.0, 3.0 * n)) if n > 1 else ((0.0, 0.0, 0.0),)
+    target = np.asarray(base.initial.target)
+    heading = np.asarray(base.initial.chasers[0])[3:]
+    rows = [(*(target[:3] + np.asarray(slot) + START_BEHIND_SLOT + (0.0, 0.0, START_ALTITUDE_STEP * (i % 3 - 1))),
+             *heading) for i, slot in enumerate(offsets)]
+    pinning = (np.arange(n) % PIN_EVERY == 0).astype(float)
+    return {"initial": dataclasses.replace(base.initial, chasers=tuple(rows)), "topology": topo.complete(n, pinning),
+            "offsets": offsets if n > 1 else None}
 
 
 def cooperative() -> Scenario:
@@ -57,6 +92,20 @@ def pursuit_evasion() -> Scenario:
     """
     return cooperative().replace(name="pursuit_evasion", description=pursuit_evasion.__doc__.splitlines()[0],
                                  target_program=AgentTarget())
+
+
+def swarm() -> Scenario:
+    """The cooperative task for any team size: the K = 4 nearest chasers heard, one layout for every N.
+
+    The default cooperative scenario with its team built by :func:`team_overrides` (ring slots,
+    every chaser able to hear every other, every third one pinned) and bounded neighbour slots
+    (``neighbor_slots`` :data:`SWARM_NEIGHBOR_SLOTS`): each chaser hears its 4 nearest and its
+    observation is the same size for every N, so one policy flies any team.
+    ``make_scenario("swarm", n_chasers=N)`` is the task at N chasers.
+    """
+    base = cooperative()
+    return base.replace(name="swarm", description=swarm.__doc__.splitlines()[0],
+                        neighbor_slots=SWARM_NEIGHBOR_SLOTS, **team_overrides(base, base.n_chasers))
 
 
 def pursuit() -> Scenario:

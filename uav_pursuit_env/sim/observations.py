@@ -16,7 +16,10 @@ below say what each entry holds, its scale and which mask gates it):
     the graph in force links it, ``A[i, j] > 0``), relative position, velocity and formation
     offset, then the ``message_dim`` components that chaser broadcast with its last action; with
     link faults the slot shows the last packet received and ends with its ``age`` (s), and the
-    mask means "a packet no older than ``max_age`` is held". All zeros while not linked.
+    mask means "a packet no older than ``max_age`` is held". All zeros while not linked. With
+    ``neighbor_slots=K`` there are ``K`` slots whatever the team's size, holding the ``K`` nearest
+    chasers the graph links (by the distance the slot shows, nearest first; ties in index order,
+    :func:`nearest_slots`), the rest empty (all zeros).
 
 The global state handed to centralised critics is a block of its own, ``state``
 (:func:`state_fields`).
@@ -246,7 +249,8 @@ class ObservationLayout:
     :class:`ObsMode` or its value).
 
     ``neighbor_ages`` adds the neighbour slots' ``age`` entry, ``sensor_flags`` the ``gps_valid`` and
-    ``measured`` flags (see the module docstring); :meth:`for_scenario` sets them from a scenario.
+    ``measured`` flags, ``neighbor_slots`` bounds the slots to the nearest ``K`` (see the module
+    docstring); :meth:`for_scenario` sets them from a scenario.
     ``own``, ``target`` and ``neighbor`` are the blocks (named slices within each block), ``state``
     the global state's (:func:`state_fields`).
     """
@@ -256,6 +260,7 @@ class ObservationLayout:
     message_dim: int = 0
     neighbor_ages: bool = False
     sensor_flags: bool = False
+    neighbor_slots: int | None = None
 
     def __post_init__(self) -> None:
         mode = ObsMode.parse("obs_mode", self.obs_mode)
@@ -278,7 +283,8 @@ class ObservationLayout:
     def for_scenario(cls, scenario: Any) -> "ObservationLayout":
         """The layout of a :class:`~uav_pursuit_env.scenarios.config.Scenario`'s observations."""
         return cls(scenario.n_chasers, scenario.obs_mode, scenario.message_dim,
-                   neighbor_ages=scenario.link_faults is not None, sensor_flags=scenario.sensor_faults is not None)
+                   neighbor_ages=scenario.link_faults is not None, sensor_flags=scenario.sensor_faults is not None,
+                   neighbor_slots=scenario.neighbor_slots)
 
     @property
     def self_dim(self) -> int:
@@ -309,7 +315,8 @@ class ObservationLayout:
 
     @property
     def n_neighbors(self) -> int:
-        return self.n_chasers - 1
+        """The neighbour slots: ``neighbor_slots`` where bounded, else one per other chaser."""
+        return self.n_chasers - 1 if self.neighbor_slots is None else self.neighbor_slots
 
     @property
     def size(self) -> int:
@@ -352,7 +359,7 @@ def others_index(n: int) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 # the kernel: own block, fault-free neighbour slots, measurement-mode target block
 # ---------------------------------------------------------------------------------------------
-def _observe_reference(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, others: np.ndarray,
+def _observe_reference(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, slots: np.ndarray,
                        frac: np.ndarray, topology: np.ndarray, adjacency: np.ndarray, pinning: np.ndarray,
                        messages: np.ndarray, neighbours: bool, seeker: np.ndarray, target: np.ndarray,
                        target_command: np.ndarray, target_params: np.ndarray, target_start: int,
@@ -384,23 +391,25 @@ def _observe_reference(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.nda
             (velocity(target)[:, None, :] - vel) / TRUTH_REL_VELOCITY_SCALE * m)
         out[..., t0 + TRUTH_ACCELERATION : t0 + TRUTH_ACCELERATION + 3] = (
             acceleration(target, rates)[:, None, :] / TRUTH_ACCELERATION_SCALE * m)
-    if not neighbours or N < 2:
+    K = slots.shape[2]
+    if not neighbours or K == 0:
         return
-    A = adjacency[topology]  # (B, N, N)
-    linked = (np.take_along_axis(A, np.broadcast_to(others, (B,) + others.shape), axis=2) > 0).astype(float)
-    nb = out[..., neighbor_start:].reshape(B, N, N - 1, neighbor_dim)
+    j = np.maximum(slots, 0)  # an empty slot (-1) reads chaser 0, masked out below
+    episode, agent = np.arange(B)[:, None, None], np.arange(N)[None, :, None]
+    linked = ((adjacency[topology][episode, agent, j] > 0) & (slots >= 0)).astype(float)
+    nb = out[..., neighbor_start:].reshape(B, N, K, neighbor_dim)
     m = linked[..., None]
     nb[..., NEIGHBOR_MASK] = linked
     nb[..., NEIGHBOR_REL_POSITION : NEIGHBOR_REL_POSITION + 3] = (
-        (nav[:, others, :3] - nav[:, :, None, :3]) / NEIGHBOR_REL_POSITION_SCALE * m)
+        (nav[episode, j, :3] - nav[:, :, None, :3]) / NEIGHBOR_REL_POSITION_SCALE * m)
     nb[..., NEIGHBOR_REL_VELOCITY : NEIGHBOR_REL_VELOCITY + 3] = (
-        (vel[:, others] - vel[:, :, None]) / NEIGHBOR_REL_VELOCITY_SCALE * m)
-    nb[..., NEIGHBOR_REL_OFFSET : NEIGHBOR_REL_OFFSET + 3] = rel_offsets * m
-    nb[..., NEIGHBOR_MESSAGE : NEIGHBOR_MESSAGE + messages.shape[2]] = messages[:, others] * m
+        (vel[episode, j] - vel[:, :, None]) / NEIGHBOR_REL_VELOCITY_SCALE * m)
+    nb[..., NEIGHBOR_REL_OFFSET : NEIGHBOR_REL_OFFSET + 3] = rel_offsets[agent, j] * m
+    nb[..., NEIGHBOR_MESSAGE : NEIGHBOR_MESSAGE + messages.shape[2]] = messages[episode, j] * m
 
 
 @kernel(_observe_reference, min_rows=256)
-def observe(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, others: np.ndarray, frac: np.ndarray,
+def observe(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, slots: np.ndarray, frac: np.ndarray,
             topology: np.ndarray, adjacency: np.ndarray, pinning: np.ndarray, messages: np.ndarray,
             neighbours: bool, seeker: np.ndarray, target: np.ndarray, target_command: np.ndarray,
             target_params: np.ndarray, target_start: int, neighbor_start: int, neighbor_dim: int,
@@ -411,18 +420,15 @@ def observe(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, other
     * own block of every agent from its navigation state ``nav`` ``(B, N, 6)``: position / L,
       velocity (Eq. 2.1's first rows) / V, speed / V, sin/cos gamma and chi, its formation offset
       ``offsets`` ``(N, 3)`` (already / L), the elapsed fraction ``frac`` ``(B,)``;
-    * if ``neighbours``: neighbour slot ``k`` of agent ``i`` for chaser ``others[i, k]``: the link bit
-      ``adjacency[topology[b], i, j] > 0``, relative position / L and velocity / V, ``rel_offsets``
-      ``(N, N-1, 3)`` and ``messages`` ``(B, N, M)``, all times the link bit;
+    * if ``neighbours``: slot ``k`` of agent ``i`` for chaser ``j = slots[b, i, k]`` (``(B, N, K)``, -1
+      empty: left zero): the link bit ``adjacency[topology[b], i, j] > 0``, relative position / L,
+      velocity / V, ``rel_offsets[i, j]`` (``(N, N, 3)``, / L), ``messages[b, j]``, times the bit;
     * if ``seeker`` ``(B, N, 3)`` is non-empty (measurement mode): the target block -- the pinning
       bit ``pinning[topology[b], i] > 0``, range / L, azimuth / pi, elevation / (pi/2), times the bit;
     * if ``target`` ``(B, 6)`` is non-empty (truth mode): the target block -- the pinning bit, the
       target's position and velocity relative to the agent's / L, / V and its acceleration (Eq. 2.1
-      or 2.6 of ``target_params`` under ``target_command`` ``(B, 3)``, :func:`.state.acceleration`) / A,
-      times the bit.
-    """
-    B, N = nav.shape[0], nav.shape[1]
-    M = messages.shape[2]
+      or 2.6 of ``target_params`` under ``target_command`` ``(B, 3)``) / A, times the bit."""
+    B, N, M = nav.shape[0], nav.shape[1], messages.shape[2]
     measured = seeker.shape[0] > 0
     truth = target.shape[0] > 0
     for chunk in prange(chunks):
@@ -469,15 +475,64 @@ def observe(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.ndarray, other
             A = adjacency[topology[b]]
             for i in range(N):
                 o = out[b, i]
-                for k in range(N - 1):
-                    j = others[i, k]
+                for k in range(slots.shape[2]):
+                    j = slots[b, i, k]
+                    if j < 0:
+                        continue  # an empty slot stays zero
                     m = 1.0 if A[i, j] > 0 else 0.0
                     s = neighbor_start + k * neighbor_dim
                     o[s + NEIGHBOR_MASK] = m
                     for d in range(3):
                         o[s + NEIGHBOR_REL_POSITION + d] = (nav[b, j, d] - nav[b, i, d]) / NEIGHBOR_REL_POSITION_SCALE * m
                         o[s + NEIGHBOR_REL_VELOCITY + d] = (vel[j, d] - vel[i, d]) / NEIGHBOR_REL_VELOCITY_SCALE * m
-                        o[s + NEIGHBOR_REL_OFFSET + d] = rel_offsets[i, k, d] * m
+                        o[s + NEIGHBOR_REL_OFFSET + d] = rel_offsets[i, j, d] * m
                     for d in range(M):
                         o[s + NEIGHBOR_MESSAGE + d] = messages[b, j, d] * m
 
+
+
+# ---------------------------------------------------------------------------------------------
+# bounded neighbour slots: the nearest chasers each agent's graph links
+# ---------------------------------------------------------------------------------------------
+def _nearest_slots_reference(nav: np.ndarray, topology: np.ndarray, adjacency: np.ndarray, out: np.ndarray) -> None:
+    B, N, K = out.shape
+    gap = nav[:, None, :, :3] - nav[:, :, None, :3]  # (B, i, j, 3): chaser j relative to agent i
+    d2 = gap[..., 0] * gap[..., 0] + gap[..., 1] * gap[..., 1] + gap[..., 2] * gap[..., 2]
+    heard = adjacency[topology] > 0
+    heard[:, np.arange(N), np.arange(N)] = False
+    d2 = np.where(heard, d2, np.inf)
+    order = np.argsort(d2, axis=-1, kind="stable")[..., :K]
+    found = np.take_along_axis(d2, order, axis=-1) < np.inf
+    out[...] = -1
+    out[..., : order.shape[-1]] = np.where(found, order, -1)
+
+
+@kernel(_nearest_slots_reference, min_rows=64)
+def nearest_slots(nav: np.ndarray, topology: np.ndarray, adjacency: np.ndarray, out: np.ndarray, chunks: int) -> None:
+    """The bounded neighbour slots (``Scenario.neighbor_slots``), written into ``out`` ``(B, N, K)``:
+    row ``out[b, i]`` lists the chasers ``j`` that the graph in force links to agent ``i``
+    (``adjacency[topology[b], i, j] > 0``), nearest first by the distance between the navigation
+    states ``nav`` ``(B, N, 6)`` (ties in index order), ``-1`` past the last. One pass over the
+    ``N - 1`` others per agent, each kept in a sorted list of ``K``: ``O(N K)`` an agent."""
+    B, N, K = out.shape
+    for chunk in prange(chunks):
+        lo, hi = block(chunk, chunks, B)
+        best = np.empty(K)
+        for b in range(lo, hi):
+            A = adjacency[topology[b]]
+            for i in range(N):
+                row = out[b, i]
+                for k in range(K):
+                    row[k], best[k] = -1, np.inf
+                for j in range(N):
+                    if j == i or not A[i, j] > 0:
+                        continue
+                    dx, dy, dz = nav[b, j, 0] - nav[b, i, 0], nav[b, j, 1] - nav[b, i, 1], nav[b, j, 2] - nav[b, i, 2]
+                    d2 = dx * dx + dy * dy + dz * dz
+                    if not d2 < best[K - 1]:
+                        continue
+                    k = K - 1
+                    while k > 0 and d2 < best[k - 1]:
+                        best[k], row[k] = best[k - 1], row[k - 1]
+                        k -= 1
+                    best[k], row[k] = d2, j

@@ -37,7 +37,7 @@ from ..sim.actions import COMMAND_DIM, check_actions, clip_actions, commands
 from ..sim.dynamics import NO_NOISE, NO_NORMALS, Model, VehicleModel, vehicle_step
 from ..sim.formation import FormationFrame, heading_offsets
 from ..sim.links import PACKET_MESSAGE_START, PACKET_POSITION, PACKET_VELOCITY, LinkChannel
-from ..sim.observations import OBS_BOUND, ObservationLayout, observe, others_index
+from ..sim.observations import OBS_BOUND, ObservationLayout, nearest_slots, observe, others_index
 from ..sim.rewards import rewards
 from ..sim.sensor_faults import SensorFaultProcess
 from ..sim.sensors import SensorSuite
@@ -127,10 +127,11 @@ class PursuitWorld:
         self.topology = TopologySchedule(sc.topology, B)
         self._command_params = sc.action_limits.kernel_params(sc.chaser)
         self._reward_params = sc.reward.kernel_params(sc.ground_altitude, sc.collision_radius, sc.max_steps)
-        self._others = others_index(N)
+        #: Which chaser each neighbour slot holds (B, N, K), -1 where empty (:meth:`neighbour_slots`).
+        self._slots = np.ascontiguousarray(np.broadcast_to(others_index(N), (B, N, N - 1)))
         offsets = np.asarray(sc.offsets, dtype=float)  # (N, 3)
         self._scaled_offsets = self.layout.own.encode(offsets, "offset")
-        self._rel_offsets = self.layout.neighbor.encode(offsets[self._others] - offsets[:, None, :], "rel_offset")
+        self._rel_offsets = self.layout.neighbor.encode(offsets[None, :, :] - offsets[:, None, :], "rel_offset")
         # the reward's reference points relative to the target: the formation slots, or the target
         self._formation = offsets.copy() if sc.reward.reference == "slot" else np.zeros((N, 3))
         self._slot_offsets = np.ascontiguousarray(np.broadcast_to(self._formation, (B, N, 3)))
@@ -404,18 +405,20 @@ class PursuitWorld:
         hears (:meth:`~uav_pursuit_env.estimation.filter_bank.NavigationFilters.fuse`) -- over perfect
         links its neighbours' current ones; with link faults the packets delivered this period,
         propagated over their age."""
-        f, others = self.filters, self._others
+        f = self.filters
         B = self.batch_size
         if self.links is None:
+            slots = self.neighbour_slots()
             A, _ = self.topology_at(self.time)
             mean, cov = f.target.shared
-            heard = np.take_along_axis(A, np.broadcast_to(others, (B,) + others.shape), axis=2) > 0
-            heard &= f.target_started[:, others] & live[:, None, None]
+            episode, j = np.arange(B)[:, None, None], np.maximum(slots, 0)
+            heard = (np.take_along_axis(A, j, axis=2) > 0) & (slots >= 0)
+            heard &= f.target_started[episode, j] & live[:, None, None]
             if heard.any():
-                f.fuse(mean[:, others], cov[:, others], heard)
+                f.fuse(mean[episode, j], cov[episode, j], heard)
             return
         sent, sent_means, sent_covs = unpack_estimates(self.links.held[..., PACKET_MESSAGE_START + self.scenario.message_dim :])
-        delivered = np.take_along_axis(self.links.delivered, np.broadcast_to(others, (B,) + others.shape), axis=2)
+        delivered = np.take_along_axis(self.links.delivered, self._slots, axis=2)
         heard = delivered & sent & live[:, None, None]
         if not heard.any():
             return
@@ -505,7 +508,7 @@ class PursuitWorld:
         nav = np.ascontiguousarray(self.navigation())
         readings, truth = sc.obs_mode.observes_readings, not sc.obs_mode.takes_readings
         # own block, fault-free neighbour slots and the measurement- and truth-mode target blocks
-        observe(nav, self._scaled_offsets, self._rel_offsets, self._others, self.steps / sc.max_steps,
+        observe(nav, self._scaled_offsets, self._rel_offsets, self.neighbour_slots(nav), self.steps / sc.max_steps,
                 self.topology.index(self.time), self.topology.adjacency, self.topology.pinning, self.messages,
                 self.links is None, self.sensors.seeker if readings else _NO_READINGS,
                 self.target if truth else _NO_TARGET, self._target_command() if truth else _NO_COMMAND,
@@ -519,6 +522,18 @@ class PursuitWorld:
             self._observe_links(nav, out)
         np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
         self.observation = out
+        return out
+
+    def neighbour_slots(self, nav: np.ndarray | None = None) -> np.ndarray:
+        """Which chaser each agent's neighbour slots hold ``(B, N, K)``, ``-1`` where empty: the others
+        in index order, or with ``Scenario.neighbor_slots`` the nearest the graph in force links
+        (:func:`~uav_pursuit_env.sim.observations.nearest_slots`, by the navigation states ``nav``,
+        by default :meth:`navigation`'s)."""
+        if self.scenario.neighbor_slots is None:
+            return self._slots
+        nav = np.ascontiguousarray(self.navigation()) if nav is None else nav
+        out = np.empty((self.batch_size, self.n, self.scenario.neighbor_slots), dtype=np.int64)
+        nearest_slots(nav, self.topology.index(self.time), self.topology.adjacency, out)
         return out
 
     def _observe_target(self, nav: np.ndarray, out: np.ndarray) -> None:
@@ -557,7 +572,7 @@ class PursuitWorld:
         nb[..., S["mask"]] = linked[..., None]
         nb[..., S["rel_position"]] = S.encode(held[..., PACKET_POSITION] - pos[:, :, None, :], "rel_position")
         nb[..., S["rel_velocity"]] = S.encode(held[..., PACKET_VELOCITY] - vel[:, :, None, :], "rel_velocity")
-        nb[..., S["rel_offset"]] = self._rel_offsets
+        nb[..., S["rel_offset"]] = self._rel_offsets[np.arange(N)[:, None], self._slots[0]]
         if self.scenario.message_dim:
             nb[..., S["message"]] = held[..., PACKET_MESSAGE_START : PACKET_MESSAGE_START + self.scenario.message_dim]
         nb[..., S["age"]] = S.encode(self.links.ages(self.steps), "age")[..., None]

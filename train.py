@@ -104,6 +104,7 @@ def common_parser(add_help: bool = False) -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=None, help="episode length (Scenario.max_steps; default: the scenario's)")
     p.add_argument("--message-dim", type=int, default=None,
                    help="message channels in each chaser's action (Scenario.message_dim; default: the scenario's)")
+    p.add_argument("--n-chasers", type=int, default=None, help="team size (make_scenario's n_chasers; default: the scenario's)")
     p.add_argument("--logdir", type=Path, default=None, help="default: runs/<algo>[-residual]-<scenario>-<obs>-s<seed>")
     p.add_argument("--overwrite", action="store_true", help="replace the run in --logdir (its outputs are removed first)")
     p.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:N, mps, auto")
@@ -167,11 +168,10 @@ def _parse_hp(items: Sequence[str]) -> dict[str, Any]:
 
 def _env_overrides(args: argparse.Namespace) -> dict[str, Any]:
     """The Scenario overrides the options ask for (checked by ``make_scenario``)."""
-    overrides: dict[str, Any] = {"obs_mode": args.obs_mode}
     if args.max_steps is not None:
-        overrides["max_steps"] = positive_int("--max-steps", args.max_steps)
-    if args.message_dim is not None:
-        overrides["message_dim"] = args.message_dim
+        positive_int("--max-steps", args.max_steps)
+    given = {"max_steps": args.max_steps, "message_dim": args.message_dim, "n_chasers": args.n_chasers}
+    overrides: dict[str, Any] = {"obs_mode": args.obs_mode, **{k: v for k, v in given.items() if v is not None}}
     make_scenario(args.scenario, **overrides)
     return overrides
 

@@ -335,6 +335,9 @@ def _parser() -> argparse.ArgumentParser:
                    help=f"default: {DEFAULT_SCENARIO}, or the scenario a saved --target was trained on")
     p.add_argument("--obs-mode", choices=[mode.value for mode in ObsMode], default=None,
                    help="observation mode (default: a saved model's, else the scenario's)")
+    p.add_argument("--n-chasers", type=int, default=None,
+                   help="team size (make_scenario's n_chasers; default: the scenario's): a policy trained on a layout "
+                        "that bounds its neighbour slots (the swarm task) flies any team")
     p.add_argument("--target", default=None, metavar="{" + ",".join(TARGET_CHOICES) + ",SAVED_TARGET}",
                    help="the target the chasers face: a target program (default: the scenario's; the heuristic "
                         "evader is 'evasive') or a target agent's model saved by `train.py --team target`")
@@ -399,6 +402,8 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
         check_outputs(args)
         obs_mode = args.obs_mode or _default_obs_mode(args.policy)
         overrides = {} if obs_mode is None else {"obs_mode": obs_mode}
+        if args.n_chasers is not None:
+            overrides["n_chasers"] = args.n_chasers
         evader = None if args.target is None or args.target in TARGET_CHOICES else args.target
         if evader is None and args.target is not None:
             overrides["target_program"] = args.target

@@ -9,13 +9,15 @@ learner's library: the Stable-Baselines3 wrappers, the TorchRL transform and the
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from uav_pursuit_env.sim.observations import POSITION_SCALE, ObservationLayout, ObsMode
 from uav_pursuit_env.sim.sensors import seeker_h_inverse
 from uav_pursuit_env.sim.target_view import TargetLayout
 
-FEATURES = ("egocentric", "raw")
+FEATURES = ("egocentric", "raw", "sets")
 
 
 def _yaw_frame(vectors: np.ndarray, sin_chi: np.ndarray, cos_chi: np.ndarray) -> np.ndarray:
@@ -31,8 +33,30 @@ def _slog(metres: np.ndarray) -> np.ndarray:
 
 
 def feature_size(layout: ObservationLayout) -> int:
-    """The width of :func:`egocentric_features` for ``layout``."""
+    """The width of :func:`egocentric_features` (and of :func:`set_features`) for ``layout``."""
     return egocentric_features(np.zeros((1, layout.size)), layout).shape[-1]
+
+
+@dataclass(frozen=True)
+class SlotSets:
+    """Where the neighbour slots lie in :func:`set_features`: ``head`` entries (the agent's own and
+    its target's), then ``slots`` groups of ``width`` entries, one per neighbour slot, the first of
+    each group the slot's link bit."""
+
+    head: int
+    slots: int
+    width: int
+
+    @classmethod
+    def of(cls, layout: ObservationLayout) -> SlotSets:
+        head, slots = _egocentric_parts(np.zeros((1, layout.size)), layout)
+        width = sum(part.shape[-1] for part in slots) if slots else 0
+        return cls(sum(part.shape[-1] for part in head), layout.n_neighbors, width)
+
+    @property
+    def link_bits(self) -> np.ndarray:
+        """Indices of the slots' link bits within the features."""
+        return self.head + self.width * np.arange(self.slots)
 
 
 def egocentric_features(obs: np.ndarray, layout: ObservationLayout) -> np.ndarray:
@@ -47,7 +71,25 @@ def egocentric_features(obs: np.ndarray, layout: ObservationLayout) -> np.ndarra
     that both approach (hundreds of metres) and tracking (centimetres) are resolved after
     normalisation. The absolute position is dropped (meaningless under translation). In
     ``measurement`` mode the seeker's range/azimuth/elevation give the relative target position.
+    The neighbours' entries are grouped by kind (every slot's link bit, then every slot's vectors, ...).
     """
+    head, slots = _egocentric_parts(obs, layout)
+    lead = np.shape(obs)[:-1]
+    return np.concatenate(head + [part.reshape(lead + (-1,)) for part in slots], axis=-1).astype(np.float32)
+
+
+def set_features(obs: np.ndarray, layout: ObservationLayout) -> np.ndarray:
+    """The network input of ``features="sets"`` policies: :func:`egocentric_features`' entries with
+    the neighbours' grouped by slot (``SlotSets.of(layout)`` says where), for a network that treats
+    the slots as a set (:class:`~baselines.networks.NeighbourSet`)."""
+    head, slots = _egocentric_parts(obs, layout)
+    lead = np.shape(obs)[:-1]
+    parts = head + ([np.concatenate(slots, axis=-1).reshape(lead + (-1,))] if slots else [])
+    return np.concatenate(parts, axis=-1).astype(np.float32)
+
+
+def _egocentric_parts(obs: np.ndarray, layout: ObservationLayout) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """:func:`egocentric_features`' parts: the head's ``(..., w)`` and the neighbour slots' ``(..., K, w)``."""
     O, T, N = layout.own, layout.target, layout.neighbor
     own, tgt, nb = layout.split(np.asarray(obs, dtype=np.float64))
     lead = obs.shape[:-1]
@@ -59,8 +101,8 @@ def egocentric_features(obs: np.ndarray, layout: ObservationLayout) -> np.ndarra
     offset = own[..., O["offset"]]
     pinned = tgt[..., T["mask"]]
     # speed and flight path, the elapsed time, then what the mode and faults append (1-sigma, flags)
-    parts = [own[..., O.start("speed") : O["cos_gamma"].stop], own[..., O["time"]], own[..., O["time"].stop :], pinned,
-             rot(offset[..., None, :]).reshape(lead + (3,))]
+    head = [own[..., O.start("speed") : O["cos_gamma"].stop], own[..., O["time"]], own[..., O["time"].stop :], pinned,
+            rot(offset[..., None, :]).reshape(lead + (3,))]
     if ObsMode(layout.obs_mode) is ObsMode.MEASUREMENT:
         scaled = np.concatenate([T.decode(tgt, name) for name in ("range", "azimuth", "elevation")], axis=-1)
         rel_target = seeker_h_inverse(scaled) / POSITION_SCALE * pinned
@@ -68,17 +110,18 @@ def egocentric_features(obs: np.ndarray, layout: ObservationLayout) -> np.ndarra
     else:
         rel_target = tgt[..., T["rel_position"]]
         target_vectors = tgt[..., T.start("rel_position") : T["acceleration"].stop].reshape(lead + (3, 3))
-        parts.append(tgt[..., T["acceleration"].stop :])  # estimate mode: the target filter's 1-sigma
+        head.append(tgt[..., T["acceleration"].stop :])  # estimate mode: the target filter's 1-sigma
     target_error = rot(((rel_target + offset) * pinned)[..., None, :]).reshape(lead + (3,)) * POSITION_SCALE
-    parts += [rot(target_vectors).reshape(lead + (-1,)), target_error / POSITION_SCALE, _slog(target_error)]
-    if layout.n_neighbors:
-        linked = nb[..., N["mask"]]
-        kinematics = nb[..., N.start("rel_position") : N["rel_offset"].stop]
-        vectors = rot(kinematics.reshape(nb.shape[:-1] + (3, 3)).reshape(lead + (-1, 3)))
-        implied = rot(nb[..., N["rel_position"]] - nb[..., N["rel_offset"]]) * POSITION_SCALE * linked
-        parts += [linked.reshape(lead + (-1,)), vectors.reshape(lead + (-1,)), (implied / POSITION_SCALE).reshape(lead + (-1,)),
-                  _slog(implied).reshape(lead + (-1,)), nb[..., N["rel_offset"].stop :].reshape(lead + (-1,))]
-    return np.concatenate(parts, axis=-1).astype(np.float32)
+    head += [rot(target_vectors).reshape(lead + (-1,)), target_error / POSITION_SCALE, _slog(target_error)]
+    if not layout.n_neighbors:
+        return head, []
+    linked = nb[..., N["mask"]]
+    kinematics = nb[..., N.start("rel_position") : N["rel_offset"].stop]
+    vectors = rot(kinematics.reshape(nb.shape[:-1] + (3, 3)).reshape(lead + (-1, 3)))
+    implied = rot(nb[..., N["rel_position"]] - nb[..., N["rel_offset"]]) * POSITION_SCALE * linked
+    slots = [linked, vectors.reshape(nb.shape[:-1] + (-1,)), implied / POSITION_SCALE, _slog(implied),
+             nb[..., N["rel_offset"].stop :]]
+    return head, slots
 
 
 def target_features(obs: np.ndarray, layout: TargetLayout) -> np.ndarray:

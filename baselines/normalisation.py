@@ -46,3 +46,21 @@ class Statistics:
     def normalise(self, x: np.ndarray) -> np.ndarray:
         """``clip((x - mean) / sqrt(var + epsilon), -clip, clip)``."""
         return np.clip((x - self.mean) / np.sqrt(self.var + self.epsilon), -self.clip, self.clip)
+
+
+def pool_slot_statistics(mean: np.ndarray, var: np.ndarray, head: int, slots: int, width: int) -> None:
+    """Tie, in place, the running statistics of the neighbour slots of ``features="sets"`` inputs
+    (``head`` entries, then ``slots`` groups of ``width``; :class:`~baselines.features.SlotSets`):
+    every slot gets the statistics of all slots pooled -- the mean of their means, and the mean of
+    their variances plus the variance of their means (a mixture of equal-count groups) -- so that
+    the slots stay interchangeable and a slot that was empty in training is normalised as a filled
+    one is. Each group's first entry, its link bit, keeps mean 0 and variance 1 (it passes
+    unnormalised: the network reads from it which slots are filled)."""
+    if slots == 0:
+        return
+    m = mean[head : head + slots * width].reshape(slots, width)
+    v = var[head : head + slots * width].reshape(slots, width)
+    pooled_mean = m.mean(axis=0)
+    pooled_var = v.mean(axis=0) + m.var(axis=0)
+    pooled_mean[0], pooled_var[0] = 0.0, 1.0
+    m[...], v[...] = pooled_mean, pooled_var

@@ -26,11 +26,11 @@ from uav_pursuit_env.sim.targets import AgentTarget
 from uav_pursuit_env.sim.targets.agent import TARGET_ACTION_DIM
 
 from .checks import choice
-from .features import FEATURES, egocentric_features, target_features
+from .features import FEATURES, egocentric_features, set_features, target_features
 
 FORMAT = 2
 #: Scenario fields a saved policy may override (JSON scalars; they define the MDP it was trained on).
-OVERRIDABLE = ("obs_mode", "max_steps", "message_dim")
+OVERRIDABLE = ("obs_mode", "max_steps", "message_dim", "n_chasers")
 
 
 def layout_of(scenario: Scenario, team: str = "chasers") -> dict[str, Any]:
@@ -98,6 +98,9 @@ class PolicyConfig:
         if unknown:
             raise ValueError(f"overrides may only set {list(OVERRIDABLE)}, got {unknown}")
         sc = make_scenario(scenario, **overrides)
+        if team == "target" and features == "sets":
+            raise ValueError("features 'sets' reads the chasers' neighbour slots; a target agent's policy takes "
+                             "'egocentric' or 'raw'")
         if team == "target":
             check_target_agent(sc, "team 'target'")
             if residual_scale is not None:
@@ -125,6 +128,8 @@ class PolicyConfig:
             return target_features(obs, TargetLayout(int(self.layout["n_chasers"])))
         if self.features == "egocentric":
             return egocentric_features(obs, self.observation_layout)
+        if self.features == "sets":
+            return set_features(obs, self.observation_layout)
         return obs.astype(np.float32)
 
     def make_scenario(self) -> Scenario:
@@ -174,6 +179,8 @@ def check_layout(config: PolicyConfig, scenario: Scenario, source: str = "the po
     actual = layout_of(scenario)
     saved = {**_fields(config.observation_layout), "observation_dim": config.layout["observation_dim"],
              "action_dim": config.layout["action_dim"]}
+    if saved.get("neighbor_slots") is not None:  # bounded slots: the same layout for every team size
+        actual = {**actual, "n_chasers": saved["n_chasers"]}
     if saved != actual:
         differ = ", ".join(f"{k}: {saved.get(k)!r} vs {actual.get(k)!r}" for k in actual if saved.get(k) != actual.get(k))
         raise ValueError(

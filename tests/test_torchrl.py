@@ -296,7 +296,7 @@ def test_the_same_seed_trains_the_same_policy(tiny_runs, tmp_path):
     ({"hyperparameters": {"lr": -1.0}}, ValueError, "hyperparameter lr must be in"),
     ({"hyperparameters": {"epochs": 0}}, ValueError, "hyperparameter epochs must be in"),
     ({"hyperparameters": {"minibatch_frames": 10_000}}, ValueError, "exceeds the frames of one iteration"),
-    ({"overrides": {"n_chasers": 4}}, ValueError, "overrides may only set"),
+    ({"overrides": {"collision_radius": 2.0}}, ValueError, "overrides may only set"),
     ({"timesteps": 0}, ValueError, "timesteps must be a positive integer"),
     ({"scenario": "nowhere"}, ValueError, "scenario must be one of"),
 ])

@@ -71,6 +71,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.vec_env import (
     VecEnv,
     VecEnvWrapper,
@@ -91,8 +92,9 @@ from uav_pursuit_env.sim.targets import AgentTarget
 from .. import rundir
 from ..checks import choice
 from ..devices import torch_device
-from ..features import FEATURES, egocentric_features, target_features
-from ..normalisation import CLIP, Statistics
+from ..features import FEATURES, SlotSets, egocentric_features, set_features, target_features
+from ..networks import NeighbourSet
+from ..normalisation import CLIP, Statistics, pool_slot_statistics
 from ..options import LR_SCHEDULES, check_memory, count, option, timesteps, whole_rollouts
 from ..policy import BatchPolicy, one_torch_thread
 from ..policy_config import PolicyConfig, check_layout, check_target_agent
@@ -174,13 +176,44 @@ class FeatureObservations(VecEnvWrapper):
         return self.features(obs), rewards, dones, infos
 
 
-def network_features(scenario: Scenario, team: str = "chasers") -> Callable[[np.ndarray], np.ndarray]:
-    """The egocentric network input of ``team``'s observations in ``scenario``."""
+def network_features(scenario: Scenario, team: str = "chasers", features: str = "egocentric") -> Callable[[np.ndarray], np.ndarray]:
+    """The network input of ``team``'s observations in ``scenario``: egocentric, or for
+    ``features="sets"`` the same grouped by neighbour slot."""
     if team == "target":
         layout = TargetLayout(scenario.n_chasers)
         return lambda obs: target_features(obs, layout)
     chasers = ObservationLayout.for_scenario(scenario)
+    if features == "sets":
+        return lambda obs: set_features(obs, chasers)
     return lambda obs: egocentric_features(obs, chasers)
+
+
+class PooledSlotStatistics(RunningMeanStd):
+    """``VecNormalize``'s running observation statistics with the neighbour slots' tied after every
+    update (:func:`~baselines.normalisation.pool_slot_statistics`): ``features="sets"``."""
+
+    def __init__(self, shape: tuple[int, ...], sets: SlotSets) -> None:
+        super().__init__(shape=shape)
+        self.sets = sets
+        pool_slot_statistics(self.mean, self.var, sets.head, sets.slots, sets.width)
+
+    def update(self, arr: np.ndarray) -> None:
+        super().update(arr)
+        pool_slot_statistics(self.mean, self.var, self.sets.head, self.sets.slots, self.sets.width)
+
+
+class NeighbourSetExtractor(BaseFeaturesExtractor):
+    """SB3's features extractor of ``features="sets"`` policies: :class:`~baselines.networks.NeighbourSet`
+    (the policy and value networks share it; their own layers follow)."""
+
+    def __init__(self, observation_space: gymnasium.spaces.Box, head: int, slots: int, width: int,
+                 hidden: int = 64) -> None:
+        net = NeighbourSet(head, slots, width, hidden)
+        super().__init__(observation_space, features_dim=net.output_size)
+        self.net = net
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        return self.net(observations)
 
 
 class _SuperSuitSeeding(VecEnvWrapper):
@@ -285,16 +318,19 @@ def make_vec_env(scenario: str = DEFAULT_SCENARIO, n_envs: int = 8, seed: int | 
                                                                   base_class="stable_baselines3")))
         if seed is not None:
             venv.seed(seed)
-    if features == "egocentric":
-        venv = FeatureObservations(venv, network_features(make_scenario(scenario, **overrides), team))
+    if features != "raw":
+        venv = FeatureObservations(venv, network_features(make_scenario(scenario, **overrides), team, features))
     return venv
 
 
 def normalize(venv: VecEnv, gamma: float, obs_norm: Mapping[str, Any] | None = None,
-              reward_norm: Mapping[str, Any] | None = None) -> VecNormalize:
+              reward_norm: Mapping[str, Any] | None = None, sets: SlotSets | None = None) -> VecNormalize:
     """``VecNormalize`` (observations and rewards) around ``venv``; ``obs_norm`` and ``reward_norm``
-    restore saved statistics (:class:`~baselines.normalisation.Statistics` as dicts)."""
+    restore saved statistics (:class:`~baselines.normalisation.Statistics` as dicts); with ``sets``
+    (``features="sets"``) the neighbour slots' statistics are pooled (:class:`PooledSlotStatistics`)."""
     norm = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=gamma, clip_obs=CLIP)
+    if sets is not None:
+        norm.obs_rms = PooledSlotStatistics(norm.obs_rms.mean.shape, sets)
     for what, saved, rms in (("observation", obs_norm, norm.obs_rms), ("reward", reward_norm, norm.ret_rms)):
         if saved is not None:
             statistics = Statistics.from_dict(saved)
@@ -499,10 +535,14 @@ def _check_buffer_memory(config: PolicyConfig, sub_envs: int, n_envs: int) -> No
 
 
 def build_model(algo: str, venv: VecEnv, hyperparameters: Mapping[str, Any], seed: int | None = 0,
-                device: str = "cpu", tensorboard_log: str | None = None) -> BaseAlgorithm:
-    """A fresh SB3 model (``"MlpPolicy"``) on ``venv`` (see :func:`default_hyperparameters` for the extra keys)."""
+                device: str = "cpu", tensorboard_log: str | None = None, sets: SlotSets | None = None) -> BaseAlgorithm:
+    """A fresh SB3 model (``"MlpPolicy"``) on ``venv`` (see :func:`default_hyperparameters` for the
+    extra keys); with ``sets`` (``features="sets"``) its input passes :class:`NeighbourSetExtractor` first."""
     cls = ALGORITHMS[choice("algo", algo, ALGORITHMS)]
     hyper = copy.deepcopy(dict(hyperparameters))  # SB3 writes into policy_kwargs
+    if sets is not None:
+        hyper["policy_kwargs"] = {**hyper.get("policy_kwargs", {}), "features_extractor_class": NeighbourSetExtractor,
+                                  "features_extractor_kwargs": dataclasses.asdict(sets)}
     speed_log_std = hyper.pop("speed_log_std", None)
     schedule = choice("lr_schedule", hyper.pop("lr_schedule", "constant"), LR_SCHEDULES)
     if schedule == "linear":
@@ -595,18 +635,20 @@ class SB3Policy(BatchPolicy):
     """
 
     def __init__(self, model: BaseAlgorithm, config: PolicyConfig, deterministic: bool = True,
-                 obs_rms: RunningMeanStd | None = None, name: str | None = None) -> None:
+                 obs_rms: RunningMeanStd | None = None, name: str | None = None, n_chasers: int | None = None) -> None:
         self.model = model
         self.config = config
         self.team = config.team
         self.overrides = dict(config.overrides)
+        if n_chasers is not None and n_chasers != config.layout["n_chasers"]:  # a layout of bounded slots (check_layout)
+            self.overrides["n_chasers"] = n_chasers
         self.deterministic = deterministic
         self.name = name or (config.algo + (" residual" if config.residual_scale is not None else "")
                              + (" evader" if config.team == "target" else ""))
         self.residual_scale = config.residual_scale
         self._residual = (None if config.residual_scale is None
-                          else ResidualController(config.make_scenario(), config.residual_scale))
-        self.n = int(config.layout["n_chasers"]) if self.team == "chasers" else 1
+                          else ResidualController(make_scenario(config.scenario, **self.overrides), config.residual_scale))
+        self.n = int(self.overrides.get("n_chasers", config.layout["n_chasers"])) if self.team == "chasers" else 1
         self.obs_dim = int(config.layout["observation_dim"])
         self.input_dim = int(model.observation_space.shape[0])
         self.action_dim = int(config.layout["action_dim"])
@@ -661,7 +703,7 @@ def load_policy(path: str | Path, scenario: Scenario | None = None, device: str 
     if scenario is not None:
         check_layout(config, scenario, f"model {str(path)!r}")
     model, config = load_model(path, device=device)
-    return SB3Policy(model, config, deterministic=deterministic)
+    return SB3Policy(model, config, deterministic=deterministic, n_chasers=None if scenario is None else scenario.n_chasers)
 
 # ---------------------------------------------------------------------------------------------
 # a train.py run
@@ -676,7 +718,9 @@ class SB3Options(ResidualOptions):
     vec: str = option("native", "sb3: native (PursuitVecEnv) or supersuit (ParallelEnv via SuperSuit) "
                                 "(default: native)")
     features: str = option("egocentric", "sb3: network input: egocentric (heading-frame relative vectors and slot "
-                                         "errors) or raw (default: egocentric)")
+                                         "errors), sets (the same through a network over the neighbour slots that "
+                                         "ignores their order and count: any team size with the swarm task) or raw "
+                                         "(default: egocentric)")
     shaping: str | None = option(None, "sb3: training-only potential-based reward shaping: log or none (default: "
                                        "log with --vec native, none with supersuit, which cannot see the true distances)")
     shaping_scale: float = option(1.0, "sb3: scale of the shaping potential (default: 1)", type=float)
@@ -865,13 +909,14 @@ def _build(config: PolicyConfig) -> tuple[VecNormalize, BaseAlgorithm]:
     gamma = config.hyperparameters.get("gamma", 0.99)
     if tr["shaping"] != "none":
         venv = PotentialShaping(venv, gamma, tr["shaping_scale"])
+    sets = SlotSets.of(config.observation_layout) if config.features == "sets" else None
     try:
         if tr["resume"] is not None:
-            venv = normalize(venv, gamma, read_config(tr["resume"]).obs_norm, read_reward_statistics(tr["resume"]))
+            venv = normalize(venv, gamma, read_config(tr["resume"]).obs_norm, read_reward_statistics(tr["resume"]), sets)
             model, _ = load_model(tr["resume"], device=tr["device"], env=venv)
         else:
-            venv = normalize(venv, gamma)
-            model = build_model(config.algo, venv, config.hyperparameters, tr["seed"], tr["device"], None)
+            venv = normalize(venv, gamma, sets=sets)
+            model = build_model(config.algo, venv, config.hyperparameters, tr["seed"], tr["device"], None, sets)
     except (AssertionError, TypeError, ValueError, RuntimeError, KeyError) as exc:  # SB3 and torch on what --hp set
         venv.close()
         if tr["resume"] is not None and isinstance(exc, ValueError):

@@ -115,6 +115,19 @@ def test_estimate_mode_fuses_the_estimates_of_the_chasers_in_the_slots_only(monk
             np.testing.assert_array_equal(means[b, i, k], shared[b, slots[b, i, k]])
 
 
+def test_infos_name_the_chasers_heard_instead_of_copying_the_graph():
+    env = uav_pursuit_env.parallel_env("swarm", n_chasers=6)
+    _, infos = env.reset(seed=2)
+    for step in range(3):
+        slots = env.world.neighbour_slots()[0]
+        for i, agent in enumerate(env.agents):
+            assert "adjacency" not in infos[agent]
+            np.testing.assert_array_equal(infos[agent]["heard"], slots[i])
+        _, _, _, _, infos = env.step(random_actions(env, np.random.default_rng(step)))
+    infos["chaser_0"]["heard"][:] = 99  # each agent's own copy
+    assert np.all(infos["chaser_1"]["heard"] < 6)
+
+
 def test_a_lone_chaser_has_only_empty_slots():
     world = PursuitWorld(make_scenario("swarm", n_chasers=1), 2)
     world.seed(0)

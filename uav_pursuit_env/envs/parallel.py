@@ -201,8 +201,11 @@ class PursuitParallelEnv(ParallelEnv):
         return observations, reward, terminations, truncations, infos
 
     def _infos(self, info: StepInfo) -> dict[str, dict[str, Any]]:
-        """Per-agent infos of episode 0's diagnostics; every array is the agent's own copy."""
+        """Per-agent infos of episode 0's diagnostics; every array is the agent's own copy. With bounded
+        neighbour slots an agent's ``heard`` (the chasers in its slots) stands in for the graph's
+        ``adjacency``, whose copy per agent would make a step's infos grow as N^3."""
         adjacency = info.adjacency[0]
+        heard = self.world.observed_slots[0] if self.world.scenario.neighbor_slots is not None else None
         delivered = None if info.delivered is None else info.delivered[0]
         out = {}
         # one conversion per field (Python floats and bools), not one per agent and field
@@ -222,7 +225,7 @@ class PursuitParallelEnv(ParallelEnv):
                 "collided": collided,
                 "crashed": crashed,
                 "pinned": pinned,
-                "adjacency": adjacency.copy(),
+                **({"adjacency": adjacency.copy()} if heard is None else {"heard": heard[i].copy()}),
                 "effort": effort,
             }
             if info.own_nees is not None:

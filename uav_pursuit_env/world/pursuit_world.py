@@ -145,6 +145,9 @@ class PursuitWorld:
         self.done = np.zeros(B, dtype=bool)
         #: The latest observations (B, N, D), as :meth:`observe` last returned them.
         self.observation = np.zeros((B, N, self.layout.size))
+        #: Which chaser each neighbour slot of the latest observations holds (B, N, K), -1 where empty.
+        self.observed_slots = (self._slots if sc.neighbor_slots is None
+                               else np.full((B, N, sc.neighbor_slots), -1, dtype=np.int64))
         #: Whether the target is an agent (:class:`~uav_pursuit_env.sim.targets.agent.AgentTarget`):
         #: :meth:`step` then takes its actions and :meth:`observe_target` gives its observations.
         self.target_agent = isinstance(sc.target_program, AgentTarget)
@@ -508,7 +511,8 @@ class PursuitWorld:
         nav = np.ascontiguousarray(self.navigation())
         readings, truth = sc.obs_mode.observes_readings, not sc.obs_mode.takes_readings
         # own block, fault-free neighbour slots and the measurement- and truth-mode target blocks
-        observe(nav, self._scaled_offsets, self._rel_offsets, self.neighbour_slots(nav), self.steps / sc.max_steps,
+        self.observed_slots = self.neighbour_slots(nav)
+        observe(nav, self._scaled_offsets, self._rel_offsets, self.observed_slots, self.steps / sc.max_steps,
                 self.topology.index(self.time), self.topology.adjacency, self.topology.pinning, self.messages,
                 self.links is None, self.sensors.seeker if readings else _NO_READINGS,
                 self.target if truth else _NO_TARGET, self._target_command() if truth else _NO_COMMAND,

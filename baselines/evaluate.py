@@ -117,8 +117,8 @@ def load(spec: str, scenario: str = DEFAULT_SCENARIO, seed: int = 0, device: str
     """``(name, policy, env_overrides)`` for ``"scripted"``, ``"random"`` or the path of a saved model.
 
     ``env_overrides`` are the scenario overrides to evaluate the policy with: ``overrides``, updated for a
-    saved model with those it was trained with (its episode length; its observation mode and
-    broadcast width, which shape its observations, unless ``overrides`` name them), and for the
+    saved model with those it was trained with (its episode length; its observation mode, broadcast
+    width and team size, which shape its observations, unless ``overrides`` name them), and for the
     scripted policy with
     the broadcast width its consensus needs where the scenario has none (``truth`` mode,
     ``fusion="none"``: the same physics, reward and episodes). A model whose observation layout
@@ -137,9 +137,11 @@ def load(spec: str, scenario: str = DEFAULT_SCENARIO, seed: int = 0, device: str
         learner = learners.reader(spec)
     except ValueError as exc:
         raise ValueError(f"policy must be 'scripted', 'random' or a saved model: {exc}") from None
-    trained = learner.inspect(Path(spec)).scenario  # evaluated in the mode and broadcast it was trained with
+    trained = learner.inspect(Path(spec)).scenario  # evaluated in the mode, broadcast and team it was trained with
     if "obs_mode" not in overrides:
         overrides = {**overrides, "obs_mode": ObsMode(trained.obs_mode).value}
+    if "n_chasers" not in overrides and trained.n_chasers != sc.n_chasers:
+        overrides = {**overrides, "n_chasers": trained.n_chasers}
     sc = make_scenario(scenario, **overrides)
     same_mode = ObsMode(sc.obs_mode) is ObsMode(trained.obs_mode)  # (in another, the layout check says why)
     if same_mode and "message_dim" not in overrides and sc.message_dim != trained.message_dim:

@@ -98,9 +98,10 @@ class PolicyConfig:
         if unknown:
             raise ValueError(f"overrides may only set {list(OVERRIDABLE)}, got {unknown}")
         sc = make_scenario(scenario, **overrides)
-        if team == "target" and features == "sets":
-            raise ValueError("features 'sets' reads the chasers' neighbour slots; a target agent's policy takes "
-                             "'egocentric' or 'raw'")
+        if features == "sets" and (team == "target" or ObservationLayout.for_scenario(sc).n_neighbors == 0):
+            raise ValueError("features 'sets' reads the chasers' neighbour slots; a target agent's policy, or a "
+                             f"scenario without neighbour slots ({scenario!r} has {sc.n_chasers} chaser(s) and no "
+                             "neighbor_slots), takes 'egocentric' or 'raw'")
         if team == "target":
             check_target_agent(sc, "team 'target'")
             if residual_scale is not None:
@@ -167,9 +168,12 @@ def check_target_agent(scenario: Scenario, what: str) -> None:
                          f"{scenario.name!r} flies the target program {type(scenario.target_program).__name__}")
 
 
-def check_layout(config: PolicyConfig, scenario: Scenario, source: str = "the policy") -> None:
+def check_layout(config: PolicyConfig, scenario: Scenario, source: str = "the policy",
+                 any_team_size: bool = False) -> None:
     """Raise ``ValueError`` unless ``config``'s observation/action layout is ``scenario``'s (for a
-    target's policy: the scenario's target is an agent facing as many chasers)."""
+    target's policy: the scenario's target is an agent facing as many chasers). ``any_team_size``:
+    the policy acts on each chaser's observation alone (SB3's), so with bounded neighbour slots on
+    both sides the team size may differ."""
     if config.team == "target":
         check_target_agent(scenario, f"{source} (a target agent's policy)")
         if layout_of(scenario, "target") != config.layout:
@@ -179,12 +183,12 @@ def check_layout(config: PolicyConfig, scenario: Scenario, source: str = "the po
     actual = layout_of(scenario)
     saved = {**_fields(config.observation_layout), "observation_dim": config.layout["observation_dim"],
              "action_dim": config.layout["action_dim"]}
-    if saved.get("neighbor_slots") is not None:  # bounded slots: the same layout for every team size
-        actual = {**actual, "n_chasers": saved["n_chasers"]}
+    if any_team_size and saved.get("neighbor_slots") is not None and saved["neighbor_slots"] == actual["neighbor_slots"]:
+        actual = {**actual, "n_chasers": saved["n_chasers"]}  # bounded slots: the same layout for every team size
     if saved != actual:
         differ = ", ".join(f"{k}: {saved.get(k)!r} vs {actual.get(k)!r}" for k in actual if saved.get(k) != actual.get(k))
         raise ValueError(
             f"{source} was trained for another observation layout: {_describe(saved)}; "
-            f"the env ({scenario.name!r}) has {_describe(actual)} ({differ}). Use the scenario and --obs-mode "
-            f"{str(saved['obs_mode'])!r} it was trained with."
+            f"the env ({scenario.name!r}) has {_describe(actual)} ({differ}). Use the scenario, --obs-mode "
+            f"{str(saved['obs_mode'])!r} and --n-chasers {saved['n_chasers']} it was trained with."
         )

@@ -90,3 +90,19 @@ def test_a_target_policy_cannot_take_set_features():
 
     with pytest.raises(ValueError, match="features 'sets' reads the chasers' neighbour slots"):
         sb3.make_config("ppo", "pursuit_evasion", {}, {}, features="sets", team="target")
+
+
+def test_sets_need_neighbour_slots_and_other_team_sizes_need_a_per_chaser_policy():
+    pytest.importorskip("stable_baselines3")
+    from baselines.learners import sb3
+    from baselines.policy_config import check_layout
+
+    with pytest.raises(ValueError, match="a scenario without neighbour slots \\('pursuit' has 1 chaser"):
+        sb3.make_config("ppo", "pursuit", {}, {}, features="sets")
+    config = sb3.make_config("ppo", "swarm", {"obs_mode": "truth"}, {}, features="sets")
+    five = make_scenario("swarm", obs_mode="truth", n_chasers=5)
+    check_layout(config, five, any_team_size=True)  # SB3's policies act on each chaser's observation alone
+    with pytest.raises(ValueError, match="n_chasers: 3 vs 5.*--n-chasers 3"):  # a learner whose networks are sized by N
+        check_layout(config, five)
+    with pytest.raises(ValueError, match="neighbor_slots: 4 vs None"):  # bounded against per-chaser: the env's N shown
+        check_layout(config, make_scenario("cooperative", obs_mode="truth", n_chasers=3), any_team_size=True)

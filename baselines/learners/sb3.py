@@ -701,7 +701,7 @@ def load_policy(path: str | Path, scenario: Scenario | None = None, device: str 
     """An :class:`SB3Policy` from a model file; with ``scenario``, its layout is checked first."""
     config = read_config(path)
     if scenario is not None:
-        check_layout(config, scenario, f"model {str(path)!r}")
+        check_layout(config, scenario, f"model {str(path)!r}", any_team_size=True)
     model, config = load_model(path, device=device)
     return SB3Policy(model, config, deterministic=deterministic, n_chasers=None if scenario is None else scenario.n_chasers)
 
@@ -864,7 +864,7 @@ def _check_resume_model(options: SB3Options, scenario: Scenario) -> int:
     is refused here, before the logdir exists); returns the agent timesteps it was trained for."""
     source = f"--resume {str(options.resume)!r}"
     saved = read_config(options.resume)
-    check_layout(saved, scenario, source)
+    check_layout(saved, scenario, source, any_team_size=True)
     if saved.features != options.features:
         raise ValueError(f"{source} takes {saved.features!r} features, but --features is {options.features!r}")
     if saved.residual_scale != options.scale:

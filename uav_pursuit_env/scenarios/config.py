@@ -362,7 +362,7 @@ class Scenario:
             part = f"link packets (n_chasers {n}, message_dim {self.message_dim}, faults.links.delay {links.delay})"
             floats[part] = ((links.delay + 1) * n + LINK_COPIES * n * (n - 1)) * packet
         if fusing:
-            heard = n - 1 if self.neighbor_slots is None else min(n - 1, self.neighbor_slots)
+            heard = n - 1 if self.neighbor_slots is None else self.neighbor_slots  # the slots, empty ones too
             floats[f"fused estimates (n_chasers {n}, neighbor_slots {self.neighbor_slots}, estimation.fusion)"] = \
                 FUSION_COPIES * n * heard * TRACK_DIM * (TRACK_DIM + 1)
         if self.sensor_faults is not None:

@@ -406,6 +406,7 @@ def _observe_reference(nav: np.ndarray, offsets: np.ndarray, rel_offsets: np.nda
         (vel[episode, j] - vel[:, :, None]) / NEIGHBOR_REL_VELOCITY_SCALE * m)
     nb[..., NEIGHBOR_REL_OFFSET : NEIGHBOR_REL_OFFSET + 3] = rel_offsets[agent, j] * m
     nb[..., NEIGHBOR_MESSAGE : NEIGHBOR_MESSAGE + messages.shape[2]] = messages[episode, j] * m
+    np.copyto(nb, 0.0, where=slots[..., None] < 0)  # an empty slot stays +0.0, as the kernel leaves it
 
 
 @kernel(_observe_reference, min_rows=256)

@@ -5,7 +5,7 @@ with the commit, the date and the machine that measured it, so that a stale figu
 
     python benchmarks/tables.py TABLE [TABLE ...] [--write] [--quick] [--out DIR] [--overwrite]
 
-``TABLE`` is ``rl``, ``reproduce``, ``estimation``, ``faults``, ``throughput`` or ``all``. Each runs
+``TABLE`` is ``rl``, ``reproduce``, ``estimation``, ``faults``, ``throughput``, ``team-size`` or ``all``. Each runs
 the measurement behind its table with the repository's own scripts (subprocesses, run from the
 repository root; their outputs go to ``--out/TABLE``, default ``tables_out/TABLE``, which must not
 exist unless ``--overwrite``) and renders the table as Markdown ending in a stamp line::
@@ -581,10 +581,12 @@ def training_command(algo: str, variant: str, seed: int, logdir: Path, quick: bo
     return command
 
 
-def _evaluate(policies: Sequence[str], seed: int, episodes: int, path: Path) -> list[Mapping[str, Any]]:
-    """``python -m baselines.evaluate`` of ``policies`` on ``episodes`` episodes seeded ``seed``."""
+def _evaluate(policies: Sequence[str], seed: int, episodes: int, path: Path,
+              task: Sequence[str] = ()) -> list[Mapping[str, Any]]:
+    """``python -m baselines.evaluate`` of ``policies`` on ``episodes`` episodes seeded ``seed``
+    (``task``: more of its arguments, e.g. ``--scenario swarm --n-chasers 5``)."""
     run([PYTHON, "-m", "baselines.evaluate", "--policy", *policies, "--seed", str(seed), "--episodes", str(episodes),
-         "--json", str(path)])
+         *task, "--json", str(path)])
     return read_json(path)
 
 
@@ -693,6 +695,77 @@ def measure_throughput(args: argparse.Namespace, out: Path) -> dict[str, str]:
     return {"throughput": render_throughput(read_json(out / "throughput.json"))}
 
 
+# ---------------------------------------------------------------------------------------------
+# team-size: one policy of the swarm task at every N
+# ---------------------------------------------------------------------------------------------
+#: The team sizes the policies are trained at and those they are flown at (zero-shot where they differ).
+TEAM_TRAINED = (3, 5)
+TEAM_FLOWN = (3, 5, 8)
+TEAM_TRAINING = ("--scenario", "swarm", "--features", "sets")
+
+
+def _trained_team(logdir: Path) -> tuple[str, int]:
+    """The learner (PPO with ``--features sets``, plain or residual) and the team size of the final
+    model of the train.py run in ``logdir``."""
+    from baselines.learners.sb3 import read_config  # the runs are SB3's: --features sets
+
+    config = read_config(final_model(logdir, "ppo"))
+    learner = f"{config.algo.upper()} `--features sets" + (" --residual`" if config.residual_scale is not None else "`")
+    return learner, config.make_scenario().n_chasers
+
+
+def render_team_size(references: Mapping[int, Mapping[str, Any]],
+                     models: Mapping[tuple[str, int], Mapping[int, Sequence[Any]]], episodes: int) -> str:
+    """Rows per policy and team size N: random and scripted (``references[N][name]``: summaries), then
+    each learner's models trained at each size (``models[learner, size][N]``: their summaries, one
+    per seed; mean ± std across the seeds): return, the share of the random-to-scripted return gap
+    closed, the last-quarter distance and its ratio to the scripted policy's, collisions."""
+    header = ["policy", "N", "return", "return gap closed (%)", "last-quarter dist (m)", "x scripted", "collisions"]
+    rows = [[name, str(n), f"{ref[name]['return']['mean']:.1f}", "--",
+             significant(ref[name]["last_quarter_distance"]["mean"], 3), "--", f"{ref[name]['collisions']['mean']:.2f}"]
+            for name in REFERENCES for n, ref in sorted(references.items())]
+    for (learner, size), flown in sorted(models.items()):
+        for n, summaries in sorted(flown.items()):
+            random, scripted = (references[n][name] for name in REFERENCES)
+            gap = [100 * (m["return"]["mean"] - random["return"]["mean"])
+                   / (scripted["return"]["mean"] - random["return"]["mean"]) for m in summaries]
+            distance = [m["last_quarter_distance"]["mean"] for m in summaries]
+            label = f"{learner}, trained at N = {size}{'' if n == size else ' (zero-shot)'}"
+            rows.append([label, str(n), spread([m["return"]["mean"] for m in summaries], "{:.1f}"),
+                         spread(gap, "{:.1f}"), spread(distance, lambda x: significant(x, 3)),
+                         spread([d / scripted["last_quarter_distance"]["mean"] for d in distance], "{:.2f}"),
+                         spread([m["collisions"]["mean"] for m in summaries], "{:.2f}")])
+    seeds = sorted({len(summaries) for flown in models.values() for summaries in flown.values()})
+    note = (f"swarm / estimate; {episodes} held-out episodes (seed {TEST_SEED}) at each N; "
+            f"{'/'.join(map(str, seeds))} training seeds a row, ± = sample standard deviation across them.")
+    return markdown_table(header, rows) + "\n\n" + note
+
+
+def measure_team_size(args: argparse.Namespace, out: Path) -> dict[str, str]:
+    """Train ``PPO --features sets`` on the swarm task at each of :data:`TEAM_TRAINED` x seed (or take
+    ``--from`` run directories), then fly every model and the references at each of :data:`TEAM_FLOWN`."""
+    episodes = QUICK_EPISODES if args.quick else HELDOUT_EPISODES
+    logdirs = list(args.sources)
+    if not logdirs:
+        for size in TEAM_TRAINED:
+            for seed in args.seeds:
+                logdirs.append(out / "runs" / f"sets-n{size}-s{seed}")
+                run(training_command("ppo", shlex.join([*TEAM_TRAINING, "--n-chasers", str(size)]), seed,
+                                     logdirs[-1], args.quick))
+    (out / "evaluated").mkdir(parents=True)
+    references: dict[int, dict[str, Any]] = {}
+    models: dict[tuple[str, int], dict[int, list[Any]]] = {}
+    for n in TEAM_FLOWN:
+        task = ("--scenario", "swarm", "--n-chasers", str(n))
+        found = _evaluate(list(REFERENCES), TEST_SEED, episodes, out / "evaluated" / f"references-n{n}.json", task)
+        references[n] = {e["name"]: e["summary"] for e in found}
+        for index, logdir in enumerate(logdirs):
+            path = out / "evaluated" / f"{index:02d}-{logdir.name}-n{n}.json"
+            summary = _evaluate([str(final_model(logdir, "ppo"))], TEST_SEED, episodes, path, task)[0]["summary"]
+            models.setdefault(_trained_team(logdir), {}).setdefault(n, []).append(summary)
+    return {"team-size": render_team_size(references, models, episodes)}
+
+
 @dataclass(frozen=True)
 class Measurement:
     """One ``TABLE`` of the command line: what it runs and how long its full run takes on the 2
@@ -732,6 +805,11 @@ MEASUREMENTS = {m.name: m for m in (
                 {"faults": ("docs/fault_table.md",)}, measure_faults),
     Measurement("throughput", "benchmarks/throughput.py: this package against mpe2 and VMAS. About 3 minutes",
                 {"throughput": ("README.md", "docs/throughput.md")}, measure_throughput),
+    Measurement("team-size", f"train.py {' '.join(TEAM_TRAINING)} --n-chasers T for T in {TEAM_TRAINED} x seed of "
+                             f"--seeds (or the run directories of --from), then python -m baselines.evaluate of each "
+                             f"model and the references at N in {TEAM_FLOWN}. About 15 minutes a run",
+                {"team-size": ("docs/baselines.md",)}, measure_team_size,
+                lambda args: ["--from", *map(str, args.sources)] if args.sources else ["--seeds", ",".join(map(str, args.seeds))]),
 )}
 
 
@@ -755,7 +833,7 @@ def parser() -> argparse.ArgumentParser:
                    help="rl: extra train.py arguments of one variant, e.g. --variant '--message-dim 54' (repeatable; "
                         "'' is the default task; default: the default task only)")
     p.add_argument("--from", nargs="+", type=Path, dest="sources", default=[], metavar="DIR",
-                   help="rl: instead of training, evaluate again (with this commit's code, both blocks) the final "
+                   help="rl, team-size: instead of training, evaluate again (with this commit's code, both blocks) the final "
                         "models of earlier rl measurements (their --out DIR, or DIR/rl) or of train.py run "
                         "directories, e.g. after a change that "
                         "moves the evaluation but not the training; every run found is a row (--algos, --seeds "

@@ -161,6 +161,35 @@ def test_one_seed_gives_its_figures_without_a_spread():
     assert ppo[1] == "1" and ppo[3] == "0.62" and "±" not in "".join(ppo)
 
 
+def test_the_team_size_table_gives_each_training_size_at_every_n():
+    def summary(ret: float, lq: float, collisions: float = 0.0) -> dict:
+        return evaluation("x", **{"return": ret, "last_quarter_distance": lq, "collisions": collisions})["summary"]
+
+    references = {n: {"random": summary(-1200.0, 300.0), "scripted": summary(-15.0 - n, 0.3)} for n in (3, 5)}
+    models = {("PPO `--features sets`", 3): {3: [summary(-20.0, 0.6), summary(-30.0, 0.9)],
+                                            5: [summary(-40.0, 1.2), summary(-60.0, 1.5, 0.1)]}}
+    table = tables.render_team_size(references, models, 20)
+    assert header(table) == ["policy", "N", "return", "return gap closed (%)", "last-quarter dist (m)", "x scripted",
+                             "collisions"]
+    got = rows(table)
+    assert [row[:2] for row in got[:4]] == [["random", "3"], ["random", "5"], ["scripted", "3"], ["scripted", "5"]]
+    at3, at5 = got[4], got[5]
+    assert at3[0] == "PPO `--features sets`, trained at N = 3" and at5[0].endswith("(zero-shot)")
+    gaps = [100 * (r + 1200) / (-18.0 + 1200) for r in (-20.0, -30.0)]
+    assert at3[3] == f"{np.mean(gaps):.1f} ± {np.std(gaps, ddof=1):.1f}"
+    assert at5[5] == f"{np.mean([4.0, 5.0]):.2f} ± {np.std([4.0, 5.0], ddof=1):.2f}"  # x scripted at N = 5 (0.3 m)
+    assert at5[6] == f"0.05 ± {np.std([0.0, 0.1], ddof=1):.2f}" and "2 training seeds a row" in table
+
+
+@pytest.mark.slow
+def test_the_team_size_table_quick_end_to_end(tmp_path, monkeypatch):
+    """Trains at 3 and 5 chasers (one seed each, a few steps) and flies both at 3, 5 and 8."""
+    quick_run(tmp_path, monkeypatch, "team-size", "--seeds", "0")
+    table = (tmp_path / "out" / "team-size" / "tables.md").read_text()
+    names = [(row[0], row[1]) for row in rows(table)]
+    assert ("PPO `--features sets`, trained at N = 5 (zero-shot)", "8") in names and len(names) == 6 + 2 * 3
+
+
 def test_the_dissertation_tables():
     tracking = rows(tables.render_tracking(reproduce_results()))
     assert tracking[0] == ["3.1 Case 1 / Case 2 / straight / circle / helix, at 20 s", "4.31 / 4.31 / 4.31 / 4.31 / 4.31",
@@ -312,7 +341,7 @@ def test_the_commit_is_dirty_only_when_code_differs(tmp_path):
 # the command line
 # ---------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("argv, message", [
-    (["nope"], "TABLE must be one of rl, reproduce, estimation, faults, throughput or all, got nope"),
+    (["nope"], "TABLE must be one of rl, reproduce, estimation, faults, throughput, team-size or all, got nope"),
     (["rl", "--variant", "--seed 3"], r"--variant '--seed 3': --seed is set by tables.py itself"),
     (["rl", "--seeds", "0,x"], "--seeds must be comma-separated integers"),
     (["rl", "--algos", "dqn"], "--algo"),

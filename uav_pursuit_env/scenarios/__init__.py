@@ -7,13 +7,9 @@ Environments take a preset name or a :class:`Scenario`, plus keyword overrides
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 
-import numpy as np
-
 from ..checks import check_keywords
-from ..sim import topology as topo
 from ..sim.actions import ActionLimits
 from ..sim.links import LinkFaults
 from ..sim.rewards import RewardConfig
@@ -63,9 +59,6 @@ def make_scenario(scenario: str | Scenario = DEFAULT_SCENARIO, **overrides) -> S
     if n is not None:
         n = team_size("n_chasers", n)
         if n != base.n_chasers:
-            overrides = _resize_team(base, n, overrides)
+            overrides = {**team_overrides(base, n), **overrides}
     return base.replace(**overrides) if overrides else base
 
-
-def _resize_team(base: Scenario, n: int, overrides: dict) -> dict:
-    return {**team_overrides(base, n), **overrides}

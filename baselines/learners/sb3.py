@@ -204,7 +204,8 @@ class PooledSlotStatistics(RunningMeanStd):
 
 class NeighbourSetExtractor(BaseFeaturesExtractor):
     """SB3's features extractor of ``features="sets"`` policies: :class:`~baselines.networks.NeighbourSet`
-    (the policy and value networks share it; their own layers follow)."""
+    (PPO's policy and value networks share it, SAC's actor and critics each have one; their own
+    layers follow)."""
 
     def __init__(self, observation_space: gymnasium.spaces.Box, head: int, slots: int, width: int,
                  hidden: int = 64) -> None:

@@ -98,6 +98,7 @@ class Result:
     reset_ms: float = float("nan")
     resets: int = 0
     timed_calls: int = 0
+    python_calls: int = 0  # Python functions one call enters (sys.setprofile "call" events)
     note: str = ""
 
 
@@ -127,6 +128,23 @@ def _rss_mib() -> float:
         return float("nan")
 
 
+def python_calls(step: Callable[[], None]) -> int:
+    """How many Python functions one ``step()`` enters, itself not counted: the interpreter overhead
+    a call pays before and between its compiled kernels (NumPy's Python-level wrappers count too)."""
+    calls = 0
+
+    def count(frame, event, arg):
+        nonlocal calls
+        calls += event == "call"
+
+    sys.setprofile(count)
+    try:
+        step()
+    finally:
+        sys.setprofile(None)
+    return calls - 1
+
+
 def run_case(case: Case, budget: float, reps: int, mem_steps: int) -> Result:
     """Memory pass (also warm-up), calibration, then ``reps`` timed repetitions; median rate."""
     counter = {"resets": 0}
@@ -139,6 +157,7 @@ def run_case(case: Case, budget: float, reps: int, mem_steps: int) -> Result:
     peak = tracemalloc.get_traced_memory()[1] / 2**20
     tracemalloc.stop()
     rss1 = _rss_mib()
+    calls = python_calls(step)
 
     # calibration (untimed warm-up): how many calls fit the budget
     k, t0 = 0, time.perf_counter()
@@ -167,7 +186,8 @@ def run_case(case: Case, budget: float, reps: int, mem_steps: int) -> Result:
         env_steps_per_s=rate * case.B, agent_steps_per_s=rate * case.B * case.N, ms_per_call=1e3 / rate,
         cpu_env_steps_per_s=statistics.median(cpu_rates) * case.B, spread=(min(rates) * case.B, max(rates) * case.B),
         peak_mib=peak, rss_mib=rss1 - rss0,
-        reset_ms=1e3 * statistics.median(t_reset), resets=resets, timed_calls=n * reps, note=case.note,
+        reset_ms=1e3 * statistics.median(t_reset), resets=resets, timed_calls=n * reps, python_calls=calls,
+        note=case.note,
     )
 
 
@@ -476,14 +496,14 @@ def fmt(x: float, width: int, prec: int = 0) -> str:
 def print_table(results: list[Result]) -> None:
     head = (f"{'section':9s} {'env':20s} {'mode':11s} {'B':>5s} {'N':>3s} {'env-steps/s':>12s} "
             f"{'agent-steps/s':>14s} {'ms/call':>9s} {'env-st/cpu-s':>12s} {'min..max env-steps/s':>23s} {'peak MiB':>9s} "
-            f"{'RSS MiB':>8s} {'reset ms':>9s} {'resets':>6s}  note")
+            f"{'RSS MiB':>8s} {'reset ms':>9s} {'resets':>6s} {'py calls':>8s}  note")
     print(head)
     print("-" * len(head))
     for r in results:
         print(f"{r.section:9s} {r.name:20s} {r.mode:11s} {r.B:5d} {r.N:3d} {fmt(r.env_steps_per_s, 12)} "
               f"{fmt(r.agent_steps_per_s, 14)} {fmt(r.ms_per_call, 9, 3)} {fmt(r.cpu_env_steps_per_s, 12)} "
               f"{fmt(r.spread[0], 11)}..{fmt(r.spread[1], 10)} {fmt(r.peak_mib, 9, 1)} {fmt(r.rss_mib, 8, 1)} "
-              f"{fmt(r.reset_ms, 9, 2)} {r.resets:6d}  {r.note}")
+              f"{fmt(r.reset_ms, 9, 2)} {r.resets:6d} {r.python_calls:8d}  {r.note}")
 
 
 def find(results: list[Result], name: str, mode: str, B: int | None = None) -> Result | None:

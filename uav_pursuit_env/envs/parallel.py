@@ -32,9 +32,12 @@ def stack_actions(actions: dict[str, Any], agents: list[str], dim: int) -> np.nd
     Real NumPy ``(dim,)`` arrays take one vectorised check; anything else, or a non-finite batch,
     goes through :func:`check_agent_action` agent by agent."""
     arrays = [actions[a] for a in agents]
-    if all(type(x) is np.ndarray and x.shape == (dim,) and x.dtype.kind in "fiu" for x in arrays):
+    for x in arrays:
+        if type(x) is not np.ndarray or x.shape != (dim,) or x.dtype.kind not in "fiu":
+            break
+    else:
         batch = np.array(arrays, dtype=np.float64)
-        if np.isfinite(batch).all():
+        if np.isfinite(np.add.reduce(batch, axis=None)):  # non-finite if any entry is (or on overflow: checked below)
             return batch
     return np.stack([check_agent_action(x, a, dim) for a, x in zip(agents, arrays)])
 
@@ -178,9 +181,9 @@ class PursuitParallelEnv(ParallelEnv):
             raise RuntimeError("step() called on an episode that has ended (or never started): call reset() first")
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict mapping agent names to actions, got {type(actions).__name__}")
-        missing = [a for a in self.agents if a not in actions]
-        extra = [a for a in actions if a not in self._index or a not in self.agents]
-        if missing or extra:
+        if actions.keys() != set(self.agents):
+            missing = [a for a in self.agents if a not in actions]
+            extra = [a for a in actions if a not in self.agents]
             raise ValueError(f"actions must have exactly one entry per live agent {self.agents}; "
                              f"missing {missing}, unexpected {extra}")
         batch = stack_actions(actions, self.chasers, self.world.action_dim)

@@ -90,6 +90,13 @@ ACCEL_SCALE = 5.0
 OBS_BOUND = 1000.0
 
 
+def clip_observations(out: np.ndarray) -> np.ndarray:
+    """``out`` clipped to +-:data:`OBS_BOUND` in place (NaN stays NaN), as ``np.clip`` does, in
+    two ufunc calls rather than ``np.clip``'s Python layers: it runs on every step."""
+    np.minimum(out, OBS_BOUND, out=out)
+    return np.maximum(out, -OBS_BOUND, out=out)
+
+
 @dataclass(frozen=True)
 class Field:
     """One entry group of an observation block: ``width`` entries, each the physical value divided

@@ -742,9 +742,9 @@ class SensorSuite:
         """Move the colored-noise states of episodes ``idx`` one period on (white noise has none)."""
         if len(idx) == 0:
             return
-        if self.seeker_unit.noise.state_dim:
+        if self.seeker_noise.shape[-1]:  # a noise state to move on (colored noise)
             self.seeker_noise[idx] = self.seeker_unit.advance_noise(rng, self.seeker_noise[idx])
-        if self.gps_unit.noise.state_dim:
+        if self.gps_noise.shape[-1]:
             self.gps_noise[idx] = self.gps_unit.advance_noise(rng, self.gps_noise[idx])
 
     def measure(self, idx: np.ndarray, rng: Draws, target: np.ndarray, chasers: np.ndarray) -> None:

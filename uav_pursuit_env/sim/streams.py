@@ -184,7 +184,7 @@ class EpisodeDraws:
             raise ValueError(f"size must lead with the number of episodes drawn for ({m}), got {shape!r}")
         per_row = math.prod(shape[1:])
         out = np.empty((m, per_row))
-        draw(*self.counters(), self.offset, kind.value, out)
+        draw(*self.counters(), self.offset, int(kind), out)
         blocks = (per_row + 1) // 2
         self.offset += blocks
         self.owner.drawn += m * blocks

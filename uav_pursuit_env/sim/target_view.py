@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .observations import OBS_BOUND, OWN_FIELDS, POSITION_SCALE, SPEED_SCALE, Block, Field
+from .observations import OWN_FIELDS, POSITION_SCALE, SPEED_SCALE, Block, Field, clip_observations
 from .state import CHI, GAMMA, V, velocity, wrap_angle
 from .streams import Draws
 
@@ -109,4 +109,4 @@ def observe_chasers(layout: TargetLayout, target: np.ndarray, chasers: np.ndarra
     slots[..., c["azimuth"]] = c.encode(reading[..., 1:2], "azimuth") * m
     slots[..., c["elevation"]] = c.encode(reading[..., 2:3], "elevation") * m
     slots[..., c["rel_velocity"]] = c.encode(velocity(chasers) - v_target[:, None], "rel_velocity") * m
-    return np.clip(np.concatenate((own, slots.reshape(B, N * c.width)), axis=1), -OBS_BOUND, OBS_BOUND)
+    return clip_observations(np.concatenate((own, slots.reshape(B, N * c.width)), axis=1))

@@ -366,10 +366,8 @@ class TopologySchedule:
         # a fixed topology, as at() returns it for all B episodes (read-only views)
         self._fixed = (np.broadcast_to(self.adjacency[0], (batch, n, n)), np.broadcast_to(self.pinning[0], (batch, n)))
         self._fixed_index = np.zeros(batch, dtype=np.int64)
-
-    @property
-    def switching(self) -> bool:
-        return len(self._switch_times) > 1
+        #: Whether the graph ever switches (a fixed one is looked up without the clock).
+        self.switching = len(self._switch_times) > 1
 
     def index(self, t: np.ndarray) -> np.ndarray:
         """Index ``(B,)`` into the tables of the topology in force at times ``t`` ``(B,)``."""

@@ -37,7 +37,7 @@ from ..sim.actions import COMMAND_DIM, check_actions, clip_actions, commands
 from ..sim.dynamics import NO_NOISE, NO_NORMALS, Model, VehicleModel, vehicle_step
 from ..sim.formation import FormationFrame, heading_offsets
 from ..sim.links import PACKET_MESSAGE_START, PACKET_POSITION, PACKET_VELOCITY, LinkChannel
-from ..sim.observations import OBS_BOUND, ObservationLayout, nearest_slots, observe, others_index
+from ..sim.observations import ObservationLayout, clip_observations, nearest_slots, observe, others_index
 from ..sim.rewards import rewards
 from ..sim.sensor_faults import SensorFaultProcess
 from ..sim.sensors import SensorSuite
@@ -135,6 +135,10 @@ class PursuitWorld:
         # the reward's reference points relative to the target: the formation slots, or the target
         self._formation = offsets.copy() if sc.reward.reference == "slot" else np.zeros((N, 3))
         self._slot_offsets = np.ascontiguousarray(np.broadcast_to(self._formation, (B, N, 3)))
+        lay = self.layout
+        #: The observation's width and where the observe kernel writes its blocks, looked up once.
+        self._observe_columns = (lay.size, lay.target_start, lay.neighbor_start(0), lay.neighbor_dim)
+        self._vehicle_params = (sc.chaser.kernel_params, sc.target.kernel_params)
         # episode state
         self.steps = np.zeros(B, dtype=np.int64)
         self.target = np.zeros((B, STATE_DIM))
@@ -162,6 +166,7 @@ class PursuitWorld:
         """The sensors, faults, links, filters and process noise the scenario configures."""
         sc, B, N = self.scenario, self.batch_size, self.n
         self.sensing = sc.obs_mode.takes_readings
+        self._observes_readings = sc.obs_mode.observes_readings
         seeker = sc.make_seeker()
         self.sensors = SensorSuite(seeker, sc.make_gps(), B, N)
         link_faults, sensor_faults = sc.link_faults, sc.sensor_faults
@@ -313,7 +318,7 @@ class PursuitWorld:
         commands(applied, course_before, self._command_params, command, saturated, command_saturated)
         live = ~self.done
         self._advance_truth(saturated, applied, live)
-        live_idx = np.flatnonzero(live)
+        live_idx = live.nonzero()[0]
         if self.sensing:
             self.sensors.advance(live_idx, self._draws(live_idx, Stream.SENSOR_NOISE))
             self.sensors.measure(live_idx, self._draws(live_idx, Stream.SENSOR_READING), self.target[live_idx],
@@ -348,9 +353,10 @@ class PursuitWorld:
             draws = self._draws(self._every_episode, Stream.PROCESS_NOISE)
             target_normals = draws.standard_normal((B, 1, 3))
             chaser_normals = draws.standard_normal((B, N, 3))
-        vehicle_step(self.chasers, saturated, sc.chaser.kernel_params, sc.dt, live, chaser_std, chaser_normals)
+        chaser_params, target_params = self._vehicle_params
+        vehicle_step(self.chasers, saturated, chaser_params, sc.dt, live, chaser_std, chaser_normals)
         vehicle_step(self.target.reshape(B, 1, STATE_DIM), target_command.reshape(B, 1, 3),
-                     sc.target.kernel_params, sc.dt, live, target_std, target_normals)
+                     target_params, sc.dt, live, target_std, target_normals)
         if sc.message_dim:
             np.copyto(self.messages, applied[..., COMMAND_DIM:], where=live[:, None, None])
         np.copyto(self.last_action, applied, where=live[:, None, None])
@@ -358,8 +364,11 @@ class PursuitWorld:
 
     def _target_command(self) -> np.ndarray:
         """The target's command ``(B, 3)`` now (C-contiguous float64)."""
-        command = self.scenario.target_program.command(self.program_state, self.time, self.target, self.chasers)
-        return np.array(np.broadcast_to(command, (self.batch_size, 3)), dtype=float, order="C")
+        command = np.asarray(self.scenario.target_program.command(self.program_state, self.time, self.target,
+                                                                  self.chasers), dtype=float)
+        if command.shape != (self.batch_size, 3):
+            command = np.broadcast_to(command, (self.batch_size, 3))
+        return np.array(command, order="C")  # the world's own copy
 
     def target_acceleration(self) -> np.ndarray:
         """True target acceleration ``(B, 3)`` under the current input."""
@@ -497,34 +506,34 @@ class PursuitWorld:
     # ------------------------------------------------------------------------------------------
     def navigation(self) -> np.ndarray:
         """Each agent's own navigation state (B, N, 6) as the observation mode exposes it."""
-        mode = self.scenario.obs_mode
-        if mode.runs_filters:
+        if self.filters is not None:  # estimate mode
             return self.filters.own_state
-        if mode.takes_readings:
+        if self.sensing:
             return self.sensors.gps
         return self.chasers
 
     def observe(self) -> np.ndarray:
         """Observations ``(B, N, D)`` of every agent, built from what each agent may know."""
         sc, lay = self.scenario, self.layout
-        out = np.zeros((self.batch_size, self.n, lay.size))
+        size, target_start, neighbor_start, neighbor_dim = self._observe_columns
+        out = np.zeros((self.batch_size, self.n, size))
         nav = np.ascontiguousarray(self.navigation())
-        readings, truth = sc.obs_mode.observes_readings, not sc.obs_mode.takes_readings
+        readings, truth = self._observes_readings, not self.sensing
         # own block, fault-free neighbour slots and the measurement- and truth-mode target blocks
         self.observed_slots = self.neighbour_slots(nav)
         observe(nav, self._scaled_offsets, self._rel_offsets, self.observed_slots, self.steps / sc.max_steps,
                 self.topology.index(self.time), self.topology.adjacency, self.topology.pinning, self.messages,
                 self.links is None, self.sensors.seeker if readings else _NO_READINGS,
                 self.target if truth else _NO_TARGET, self._target_command() if truth else _NO_COMMAND,
-                sc.target.kernel_params, lay.target_start, lay.neighbor_start(0), lay.neighbor_dim, out)
+                self._vehicle_params[1], target_start, neighbor_start, neighbor_dim, out)
         faults = self.sensor_faults
         if faults is not None:
             out[..., lay.gps_valid_index] = faults.gps_valid
-        if sc.obs_mode.runs_filters or faults is not None:
+        if self.filters is not None or faults is not None:
             self._observe_target(nav, out)
         if self.n > 1 and self.links is not None:
             self._observe_links(nav, out)
-        np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
+        clip_observations(out)
         self.observation = out
         return out
 
@@ -605,7 +614,7 @@ class PursuitWorld:
         out[:, S["time"]] = (self.steps / self.scenario.max_steps)[:, None]
         out[:, S["adjacency"]] = A.reshape(B, -1)
         out[:, S["pinning"]] = b
-        return np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
+        return clip_observations(out)
 
     @property
     def state_dim(self) -> int:

@@ -173,8 +173,8 @@ class EpisodeDraws:
             words = np.empty((len(self.idx), 3), dtype=np.uint32)
             words[:, 0] = int(self.stream)
             words[:, 1] = self.steps
-            words[:, 2] = self.owner.episode[self.idx]
-            self._counters = np.ascontiguousarray(self.owner.keys[self.idx]), words
+            words[:, 2] = self.owner.episode.take(self.idx)
+            self._counters = self.owner.keys.take(self.idx, axis=0), words  # take: a new C-ordered array
         return self._counters
 
     def _fill(self, size: tuple[int, ...] | int, kind: Kind) -> np.ndarray:

@@ -2,7 +2,7 @@
 
 A count, not a time (timing belongs to ``benchmarks/throughput.py``): the number of Python functions
 one ``step`` enters, by ``sys.setprofile``, is the same on every machine. The budgets sit a little
-above today's counts (truth 46, measurement 79, of which NumPy's own Python wrappers are 3 and 5), so
+above today's counts (truth 47, measurement 80, of which NumPy's own Python wrappers are 4 and 6), so
 a change that puts Python work back on the per-step path fails here and says how much.
 """
 

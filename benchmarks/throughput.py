@@ -98,7 +98,7 @@ class Result:
     reset_ms: float = float("nan")
     resets: int = 0
     timed_calls: int = 0
-    python_calls: int = 0  # Python functions one call enters (sys.setprofile "call" events)
+    python_calls: int | None = None  # Python functions one call enters (python_calls); None: not counted
     note: str = ""
 
 
@@ -129,19 +129,27 @@ def _rss_mib() -> float:
 
 
 def python_calls(step: Callable[[], None]) -> int:
-    """How many Python functions one ``step()`` enters, itself not counted: the interpreter overhead
-    a call pays before and between its compiled kernels (NumPy's Python-level wrappers count too)."""
+    """How many Python functions the Python function ``step()`` enters, itself not counted: the
+    interpreter overhead a call pays before and between its compiled kernels. NumPy's Python-level
+    wrappers count; so does each numba kernel call, which numba's dispatcher reports to a profiler
+    as one. The garbage collector is held off meanwhile (its finalisers would count), and a
+    profiler already set is restored."""
     calls = 0
 
     def count(frame, event, arg):
         nonlocal calls
         calls += event == "call"
 
+    gc.collect()
+    collecting, previous = gc.isenabled(), sys.getprofile()
+    gc.disable()
     sys.setprofile(count)
     try:
         step()
     finally:
-        sys.setprofile(None)
+        sys.setprofile(previous)
+        if collecting:
+            gc.enable()
     return calls - 1
 
 
@@ -503,7 +511,7 @@ def print_table(results: list[Result]) -> None:
         print(f"{r.section:9s} {r.name:20s} {r.mode:11s} {r.B:5d} {r.N:3d} {fmt(r.env_steps_per_s, 12)} "
               f"{fmt(r.agent_steps_per_s, 14)} {fmt(r.ms_per_call, 9, 3)} {fmt(r.cpu_env_steps_per_s, 12)} "
               f"{fmt(r.spread[0], 11)}..{fmt(r.spread[1], 10)} {fmt(r.peak_mib, 9, 1)} {fmt(r.rss_mib, 8, 1)} "
-              f"{fmt(r.reset_ms, 9, 2)} {r.resets:6d} {r.python_calls:8d}  {r.note}")
+              f"{fmt(r.reset_ms, 9, 2)} {r.resets:6d} {'-' if r.python_calls is None else r.python_calls:>8}  {r.note}")
 
 
 def find(results: list[Result], name: str, mode: str, B: int | None = None) -> Result | None:

@@ -242,6 +242,16 @@ def test_out_of_range_actions_are_clipped_and_flagged():
     assert info["chaser_0"]["action_clipped"] and not info["chaser_1"]["action_clipped"]
 
 
+def test_huge_finite_actions_are_clipped_without_a_warning():
+    env = uav_pursuit_env.parallel_env()
+    A = env.action_space("chaser_0").shape[0]
+    env.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # e.g. an overflow in checking them
+        _, _, _, _, info = env.step({a: np.full(A, 1e308) for a in env.agents})
+    assert all(i["action_clipped"] for i in info.values())
+
+
 def test_step_after_episode_end_raises():
     env = uav_pursuit_env.parallel_env(max_steps=3)
     A = env.action_space("chaser_0").shape[0]

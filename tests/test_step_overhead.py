@@ -1,18 +1,26 @@
 """The ParallelEnv's step at B = 1 stays a few dozen Python calls around its compiled kernels.
 
 A count, not a time (timing belongs to ``benchmarks/throughput.py``): the number of Python functions
-one ``step`` enters, by ``sys.setprofile``, is the same on every machine. The budgets sit a little
-above today's counts (truth 47, measurement 80, of which NumPy's own Python wrappers are 4 and 6), so
-a change that puts Python work back on the per-step path fails here and says how much.
+one ``step`` enters, by ``sys.setprofile``, does not depend on the machine or its load (it may on
+the Python version: 3.12 inlines comprehensions). The budgets sit a little above the counts on
+Python 3.11 (truth 47, measurement 80, of which NumPy's own Python wrappers are 3 and 5), so a
+change that puts Python work back on the per-step path fails here and says how much.
 """
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from benchmarks.throughput import python_calls
-from uav_pursuit_env import parallel_env
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # benchmarks/ lives at the repository root, not in the wheel
+    sys.path.insert(0, str(ROOT))
+
+from benchmarks.throughput import python_calls  # noqa: E402
+from uav_pursuit_env import parallel_env  # noqa: E402
 
 BUDGETS = {"truth": 50, "measurement": 85}
 
@@ -36,3 +44,18 @@ def test_the_count_sees_every_python_function_a_call_enters():
 
     assert python_calls(two_leaves) == 2  # its two leaves; the function called is not counted
     assert python_calls(lambda: two_leaves()) == 3
+
+
+def test_the_count_leaves_a_profiler_and_the_collector_as_it_found_them():
+    import gc
+
+    def outer(frame, event, arg):
+        return None
+
+    sys.setprofile(outer)
+    try:
+        python_calls(lambda: None)
+        assert sys.getprofile() is outer
+    finally:
+        sys.setprofile(None)
+    assert gc.isenabled()

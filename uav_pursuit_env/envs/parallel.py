@@ -30,14 +30,14 @@ def stack_actions(actions: dict[str, Any], agents: list[str], dim: int) -> np.nd
     """The agents' actions as one float64 ``(len(agents), dim)`` array, validated once.
 
     Real NumPy ``(dim,)`` arrays take one vectorised check; anything else, or a non-finite batch,
-    goes through :func:`check_agent_action` agent by agent."""
+    goes through :func:`check_agent_action` agent by agent (whose error names the agent)."""
     arrays = [actions[a] for a in agents]
     for x in arrays:
         if type(x) is not np.ndarray or x.shape != (dim,) or x.dtype.kind not in "fiu":
             break
     else:
         batch = np.array(arrays, dtype=np.float64)
-        if np.isfinite(np.add.reduce(batch, axis=None)):  # non-finite if any entry is (or on overflow: checked below)
+        if np.logical_and.reduce(np.isfinite(batch), axis=None):  # ndarray.all() without its Python layer
             return batch
     return np.stack([check_agent_action(x, a, dim) for a, x in zip(agents, arrays)])
 

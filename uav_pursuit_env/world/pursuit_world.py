@@ -138,7 +138,7 @@ class PursuitWorld:
         lay = self.layout
         #: The observation's width and where the observe kernel writes its blocks, looked up once.
         self._observe_columns = (lay.size, lay.target_start, lay.neighbor_start(0), lay.neighbor_dim)
-        self._vehicle_params = (sc.chaser.kernel_params, sc.target.kernel_params)
+        self._chaser_params, self._target_params = sc.chaser.kernel_params, sc.target.kernel_params
         # episode state
         self.steps = np.zeros(B, dtype=np.int64)
         self.target = np.zeros((B, STATE_DIM))
@@ -353,10 +353,9 @@ class PursuitWorld:
             draws = self._draws(self._every_episode, Stream.PROCESS_NOISE)
             target_normals = draws.standard_normal((B, 1, 3))
             chaser_normals = draws.standard_normal((B, N, 3))
-        chaser_params, target_params = self._vehicle_params
-        vehicle_step(self.chasers, saturated, chaser_params, sc.dt, live, chaser_std, chaser_normals)
+        vehicle_step(self.chasers, saturated, self._chaser_params, sc.dt, live, chaser_std, chaser_normals)
         vehicle_step(self.target.reshape(B, 1, STATE_DIM), target_command.reshape(B, 1, 3),
-                     target_params, sc.dt, live, target_std, target_normals)
+                     self._target_params, sc.dt, live, target_std, target_normals)
         if sc.message_dim:
             np.copyto(self.messages, applied[..., COMMAND_DIM:], where=live[:, None, None])
         np.copyto(self.last_action, applied, where=live[:, None, None])
@@ -525,7 +524,7 @@ class PursuitWorld:
                 self.topology.index(self.time), self.topology.adjacency, self.topology.pinning, self.messages,
                 self.links is None, self.sensors.seeker if readings else _NO_READINGS,
                 self.target if truth else _NO_TARGET, self._target_command() if truth else _NO_COMMAND,
-                self._vehicle_params[1], target_start, neighbor_start, neighbor_dim, out)
+                self._target_params, target_start, neighbor_start, neighbor_dim, out)
         faults = self.sensor_faults
         if faults is not None:
             out[..., lay.gps_valid_index] = faults.gps_valid
@@ -552,12 +551,12 @@ class PursuitWorld:
     def _observe_target(self, nav: np.ndarray, out: np.ndarray) -> None:
         """The target block of the estimate mode (and its ``measured`` flag under sensor faults), and
         the estimate-mode own 1-sigma: what the kernel leaves to NumPy."""
-        sc, lay = self.scenario, self.layout
+        lay = self.layout
         T = lay.target
         _, b = self.topology_at(self.time)
         pinned = b > 0  # (B, N)
         tgt = out[..., lay.target_start : lay.target_start + lay.target_dim]
-        if sc.obs_mode.runs_filters:
+        if self.filters is not None:  # estimate mode
             f = self.filters
             pinned = f.target_started  # every chaser that holds a target estimate (measured or fused)
             t_pos, t_vel, t_acc = f.target_kinematics(self.time)

@@ -29,6 +29,11 @@ reported. Episodes that end are reset inside the timed loop (ParallelEnv / mpe2:
 Memory: ``peak MiB`` is the tracemalloc peak (Python and NumPy allocations, *not* torch tensors)
 over construction + reset + the warm-up steps; ``RSS MiB`` is the growth of the process's
 resident set over the same span (Linux /proc; rough, the allocator keeps freed pages).
+
+With the ``batched`` section the run ends with the estimate-mode tracker's arithmetic floor: its
+flops per chaser-step, counted analytically (:mod:`benchmarks.tracker_flops`), the rate the B = 1024
+world step does them at per CPU-second, and that rate's share of one core's DGEMM rate, measured in
+the same run.
 """
 
 from __future__ import annotations
@@ -53,10 +58,13 @@ from typing import Any, Callable
 import numba
 import numpy as np
 
-import uav_pursuit_env
-from uav_pursuit_env.envs.parallel import parallel_env
-from uav_pursuit_env.scenarios import make_scenario
-from uav_pursuit_env.world import PursuitWorld
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # the sibling scripts
+
+import uav_pursuit_env  # noqa: E402
+from benchmarks.tracker_flops import tracker_flops  # noqa: E402
+from uav_pursuit_env.envs.parallel import parallel_env  # noqa: E402
+from uav_pursuit_env.scenarios import make_scenario  # noqa: E402
+from uav_pursuit_env.world import PursuitWorld  # noqa: E402
 
 SCENARIO = "cooperative"
 POOL = 16  # pre-drawn action sets cycled through
@@ -463,6 +471,54 @@ def print_cold_start(cs: dict[str, Any]) -> None:
                   f"({cs[key + '_probe_s']:.1f} s in the probe), compile notices {cs[key + '_notices']}{verdict}")
 
 
+#: One core's double-precision matrix-multiply rate: NumPy's BLAS in a fresh process held to one
+#: thread, best of five 1024 x 1024 products (GFLOP/s printed).
+_DGEMM_PROBE = """
+import time
+import numpy as np
+a = np.random.default_rng(0).random((1024, 1024))
+b = a @ a
+times = []
+for _ in range(5):
+    t = time.perf_counter()
+    a @ b
+    times.append(time.perf_counter() - t)
+print(2 * 1024**3 / min(times) / 1e9)
+"""
+
+
+def one_core_gflops() -> float:
+    """One core's DGEMM rate (GFLOP/s): the arithmetic peak a core reaches in practice."""
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    proc = subprocess.run([sys.executable, "-c", _DGEMM_PROBE], env=env, capture_output=True, text=True, check=True)
+    return float(proc.stdout)
+
+
+def tracker_floor(results: list[Result]) -> dict[str, Any] | None:
+    """The estimate-mode tracker's analytic flops per chaser-step (:mod:`benchmarks.tracker_flops`)
+    and what the B = 1024 world step makes of them: flops per second of its CPU time (all threads,
+    the whole step's time charged to the tracker's flops alone) against one core's DGEMM rate."""
+    step = find(results, "uav PursuitWorld", "estimate", 1024)
+    if step is None:
+        return None
+    world = PursuitWorld(make_scenario(SCENARIO, obs_mode="estimate"), batch_size=1)
+    world.seed(0)
+    world.reset()
+    count = tracker_flops(world)
+    achieved = count.per_chaser_step * step.cpu_env_steps_per_s * step.N / 1e9
+    peak = one_core_gflops()
+    return {**count.as_dict(), "gflops_per_cpu_second": achieved, "core_gflops": peak, "fraction_of_core": achieved / peak}
+
+
+def print_tracker_floor(floor: dict[str, Any]) -> None:
+    print(f"\nThe tracker's arithmetic floor (estimate, PursuitWorld B = 1024): {floor['per_chaser_step'] / 1e3:.1f} kflop "
+          f"per chaser-step, analytic (predict {floor['predict'] / 1e3:.1f}k; update {floor['update'] / 1e3:.1f}k on "
+          f"{floor['measuring']:.2f} of the chasers; fusion {floor['fusion'] / 1e3:.1f}k per heard estimate, "
+          f"{floor['heard']:.2f} a chaser);\n  the step does {floor['gflops_per_cpu_second']:.2f} GFLOP of it per CPU-second, "
+          f"{100 * floor['fraction_of_core']:.1f} % of one core's DGEMM rate ({floor['core_gflops']:.1f} GFLOP/s, "
+          f"measured now)")
+
+
 def slope(x: list[float], y: list[float]) -> float:
     """Least-squares slope of log y against log x."""
     return float(np.polyfit(np.log(x), np.log(y), 1)[0])
@@ -659,6 +715,9 @@ def main(argv: list[str] | None = None) -> int:
     print_table(results)
     rat = ratios(results)
     print_ratios(rat)
+    floor = tracker_floor(results)
+    if floor is not None:
+        print_tracker_floor(floor)
     if sc is not None:
         print_scaling(sc)
     if cs is not None:
@@ -670,7 +729,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"meta": meta, "results": [asdict(r) for r in results], "ratios": rat, "scaling": sc,
-                       "cold_start": cs, "targets": TARGETS}, f, indent=2)
+                       "cold_start": cs, "tracker_floor": floor, "targets": TARGETS}, f, indent=2)
         print(f"wrote {args.json}")
     return 0
 

@@ -748,24 +748,28 @@ class SensorSuite:
             self.gps_noise[idx] = self.gps_unit.advance_noise(rng, self.gps_noise[idx])
 
     def measure(self, idx: np.ndarray, rng: Draws, target: np.ndarray, chasers: np.ndarray) -> None:
-        """Readings of episodes ``idx`` of the true ``target`` ``(m, 6)`` and ``chasers`` ``(m, N, 6)``
-        with the current noise states (Eqs. 2.8-2.10); range-dependent seeker noise (Eqs.
-        3.37-3.38) takes its variance at the true range."""
+        """Readings of episodes ``idx`` (sorted and unique, as ``np.flatnonzero`` gives them) of the
+        true ``target`` ``(m, 6)`` and ``chasers`` ``(m, N, 6)`` with the current noise states (Eqs.
+        2.8-2.10); range-dependent seeker noise (Eqs. 3.37-3.38) takes its variance at the true range.
+        Where ``idx`` is every episode the readings are written in place, with no gather or scatter."""
         m = len(idx)
         if m == 0:
             return
+        every = m == self.gps.shape[0]
         seeker = self.seeker_unit
-        gps_values, gps_scale = self.gps_unit.noise.draw_scaled(rng, self.gps_noise[idx])
+        gps_values, gps_scale = self.gps_unit.noise.draw_scaled(rng, self.gps_noise if every else self.gps_noise[idx])
         geometry = np.empty((m, self.n, 4))
         seeker_geometry(target, chasers, seeker.site, seeker.mode is SeekerMode.ONBOARD, geometry)
         true_range = geometry[..., 0]
-        seeker_values, seeker_scale = seeker.noise.draw_scaled(rng, self.seeker_noise[idx], range=true_range)
-        gps, readings = np.empty_like(chasers), np.empty((m, self.n, 3))
+        seeker_values, seeker_scale = seeker.noise.draw_scaled(rng, self.seeker_noise if every else self.seeker_noise[idx],
+                                                               range=true_range)
+        gps, readings = (self.gps, self.seeker) if every else (np.empty_like(chasers), np.empty((m, self.n, 3)))
         measure(chasers, np.ascontiguousarray(gps_values), gps_scale, np.ascontiguousarray(true_range),
                 np.arctan2(geometry[..., 1], geometry[..., 2]), np.arcsin(geometry[..., 3]),
                 np.ascontiguousarray(seeker_values), seeker_scale, gps, readings)
-        self.gps[idx] = gps
-        self.seeker[idx] = readings
+        if not every:
+            self.gps[idx] = gps
+            self.seeker[idx] = readings
 
 
 # -- kernels: the readings of a batch ---------------------------------------------------------

@@ -321,8 +321,10 @@ class PursuitWorld:
         live_idx = live.nonzero()[0]
         if self.sensing:
             self.sensors.advance(live_idx, self._draws(live_idx, Stream.SENSOR_NOISE))
-            self.sensors.measure(live_idx, self._draws(live_idx, Stream.SENSOR_READING), self.target[live_idx],
-                                 self.chasers[live_idx])
+            every = len(live_idx) == B  # every episode live: the truth as it is, no gather
+            self.sensors.measure(live_idx, self._draws(live_idx, Stream.SENSOR_READING),
+                                 self.target if every else self.target[live_idx],
+                                 self.chasers if every else self.chasers[live_idx])
         if self.sensor_faults is not None:
             self._apply_sensor_faults(live_idx)
         if self.filters is not None:

@@ -3,7 +3,7 @@
 A count, not a time (timing belongs to ``benchmarks/throughput.py``): the number of Python functions
 one ``step`` enters, by ``sys.setprofile``, does not depend on the machine or its load (it may on
 the Python version: 3.12 inlines comprehensions). The budgets sit a little above the counts on
-Python 3.11 (truth 47, measurement 80, of which NumPy's own Python wrappers are 3 and 5), so a
+Python 3.11 (truth 47, measurement 79, of which NumPy's own Python wrappers are 3 and 4), so a
 change that puts Python work back on the per-step path fails here and says how much.
 """
 

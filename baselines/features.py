@@ -53,11 +53,6 @@ class SlotSets:
         width = sum(part.shape[-1] for part in slots) if slots else 0
         return cls(sum(part.shape[-1] for part in head), layout.n_neighbors, width)
 
-    @property
-    def link_bits(self) -> np.ndarray:
-        """Indices of the slots' link bits within the features."""
-        return self.head + self.width * np.arange(self.slots)
-
 
 def egocentric_features(obs: np.ndarray, layout: ObservationLayout) -> np.ndarray:
     """The network input of ``features="egocentric"`` policies: ``(..., D) -> (..., F)``.

@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from .features import SlotSets
+
 #: Bound of a normalised input.
 CLIP = 10.0
 #: Added to the variance before its square root.
@@ -48,14 +50,15 @@ class Statistics:
         return np.clip((x - self.mean) / np.sqrt(self.var + self.epsilon), -self.clip, self.clip)
 
 
-def pool_slot_statistics(mean: np.ndarray, var: np.ndarray, head: int, slots: int, width: int) -> None:
+def pool_slot_statistics(mean: np.ndarray, var: np.ndarray, sets: SlotSets) -> None:
     """Tie, in place, the running statistics of the neighbour slots of ``features="sets"`` inputs
-    (``head`` entries, then ``slots`` groups of ``width``; :class:`~baselines.features.SlotSets`):
+    (``sets.head`` entries, then ``sets.slots`` groups of ``sets.width``):
     every slot gets the statistics of all slots pooled -- the mean of their means, and the mean of
     their variances plus the variance of their means (a mixture of equal-count groups) -- so that
     the slots stay interchangeable and a slot that was empty in training is normalised as a filled
     one is. Each group's first entry, its link bit, keeps mean 0 and variance 1 (it passes
     unnormalised: the network reads from it which slots are filled)."""
+    head, slots, width = sets.head, sets.slots, sets.width
     if slots == 0:
         return
     m = mean[head : head + slots * width].reshape(slots, width)

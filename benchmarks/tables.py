@@ -745,7 +745,7 @@ def measure_team_size(args: argparse.Namespace, out: Path) -> dict[str, str]:
     """Train ``PPO --features sets`` on the swarm task at each of :data:`TEAM_TRAINED` x seed (or take
     ``--from`` run directories), then fly every model and the references at each of :data:`TEAM_FLOWN`."""
     episodes = QUICK_EPISODES if args.quick else HELDOUT_EPISODES
-    logdirs = list(args.sources)
+    logdirs = [logdir for *_, logdir in earlier_runs(args.sources)]
     if not logdirs:
         for size in TEAM_TRAINED:
             for seed in args.seeds:
@@ -753,16 +753,17 @@ def measure_team_size(args: argparse.Namespace, out: Path) -> dict[str, str]:
                 run(training_command("ppo", shlex.join([*TEAM_TRAINING, "--n-chasers", str(size)]), seed,
                                      logdirs[-1], args.quick))
     (out / "evaluated").mkdir(parents=True)
+    trained = [(logdir, final_model(logdir, "ppo"), _trained_team(logdir)) for logdir in logdirs]
     references: dict[int, dict[str, Any]] = {}
     models: dict[tuple[str, int], dict[int, list[Any]]] = {}
     for n in TEAM_FLOWN:
         task = ("--scenario", "swarm", "--n-chasers", str(n))
         found = _evaluate(list(REFERENCES), TEST_SEED, episodes, out / "evaluated" / f"references-n{n}.json", task)
         references[n] = {e["name"]: e["summary"] for e in found}
-        for index, logdir in enumerate(logdirs):
+        for index, (logdir, model, team) in enumerate(trained):
             path = out / "evaluated" / f"{index:02d}-{logdir.name}-n{n}.json"
-            summary = _evaluate([str(final_model(logdir, "ppo"))], TEST_SEED, episodes, path, task)[0]["summary"]
-            models.setdefault(_trained_team(logdir), {}).setdefault(n, []).append(summary)
+            summary = _evaluate([str(model)], TEST_SEED, episodes, path, task)[0]["summary"]
+            models.setdefault(team, {}).setdefault(n, []).append(summary)
     return {"team-size": render_team_size(references, models, episodes)}
 
 

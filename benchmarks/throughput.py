@@ -507,7 +507,7 @@ def tracker_floor(results: list[Result]) -> dict[str, Any] | None:
     count = tracker_flops(world)
     achieved = count.per_chaser_step * step.cpu_env_steps_per_s * step.N / 1e9
     peak = one_core_gflops()
-    return {**count.as_dict(), "gflops_per_cpu_second": achieved, "core_gflops": peak, "fraction_of_core": achieved / peak}
+    return {**asdict(count), "gflops_per_cpu_second": achieved, "core_gflops": peak, "fraction_of_core": achieved / peak}
 
 
 def print_tracker_floor(floor: dict[str, Any]) -> None:

@@ -104,9 +104,6 @@ class TrackerFlops:
     heard: float  # estimates a chaser fuses per period, on average
     per_chaser_step: float
 
-    def as_dict(self) -> dict[str, Any]:
-        return dict(self.__dict__)
-
 
 def tracker_flops(world: Any) -> TrackerFlops:
     """The count for an estimate-mode :class:`~uav_pursuit_env.world.pursuit_world.PursuitWorld`, from its

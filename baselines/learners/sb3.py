@@ -195,11 +195,11 @@ class PooledSlotStatistics(RunningMeanStd):
     def __init__(self, shape: tuple[int, ...], sets: SlotSets) -> None:
         super().__init__(shape=shape)
         self.sets = sets
-        pool_slot_statistics(self.mean, self.var, sets.head, sets.slots, sets.width)
+        pool_slot_statistics(self.mean, self.var, sets)
 
     def update(self, arr: np.ndarray) -> None:
         super().update(arr)
-        pool_slot_statistics(self.mean, self.var, self.sets.head, self.sets.slots, self.sets.width)
+        pool_slot_statistics(self.mean, self.var, self.sets)
 
 
 class NeighbourSetExtractor(BaseFeaturesExtractor):

@@ -4,7 +4,7 @@
 their observation -- a target agent's policy (the pursuit-evasion game) :func:`target_features`
 of its own -- and ``features="raw"`` ones the observation itself. Nothing here depends on a
 learner's library: the Stable-Baselines3 wrappers, the TorchRL transform and the saved policies'
-:meth:`~baselines.policy_config.PolicyConfig.network_input` all call it.
+:meth:`~baselines.policy_config.PolicyConfig.network_input` all call :func:`network_input`.
 """
 
 from __future__ import annotations
@@ -117,6 +117,22 @@ def _egocentric_parts(obs: np.ndarray, layout: ObservationLayout) -> tuple[list[
     slots = [linked, vectors.reshape(nb.shape[:-1] + (-1,)), implied / POSITION_SCALE, _slog(implied),
              nb[..., N["rel_offset"].stop :]]
     return head, slots
+
+
+def network_input(obs: np.ndarray, features: str, layout: ObservationLayout | TargetLayout) -> np.ndarray:
+    """The env's observations ``(..., D)`` as a policy's network sees them before normalisation.
+
+    ``features="raw"``: the observation itself (float32). Otherwise, for a target agent's
+    observations (``layout`` a :class:`TargetLayout`) :func:`target_features`, its one feature
+    map; for a chaser's, :func:`egocentric_features` or, with ``"sets"``, :func:`set_features`.
+    Every learner's input goes through here: at training (the vector envs' wrappers, the
+    TorchRL transform) and when a saved policy acts (its config's ``network_input``)."""
+    if features == "raw":
+        return np.asarray(obs, dtype=np.float32)
+    obs = np.asarray(obs, dtype=np.float64)
+    if isinstance(layout, TargetLayout):
+        return target_features(obs, layout)
+    return (set_features if features == "sets" else egocentric_features)(obs, layout)
 
 
 def target_features(obs: np.ndarray, layout: TargetLayout) -> np.ndarray:

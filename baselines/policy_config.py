@@ -26,7 +26,7 @@ from uav_pursuit_env.sim.targets import AgentTarget
 from uav_pursuit_env.sim.targets.agent import TARGET_ACTION_DIM
 
 from .checks import choice
-from .features import FEATURES, egocentric_features, set_features, target_features
+from .features import FEATURES, network_input
 
 FORMAT = 2
 #: Scenario fields a saved policy may override (JSON scalars; they define the MDP it was trained on).
@@ -123,15 +123,10 @@ class PolicyConfig:
         return ObservationLayout(**{k: v for k, v in self.layout.items() if k in names})
 
     def network_input(self, obs: np.ndarray) -> np.ndarray:
-        """The env's observations ``(..., D)`` as the network sees them before normalisation."""
-        obs = np.asarray(obs, dtype=np.float64)
-        if self.features == "egocentric" and self.team == "target":
-            return target_features(obs, TargetLayout(int(self.layout["n_chasers"])))
-        if self.features == "egocentric":
-            return egocentric_features(obs, self.observation_layout)
-        if self.features == "sets":
-            return set_features(obs, self.observation_layout)
-        return obs.astype(np.float32)
+        """The env's observations ``(..., D)`` as the network sees them before normalisation
+        (:func:`baselines.features.network_input`)."""
+        layout = TargetLayout(int(self.layout["n_chasers"])) if self.team == "target" else self.observation_layout
+        return network_input(obs, self.features, layout)
 
     def make_scenario(self) -> Scenario:
         return make_scenario(self.scenario, **self.overrides)

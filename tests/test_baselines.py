@@ -184,6 +184,28 @@ def test_egocentric_features_hold_the_true_slot_error_in_the_heading_frame():
     assert feats.shape[-1] == sb3.FeatureObservations(raw, sb3.network_features(world.scenario)).observation_space.shape[0]
 
 
+@pytest.mark.parametrize("scenario, team, features", [
+    ("cooperative", "chasers", "egocentric"), ("cooperative", "chasers", "raw"),
+    ("swarm", "chasers", "sets"), ("pursuit_evasion", "target", "egocentric"), ("pursuit_evasion", "target", "raw")])
+def test_training_and_saved_policies_feed_the_network_alike(scenario, team, features):
+    """The vector envs' feature map (training) and a saved config's network_input (acting) give the
+    same input, bit for bit, for every team and features choice a config accepts."""
+    sc = make_scenario(scenario)
+    world = PursuitWorld(sc, batch_size=2)
+    world.seed(3)
+    world.reset()
+    rng = np.random.default_rng(0)
+    target = rng.uniform(-1, 1, (2, 3)) if world.target_agent else None
+    world.step(rng.uniform(-1, 1, (2, sc.n_chasers, world.action_dim)), target_actions=target)
+    obs = world.observe_target() if team == "target" else world.observe()
+    config = sb3.make_config("ppo", scenario, features=features, team=team)
+    fed = config.network_input(obs)
+    trained = sb3.network_features(sc, team, features)(obs)
+    assert fed.dtype == trained.dtype == np.float32
+    np.testing.assert_array_equal(fed, trained)
+    assert (fed.shape[-1] == obs.shape[-1]) == (features == "raw")
+
+
 # ---------------------------------------------------------------------------------------------
 # learning
 # ---------------------------------------------------------------------------------------------

@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import inspect
 import io
 import json
@@ -92,7 +93,7 @@ from uav_pursuit_env.sim.targets import AgentTarget
 from .. import rundir
 from ..checks import choice
 from ..devices import torch_device
-from ..features import FEATURES, SlotSets, egocentric_features, set_features, target_features
+from ..features import FEATURES, SlotSets, network_input
 from ..networks import NeighbourSet
 from ..normalisation import CLIP, Statistics, pool_slot_statistics
 from ..options import LR_SCHEDULES, check_memory, count, option, timesteps, whole_rollouts
@@ -177,15 +178,10 @@ class FeatureObservations(VecEnvWrapper):
 
 
 def network_features(scenario: Scenario, team: str = "chasers", features: str = "egocentric") -> Callable[[np.ndarray], np.ndarray]:
-    """The network input of ``team``'s observations in ``scenario``: egocentric, or for
-    ``features="sets"`` the same grouped by neighbour slot."""
-    if team == "target":
-        layout = TargetLayout(scenario.n_chasers)
-        return lambda obs: target_features(obs, layout)
-    chasers = ObservationLayout.for_scenario(scenario)
-    if features == "sets":
-        return lambda obs: set_features(obs, chasers)
-    return lambda obs: egocentric_features(obs, chasers)
+    """The network input of ``team``'s observations in ``scenario``
+    (:func:`baselines.features.network_input`)."""
+    layout = TargetLayout(scenario.n_chasers) if team == "target" else ObservationLayout.for_scenario(scenario)
+    return functools.partial(network_input, features=features, layout=layout)
 
 
 class PooledSlotStatistics(RunningMeanStd):

@@ -560,6 +560,10 @@ def test_nees_nis_and_chi2_band():
     assert np.mean((averaged >= lo) & (averaged <= hi)) == pytest.approx(0.95, abs=0.015)
     with pytest.raises(ValueError, match="confidence"):
         cons.chi2_band(6, 50, confidence=1.5)
+    # the quantile without scipy.stats is scipy.stats's own (the outlier gate's threshold too)
+    for dof in (1, 3, 6, 9, 300, 600):
+        q = np.array([0.0005, 0.025, 0.5, 0.975, 0.99, 0.9995])
+        np.testing.assert_allclose(cons.chi2_quantile(q, dof), stats.chi2.ppf(q, dof), rtol=1e-14)
 
 
 # ------------------------------------------------------------------------------------------

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import importlib.util
+import subprocess
+import sys
 
 import matplotlib
 import numpy as np
@@ -224,3 +226,26 @@ def test_constructor_validates_arguments():
     world = PursuitWorld(make_scenario("cooperative", n_chasers=4))
     with pytest.raises(ValueError, match="world.chasers"):
         SceneRenderer(sc, width=64, height=48).record(world)
+
+
+def test_an_env_that_never_draws_never_imports_matplotlib():
+    """A render mode records every step, but the figure (and matplotlib, about half a second to
+    import) waits for the first render(); nor does the package import scipy.stats (about a second).
+    In a fresh interpreter, since this one has both imported already."""
+    script = (
+        "import sys, uav_pursuit_env\n"
+        "env = uav_pursuit_env.parallel_env('cooperative', obs_mode='truth', render_mode='rgb_array')\n"
+        "obs, _ = env.reset(seed=0)\n"
+        "env.step({a: env.action_space(a).sample() for a in env.agents})\n"
+        "before = sorted(m for m in ('matplotlib', 'scipy.stats') if m in sys.modules)\n"
+        "frame = env.render()\n"
+        "print(before, frame.shape, 'matplotlib' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[] (480, 640, 3) True"
+
+
+def test_rendering_without_matplotlib_says_which_extra_to_install(monkeypatch):
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "matplotlib" else real(name, *a))
+    with pytest.raises(ImportError, match=r"uav-pursuit-env\[viz\]"):
+        SceneRenderer(make_scenario("cooperative"))

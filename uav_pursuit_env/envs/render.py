@@ -129,7 +129,9 @@ class SceneRenderer:
         self.width = positive_int("width", width)
         self.height = positive_int("height", height)
         self.trail_length = positive_int("trail_length", trail_length)
-        self.n = n = scenario.n_chasers
+        if importlib.util.find_spec("matplotlib") is None:
+            raise ImportError("rendering needs matplotlib: pip install 'uav-pursuit-env[viz]'")
+        self.n = scenario.n_chasers
         self._offsets = np.asarray(scenario.offsets, dtype=float)
         self._ground = scenario.seeker is SeekerMode.GROUND
         self._site = np.asarray(scenario.seeker_site, dtype=float)
@@ -138,7 +140,13 @@ class SceneRenderer:
         self._latest: tuple[float, np.ndarray, np.ndarray] | None = None  # time, adjacency, pinning
         self._window = None  # pyplot figure of human mode
         self._image = None
+        self._fig = None  # the scene's figure, built at the first draw()
 
+    def _build_scene(self) -> None:
+        """The figure, its artists and the legend image, which :meth:`draw` updates. Built at the
+        first draw, not with the renderer: an env with a render mode records every step but may
+        never draw, and importing matplotlib takes about half a second."""
+        n = self.n
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
         from matplotlib.ticker import MaxNLocator
@@ -247,6 +255,8 @@ class SceneRenderer:
         """The current scene as a ``uint8`` array ``(height, width, 3)``."""
         if self._latest is None:
             raise RuntimeError("nothing recorded: call record(world) after reset/step before draw()")
+        if self._fig is None:
+            self._build_scene()
         t, adjacency, pinning = self._latest
         target_trail, chaser_trail = self.trails
         target, chasers = target_trail[-1], chaser_trail[-1]

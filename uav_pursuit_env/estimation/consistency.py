@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import prange
-from scipy import stats
+from scipy import special
 
 from ..compiled import block, kernel
 from .linalg import lu_solve
@@ -65,8 +65,14 @@ def chi2_band(dof: int, n_runs: int = 1, confidence: float = 0.95) -> tuple[floa
         raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
     alpha = 1.0 - confidence
     k = n_runs * dof
-    lo, hi = stats.chi2.ppf([alpha / 2.0, 1.0 - alpha / 2.0], k) / n_runs
+    lo, hi = chi2_quantile(np.array([alpha / 2.0, 1.0 - alpha / 2.0]), k) / n_runs
     return float(lo), float(hi)
+
+
+def chi2_quantile(q: float | np.ndarray, dof: int) -> np.ndarray:
+    """The chi-square distribution's quantile ``chi2.ppf(q, dof)``, as ``scipy.stats`` computes it
+    (``2 gammaincinv(dof / 2, q)``) without importing ``scipy.stats``, which takes about a second."""
+    return 2.0 * special.gammaincinv(dof / 2.0, q)
 
 
 def _quadratic_form_reference(vector: np.ndarray, matrix: np.ndarray, active: np.ndarray, out: np.ndarray) -> int:

@@ -37,13 +37,13 @@ by default, which leaves the filters exactly as above):
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
 from ..scenarios.config import Scenario
 from ..sim.dynamics import Model
 from ..sim.state import CHI, GAMMA, STATE_DIM, V, velocity, wrap_angle
 from ..sim.sensors import NoiseKind
 from . import models as est
+from .consistency import chi2_quantile
 from .ekf import ContinuousDiscreteEKF, UpdateResult, unhealthy
 from .target_filters import target_filter_kind
 from .tracker import TargetTracker, cartesian_prior
@@ -142,7 +142,7 @@ class NavigationFilters:
         self._fuses = kind.fuses
         self._consider = bool(getattr(self.target, "cross", None) is not None)
         self.outlier_gate = outlier_gate
-        self._gate = None if outlier_gate is None else float(stats.chi2.ppf(outlier_gate, 3))
+        self._gate = None if outlier_gate is None else float(chi2_quantile(outlier_gate, 3))
         self.max_rejections = int(max_rejections)
         self.repair = bool(repair)
         #: Readings rejected by the gate in the last update ``(B, N)``, and consecutive rejections.

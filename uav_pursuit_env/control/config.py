@@ -22,7 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from ..checks import finite_tuple, real
 from ..scenarios.config import MAX_POSITION, Scenario
@@ -99,6 +98,8 @@ def seeker_standoff(scenario: Scenario, sigmas: float = STANDOFF_SIGMAS) -> floa
 
     if gap(MAX_POSITION) <= 0:
         raise ValueError(f"no range is {sigmas:g} sigmas of this seeker's range noise (it grows as fast as the range)")
+    from scipy.optimize import brentq  # here, not at the top: importing scipy.optimize takes about 0.2 s
+
     return float(brentq(gap, 0.0, MAX_POSITION, xtol=1e-9))
 
 

@@ -526,10 +526,26 @@ def _throughput_row(data: Mapping[str, Any], label: str, key: str, numerator: tu
     return [label, *rates, f"{ratio['ratio']:.2f}x ({ratio['cpu_ratio']:.2f}x)", target]
 
 
+def _contention_rows(contention: Mapping[str, Any] | None) -> list[list[str]]:
+    """The ``contention`` section's rows: per mode the threaded step's time against the serial one's
+    beside a busy core (a ratio of times: at most the target)."""
+    if not contention:
+        return []
+    rows = []
+    for mode, m in contention["modes"].items():
+        if not np.isclose(m["threaded_ms"] / m["serial_ms"], m["ratio"], rtol=1e-9):
+            raise ValueError(f"throughput.py's contention ratio of {mode} mode is not threaded / serial")
+        rows.append([f"B = 1024 beside a busy core, {mode}: threaded vs serial step, ms", f"{m['threaded_ms']:,.1f}",
+                     f"{m['serial_ms']:,.1f}", f"{m['ratio']:.2f}x",
+                     f"<= {contention['target']:g}x, " + ("met" if m["met"] else "**not met**")])
+    return rows
+
+
 def render_throughput(data: Mapping[str, Any]) -> str:
     """``benchmarks/throughput.py``'s comparisons: both rates, their ratio (per CPU-second in
-    brackets) and the target."""
-    rows = [_throughput_row(data, *row) for row in THROUGHPUT_ROWS]
+    brackets) and the target; with its ``contention`` section, the threaded step beside a busy
+    core against the serial one."""
+    rows = [_throughput_row(data, *row) for row in THROUGHPUT_ROWS] + _contention_rows(data.get("contention"))
     return markdown_table(["comparison", "this package", "peer", "ratio", "target"], rows)
 
 

@@ -18,6 +18,10 @@ means. Sections:
    ``reset`` + ``step``, each run as a fresh process twice with an empty numba cache directory of
    its own: seconds until it is done on a fresh install (everything compiled) and once cached, and
    how often it said it was compiling.
+6. ``contention`` -- the bare PursuitWorld at B = 1024 (measurement and estimate modes) while a
+   busy process spins on one core: the step on one numba thread and on all of them, timed in
+   turn, and the threaded step's time over the serial one's (target at most 1.2x: threads that
+   wait on a busy core must not cost more than they give).
 
 Method: every action is drawn before timing (a pool cycled through); the first steps after
 construction (the memory pass and a calibration run) are warm-up and not timed; each case is then
@@ -86,6 +90,9 @@ TARGETS = {
 #: cached): the first reset + step of the measurement-mode ParallelEnv, and the README example's
 #: first episode, fresh and cached.
 COLD_START_TARGETS_S = {"env_cold": 5.0, "example_cold": 8.0, "example_cached": 1.5}
+#: The most the threaded B = 1024 step may take, in multiples of the serial step's time, while a
+#: busy process holds one core (the ``contention`` section).
+CONTENTION_TARGET = 1.2
 README = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "README.md")
 
 
@@ -471,6 +478,62 @@ def print_cold_start(cs: dict[str, Any]) -> None:
                   f"({cs[key + '_probe_s']:.1f} s in the probe), compile notices {cs[key + '_notices']}{verdict}")
 
 
+#: A process that keeps one core busy for the given seconds (the ``contention`` section's competitor).
+_SPINNER = "import time\nend = time.perf_counter() + {seconds}\nwhile time.perf_counter() < end:\n    pass\n"
+
+
+def _timed_steps(step: Callable[[], None], seconds: float) -> float:
+    """Seconds per call of ``step()``, over as many calls as fit ``seconds`` (at least two)."""
+    k, t0 = 0, time.perf_counter()
+    while k < 2 or time.perf_counter() - t0 < seconds:
+        step()
+        k += 1
+    return (time.perf_counter() - t0) / k
+
+
+def contention(budget: float, reps: int) -> dict[str, Any] | None:
+    """The B = 1024 world step serial (one numba thread) and threaded (every thread), timed in turn
+    ``reps`` times for ``budget`` seconds each while a spinning process holds core 0 (pinned where
+    the OS allows): per mode the median ms of each and the threaded step's time over the serial
+    one's, against :data:`CONTENTION_TARGET`. None with a single numba thread."""
+    threads = numba.get_num_threads()
+    if threads < 2:
+        return None
+    out: dict[str, Any] = {"threads": threads, "target": CONTENTION_TARGET,
+                           "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"), "modes": {}}
+    for mode in ("measurement", "estimate"):
+        step, _ = world_case(mode, 1024, section="contention").make({"resets": 0})
+        for n in (1, threads):  # both builds compiled and warm before the clock starts
+            numba.set_num_threads(n)
+            step()
+        seconds = 2 * reps * budget + 30.0  # outlives the timing; killed when it is done
+        spinner = subprocess.Popen([sys.executable, "-c", _SPINNER.format(seconds=seconds)])
+        try:
+            if hasattr(os, "sched_setaffinity"):
+                os.sched_setaffinity(spinner.pid, {min(os.sched_getaffinity(0))})
+            times: dict[str, list[float]] = {"serial": [], "threaded": []}
+            for _ in range(reps):
+                for name, n in (("serial", 1), ("threaded", threads)):
+                    numba.set_num_threads(n)
+                    times[name].append(_timed_steps(step, budget))
+        finally:
+            spinner.kill()
+            spinner.wait()
+            numba.set_num_threads(threads)
+        serial, threaded = (1e3 * statistics.median(times[k]) for k in ("serial", "threaded"))
+        out["modes"][mode] = {"serial_ms": serial, "threaded_ms": threaded, "ratio": threaded / serial,
+                              "met": bool(threaded / serial <= CONTENTION_TARGET)}
+    return out
+
+
+def print_contention(ct: dict[str, Any]) -> None:
+    print(f"\nBeside a busy core (a spinning process on core 0; {ct['threads']} numba threads, OMP_WAIT_POLICY "
+          f"{ct['omp_wait_policy']}): PursuitWorld B = 1024, threaded step over serial step:")
+    for mode, m in ct["modes"].items():
+        print(f"  {mode:11s} serial {m['serial_ms']:8.2f} ms  threaded {m['threaded_ms']:8.2f} ms  "
+              f"{m['ratio']:.2f}x   target <= {ct['target']:g}x: {'MET' if m['met'] else 'NOT MET'}")
+
+
 #: One core's double-precision matrix-multiply rate: NumPy's BLAS in a fresh process held to one
 #: thread, best of five 1024 x 1024 products (GFLOP/s printed).
 _DGEMM_PROBE = """
@@ -652,8 +715,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", metavar="PATH", help="also write all figures as JSON")
     p.add_argument("--budget", type=float, help="seconds of timed stepping per case (default 3, quick 0.5)")
     p.add_argument("--reps", type=int, help="timed repetitions per case, median reported (default 5, quick 3)")
-    p.add_argument("--sections", default="parallel,batched,training,scaling,coldstart",
-                   help="comma-separated subset of parallel,batched,training,scaling,coldstart")
+    p.add_argument("--sections", default="parallel,batched,training,scaling,coldstart,contention",
+                   help="comma-separated subset of parallel,batched,training,scaling,coldstart,contention")
     p.add_argument("--torch-threads", type=int,
                    help="torch threads for VMAS and PPO (default: torch's own for VMAS, 1 for PPO)")
     args = p.parse_args(argv)
@@ -710,6 +773,7 @@ def main(argv: list[str] | None = None) -> int:
                      ns=[3, 10, 30, 100], bs=[1, 16, 64, 256, 1024], b_fixed=64, budget=sb, reps=3)
 
     cs = cold_start() if "coldstart" in sections else None
+    ct = contention(0.5 if args.quick else 1.5, reps) if "contention" in sections else None
 
     print()
     print_table(results)
@@ -722,6 +786,8 @@ def main(argv: list[str] | None = None) -> int:
         print_scaling(sc)
     if cs is not None:
         print_cold_start(cs)
+    if ct is not None:
+        print_contention(ct)
     elapsed = time.perf_counter() - t_start
     meta["elapsed_s"] = elapsed
     meta["loadavg_end"] = os.getloadavg()
@@ -729,7 +795,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"meta": meta, "results": [asdict(r) for r in results], "ratios": rat, "scaling": sc,
-                       "cold_start": cs, "tracker_floor": floor, "targets": TARGETS}, f, indent=2)
+                       "cold_start": cs, "contention": ct, "tracker_floor": floor, "targets": TARGETS}, f, indent=2)
         print(f"wrote {args.json}")
     return 0
 

@@ -262,6 +262,20 @@ def test_the_throughput_table():
     assert without_vmas[3][2:4] == ["n/a", "n/a"]
 
 
+def test_the_throughput_table_gives_the_threaded_step_beside_a_busy_core():
+    data = throughput_results()
+    data["contention"] = {"target": 1.2, "modes": {
+        "measurement": {"serial_ms": 4.0, "threaded_ms": 3.0, "ratio": 0.75, "met": True},
+        "estimate": {"serial_ms": 100.0, "threaded_ms": 130.0, "ratio": 1.3, "met": False}}}
+    table = rows(tables.render_throughput(data))
+    assert len(table) == len(tables.THROUGHPUT_ROWS) + 2
+    assert table[-2][1:] == ["3.0", "4.0", "0.75x", "<= 1.2x, met"]
+    assert table[-1][1:] == ["130.0", "100.0", "1.30x", "<= 1.2x, **not met**"]
+    data["contention"]["modes"]["estimate"]["ratio"] = 0.5
+    with pytest.raises(ValueError, match="estimate"):
+        tables.render_throughput(data)
+
+
 def test_the_throughput_table_refuses_a_ratio_it_does_not_recompute():
     data = throughput_results()
     data["ratios"]["parallel_estimate_vs_mpe2"]["ratio"] *= 2

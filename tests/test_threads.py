@@ -179,3 +179,29 @@ def test_idle_openmp_threads_sleep_unless_the_environment_says_otherwise(preset,
     out = subprocess.run([sys.executable, "-c", "import os, uav_pursuit_env; print(os.environ['OMP_WAIT_POLICY'])"],
                          env=env, capture_output=True, text=True, check=True).stdout.strip()
     assert out == expected
+
+
+@pytest.mark.skipif(numba.get_num_threads() < 2, reason="the contention benchmark compares one thread with several")
+def test_the_contention_benchmark_compares_both_builds_and_reaps_its_competitor(monkeypatch):
+    """benchmarks/throughput.py's contention section (a structure check; its times are the benchmark's):
+    both modes timed, the ratio threaded / serial, the thread count and the process table as before."""
+    import os
+    import pathlib
+    import subprocess
+    import sys
+
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+    from benchmarks import throughput
+
+    spawned = []
+    popen = subprocess.Popen
+    monkeypatch.setattr(throughput.subprocess, "Popen", lambda *a, **k: spawned.append(popen(*a, **k)) or spawned[-1])
+    threads = numba.get_num_threads()
+    out = throughput.contention(budget=0.01, reps=1)
+    assert numba.get_num_threads() == threads
+    assert set(out["modes"]) == {"measurement", "estimate"} and out["target"] == throughput.CONTENTION_TARGET
+    for m in out["modes"].values():
+        assert m["serial_ms"] > 0 and m["threaded_ms"] > 0
+        assert m["ratio"] == m["threaded_ms"] / m["serial_ms"] and m["met"] == (m["ratio"] <= 1.2)
+    assert len(spawned) == 2 and all(p.returncode is not None for p in spawned)  # killed and waited for
+    assert out["omp_wait_policy"] == os.environ.get("OMP_WAIT_POLICY")

@@ -10,6 +10,8 @@ from collections.abc import Iterator, Mapping
 
 import numpy as np
 
+from uav_pursuit_env.sim.agents import TARGET_AGENT
+
 
 @contextlib.contextmanager
 def one_torch_thread() -> Iterator[None]:
@@ -33,15 +35,23 @@ def one_torch_thread() -> Iterator[None]:
 
 class BatchPolicy:
     """``act`` for a policy that defines ``agents`` (its chasers' names, in index order) and
-    ``act_batch``: the episode's observations stacked as a batch of one."""
+    ``act_batch``: the episode's observations stacked as a batch of one. A target agent's policy
+    (``team == "target"``) acts on ``target_0``'s observation alone, ``act_batch(target_obs (B, D))
+    -> (B, 3)``."""
 
     agents: list[str]
+    team: str = "chasers"
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
     def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """Actions for a PettingZoo observation dict holding every agent of one episode."""
+        """Actions for a PettingZoo observation dict holding every agent of one episode (of this
+        policy's team)."""
+        if self.team == "target":
+            if TARGET_AGENT not in observations:
+                raise ValueError(f"observations must hold the target agent {TARGET_AGENT!r}")
+            return {TARGET_AGENT: self.act_batch(np.asarray(observations[TARGET_AGENT])[None])[0]}
         missing = [a for a in self.agents if a not in observations]
         if missing:
             raise ValueError(f"observations must hold every agent {self.agents}; missing {missing}")

@@ -269,9 +269,46 @@ def test_the_torchrl_env_carries_the_target_as_a_second_group():
     world.seed(0)
     world.reset()
     assert np.allclose(td[TARGET_GROUP, "observation"][:, 0, 0].numpy(), world.observe_target(), atol=1e-5)
+
+
+@pytest.mark.parametrize("algo", ["mappo", "ippo"])
+def test_mappo_and_ippo_train_both_teams_of_the_game_at_once(tmp_path, algo, capsys):
+    """On the two-group TorchRL env both groups learn in one run: a model file per team, each
+    recorded in the manifest, each updated by its own optimiser, each flying its own team."""
+    pytest.importorskip("torchrl")
     import train
-    with pytest.raises(SystemExit):  # MAPPO does not train the target's group yet, and says so
-        train.main(["--algo", "mappo", "--scenario", "pursuit_evasion", "--timesteps", "100", "--no-progress-bar"])
+    from baselines.episodes import TEST_SEED
+    from baselines.learners import load_opponent
+    from baselines.learners.torchrl import load_policy, read_checkpoint
+
+    logdir = tmp_path / "run"
+    tiny = ["--timesteps", "768", "--n-envs", "4", "--hp", "rollout_steps=64", "--hp", "minibatch_frames=128",
+            "--val-episodes", "1", "--eval-episodes", "1", "--no-progress-bar"]
+    train.main(["--algo", algo, "--scenario", "pursuit_evasion", "--logdir", str(logdir), *tiny])
+    assert "every row against the target trained beside them (final_target_model.pt)" in capsys.readouterr().out
+    models = json.loads((logdir / "run.json").read_text())["models"]
+    for name in ("final_model.pt", "final_target_model.pt", "best_model.pt", "best_target_model.pt"):
+        assert len(models[name]["sha256"]) == 64
+    for name, team in (("final_model.pt", "chasers"), ("final_target_model.pt", "target")):
+        payload, config = read_checkpoint(logdir / name, algo)
+        assert config.team == team and payload["optimizer"]["state"], f"{name}: its optimiser took no step"
+    sc = make_scenario("pursuit_evasion")
+    chasers, target = load_policy(logdir / "final_model.pt"), load_opponent(str(logdir / "final_target_model.pt"), sc,
+                                                                            "chasers")
+    assert (chasers.team, target.team, target.agents) == ("chasers", "target", [TARGET_AGENT])
+    world = PursuitWorld(sc, 2)
+    world.seed(0)
+    world.reset()
+    actions = target.act_batch(world.observe_target())
+    assert actions.shape == (2, 3) and np.all(np.abs(actions) <= 1)
+    # one episode's act equals its row of act_batch (to float32 rounding: a batch of one multiplies apart)
+    np.testing.assert_allclose(target.act({TARGET_AGENT: world.observe_target()[0]})[TARGET_AGENT], actions[0],
+                               rtol=1e-5, atol=1e-7)
+    assert evaluate(chasers, sc, 1, TEST_SEED, target=target).summary()["length"][0] == sc.max_steps
+    with pytest.raises(SystemExit):  # one team's checkpoint cannot start a run that trains both
+        train.main(["--algo", algo, "--scenario", "pursuit_evasion", "--logdir", str(tmp_path / "again"),
+                    "--resume", str(logdir / "final_model.pt"), *tiny])
+    assert "trains both teams" in capsys.readouterr().err
 
 
 def torch_allclose(a, b) -> bool:

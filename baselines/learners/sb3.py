@@ -669,13 +669,6 @@ class SB3Policy(BatchPolicy):
         if self._residual is not None:
             self._residual.reset()
 
-    def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        if self.team == "chasers":
-            return super().act(observations)
-        if TARGET_AGENT not in observations:
-            raise ValueError(f"observations must hold the target agent {TARGET_AGENT!r}")
-        return {TARGET_AGENT: self.act_batch(np.asarray(observations[TARGET_AGENT])[None])[0]}
-
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64)
         shape = (self.n, self.obs_dim) if self.team == "chasers" else (self.obs_dim,)

@@ -24,6 +24,17 @@ per-agent ``distance_to_slot``), divided by a running standard deviation of the 
 return; every reported return is the env's own. Its hyperparameters (``--hp``, e.g. ``--hp
 shaping=none``) are :func:`default_hyperparameters`'.
 
+In the pursuit-evasion game (a scenario whose target is an agent, ``pursuit_evasion``) both
+groups of the two-group env train at once, as BenchMARL trains VMAS's teams: the target agent,
+group ``"target"``, has an actor and critic of its own (its features
+:func:`baselines.features.target_features`; the same algorithm and hyperparameters, a critic over
+its one agent), its own optimiser and minibatches, and learns from the env's zero-sum reward
+unshaped; the collector's policy runs both actors. The chasers are validated against the target
+as it is at each point; every model file is written for both teams (``final_model.pt`` and
+``final_target_model.pt``, the checkpoints likewise), and the final table flies every row against
+the trained target. ``--timesteps`` counts the chasers' agent steps. Such a run cannot start from
+one team's checkpoint (``--resume`` is refused).
+
 A checkpoint (``.pt``) holds the networks and a :class:`baselines.policy_config.PolicyConfig`
 (algorithm, scenario and overrides, hyperparameters, observation layout, the normalisation
 statistics, training settings) and the optimiser state: :func:`load_policy` rebuilds the
@@ -59,14 +70,14 @@ try:
     import torch
     import torchrl
     from tensordict import TensorDict, TensorDictBase
-    from tensordict.nn import AddStateIndependentNormalScale, TensorDictModule
+    from tensordict.nn import AddStateIndependentNormalScale, TensorDictModule, TensorDictSequential
     from torch import nn
     from torchrl.collectors import Collector
     from torchrl.data import Composite, Unbounded
     from torchrl.data.replay_buffers import ReplayBuffer
     from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
     from torchrl.data.replay_buffers.storages import LazyTensorStorage
-    from torchrl.envs import ExplorationType, Transform, TransformedEnv, set_exploration_type
+    from torchrl.envs import Compose, ExplorationType, Transform, TransformedEnv, set_exploration_type
     from torchrl.modules import MLP, MultiAgentMLP, ProbabilisticActor, TanhNormal
     from torchrl.objectives import ClipPPOLoss, ValueEstimators
 except ImportError as _error:  # the optional "torchrl" extra
@@ -74,13 +85,14 @@ except ImportError as _error:  # the optional "torchrl" extra
 
 import uav_pursuit_env
 from uav_pursuit_env.checks import atomic_path, output_dir, positive_int
-from uav_pursuit_env.envs.torchrl import GROUP, PursuitTorchRLEnv, check_device
+from uav_pursuit_env.envs.torchrl import GROUP, TARGET_GROUP, PursuitTorchRLEnv, check_device
 from uav_pursuit_env.scenarios import DEFAULT_SCENARIO
-from uav_pursuit_env.sim.agents import agent_names
+from uav_pursuit_env.sim.agents import TARGET_AGENT, agent_names
 from uav_pursuit_env.sim.observations import ObservationLayout, ObsMode
+from uav_pursuit_env.sim.targets import AgentTarget
 
 from .. import rundir
-from ..checks import chasers_task, choice
+from ..checks import choice
 from ..devices import torch_device
 from ..normalisation import CLIP, EPSILON, Statistics
 from ..options import LR_SCHEDULES, check_memory, option, timesteps as checked_timesteps, whole_rollouts
@@ -102,8 +114,21 @@ CHECKPOINT_FORMAT = 1
 CHECKPOINT_KIND = "uav_pursuit_env/torchrl-ppo"
 #: What MAPPO's centralised critic reads beside the agent's own features (:func:`default_hyperparameters`).
 CRITIC_INPUTS = ("state", "team")
-FEATURES_KEY = (GROUP, "features")
-TRAIN_REWARD_KEY = (GROUP, "train_reward")
+
+
+def group_of(config: PolicyConfig) -> str:
+    """The TorchRL env's agent group a policy of ``config`` plays: ``"chasers"`` or ``"target"``."""
+    return TARGET_GROUP if config.team == "target" else GROUP
+
+
+def features_key(group: str) -> tuple[str, str]:
+    """Where :class:`EgocentricFeatures` writes ``group``'s network input."""
+    return group, "features"
+
+
+def train_reward_key(group: str) -> tuple[str, str]:
+    """Where :class:`TrainingReward` writes ``group``'s learner reward (under ``"next"``)."""
+    return group, "train_reward"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -191,8 +216,9 @@ def _versions() -> dict[str, str]:
 
 def make_config(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides: Mapping[str, Any] | None = None,
                 hyperparameters: Mapping[str, Any] | None = None,
-                train: Mapping[str, Any] | None = None) -> PolicyConfig:
-    """A checked :class:`~baselines.policy_config.PolicyConfig` for ``algo`` (``"mappo"`` or ``"ippo"``).
+                train: Mapping[str, Any] | None = None, team: str = "chasers") -> PolicyConfig:
+    """A checked :class:`~baselines.policy_config.PolicyConfig` for ``algo`` (``"mappo"`` or ``"ippo"``)
+    of ``team`` (``"target"``: the target agent of a pursuit-evasion game).
 
     ``scenario`` is a preset name; ``overrides`` may set
     :data:`baselines.policy_config.OVERRIDABLE` fields (default :data:`DEFAULT_OVERRIDES`); MAPPO
@@ -200,7 +226,7 @@ def make_config(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides
     """
     choice("algo", algo, ALGORITHMS)
     overrides = DEFAULT_OVERRIDES if overrides is None else overrides
-    config = PolicyConfig.create(algo, scenario, overrides, train=train, versions=_versions())
+    config = PolicyConfig.create(algo, scenario, overrides, train=train, versions=_versions(), team=team)
     return dataclasses.replace(config, hyperparameters=check_hyperparameters(algo, hyperparameters))
 
 
@@ -258,11 +284,13 @@ class RunningNorm(nn.Module):
 
 
 class EgocentricFeatures(Transform):
-    """Writes ``config.network_input`` (:func:`baselines.features.egocentric_features`) of the float
-    observations ``("chasers", "observation")`` to ``("chasers", "features")`` at reset and step."""
+    """Writes ``config.network_input`` (:func:`baselines.features.egocentric_features`; a target's
+    :func:`~baselines.features.target_features`) of the float observations ``(group, "observation")``
+    to ``(group, "features")`` at reset and step, ``group`` the one ``config``'s team plays."""
 
     def __init__(self, config: PolicyConfig) -> None:
-        super().__init__(in_keys=[(GROUP, "observation")], out_keys=[FEATURES_KEY])
+        self.group = group_of(config)
+        super().__init__(in_keys=[(self.group, "observation")], out_keys=[features_key(self.group)])
         self.config = config
         self.size = int(config.network_input(np.zeros((1, config.layout["observation_dim"]))).shape[-1])
 
@@ -273,8 +301,8 @@ class EgocentricFeatures(Transform):
         return self._call(tensordict_reset)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        obs = observation_spec[GROUP, "observation"]
-        observation_spec[FEATURES_KEY] = Unbounded(shape=(*obs.shape[:-1], self.size), dtype=torch.float32,
+        obs = observation_spec[self.group, "observation"]
+        observation_spec[features_key(self.group)] = Unbounded(shape=(*obs.shape[:-1], self.size), dtype=torch.float32,
                                                    device=obs.device)
         return observation_spec
 
@@ -338,15 +366,16 @@ def orthogonal_init(net: nn.Module, output_gain: float) -> nn.Module:
 
 @dataclass
 class Modules:
-    """The networks of one learner: ``actor_net`` (features -> loc, scale) inside the probabilistic
-    ``actor``, ``critic_net`` inside the ``critic`` (writes ``("chasers", "state_value")``), and
-    the normalisers :func:`update_normalisers` feeds."""
+    """The networks of one agent group's learner: ``actor_net`` (features -> loc, scale) inside the
+    probabilistic ``actor``, ``critic_net`` inside the ``critic`` (writes ``(group,
+    "state_value")``), and the normalisers :func:`update_normalisers` feeds."""
 
     actor_net: nn.Sequential
     actor: ProbabilisticActor
     critic_net: nn.Module
     critic: TensorDictModule
     algo: str
+    group: str = GROUP
 
     @property
     def feature_norms(self) -> list[RunningNorm]:
@@ -359,7 +388,7 @@ class Modules:
 
     def update_normalisers(self, data: TensorDictBase) -> None:
         for norm in self.feature_norms:
-            norm.update(data.get(FEATURES_KEY))
+            norm.update(data.get(features_key(self.group)))
         if self.reads_state:
             self.critic_net.norm.update(data.get("state"))
 
@@ -369,8 +398,11 @@ class Modules:
 
 
 def build_modules(config: PolicyConfig, n_features: int, state_dim: int | None) -> Modules:
-    """Actor and critic for ``config`` (``state_dim``: the env's state width, None if it has none)."""
-    hp, n = config.hyperparameters, int(config.layout["n_chasers"])
+    """Actor and critic for ``config`` (``state_dim``: the env's state width, None if it has none),
+    of the agent group its team plays: the chasers, or the target agent (a group of one)."""
+    g = group_of(config)
+    hp, n = config.hyperparameters, 1 if g == TARGET_GROUP else int(config.layout["n_chasers"])
+    features = features_key(g)
     action_dim = int(config.layout["action_dim"])
     arch = hp["net_arch"]
 
@@ -386,33 +418,36 @@ def build_modules(config: PolicyConfig, n_features: int, state_dim: int | None) 
         scale.state_independent_scale.copy_(log_std)
     actor_net = nn.Sequential(RunningNorm(n_features, hp["clip_obs"]), agents_mlp(action_dim, 0.01), scale)
     actor = ProbabilisticActor(
-        TensorDictModule(actor_net, in_keys=[FEATURES_KEY], out_keys=[(GROUP, "loc"), (GROUP, "scale")]),
-        in_keys=[(GROUP, "loc"), (GROUP, "scale")], out_keys=[(GROUP, "action")], distribution_class=TanhNormal,
+        TensorDictModule(actor_net, in_keys=[features], out_keys=[(g, "loc"), (g, "scale")]),
+        in_keys=[(g, "loc"), (g, "scale")], out_keys=[(g, "action")], distribution_class=TanhNormal,
         distribution_kwargs={"low": -1.0, "high": 1.0}, return_log_prob=True,
-        log_prob_keys=[(GROUP, "action_log_prob")])
+        log_prob_keys=[(g, "action_log_prob")])
     if reads_state(config.algo, hp):
         if state_dim is None:
             raise ValueError("algo 'mappo' needs the env's global state for its centralised critic")
         critic_net: nn.Module = StateCritic(state_dim, n_features, n, arch, hp["clip_obs"])
-        critic_in = ["state", FEATURES_KEY]
+        critic_in = ["state", features]
     elif config.algo == "mappo":
         critic_net = TeamCritic(n_features, n, arch, hp["clip_obs"])
-        critic_in = [FEATURES_KEY]
+        critic_in = [features]
     else:
         critic_net = nn.Sequential(RunningNorm(n_features, hp["clip_obs"]), agents_mlp(1, 1.0))
-        critic_in = [FEATURES_KEY]
-    critic = TensorDictModule(critic_net, in_keys=critic_in, out_keys=[(GROUP, "state_value")])
-    return Modules(actor_net, actor, critic_net, critic, config.algo)
+        critic_in = [features]
+    critic = TensorDictModule(critic_net, in_keys=critic_in, out_keys=[(g, "state_value")])
+    return Modules(actor_net, actor, critic_net, critic, config.algo, g)
 
 
-def make_env(config: PolicyConfig, n_envs: int, seed: int | None = None, device: Any = "cpu") -> TransformedEnv:
+def make_env(config: PolicyConfig, n_envs: int, seed: int | None = None, device: Any = "cpu",
+             target: PolicyConfig | None = None) -> TransformedEnv:
     """The training env: :class:`PursuitTorchRLEnv` (with the global state where MAPPO's critic
-    reads it) plus :class:`EgocentricFeatures`."""
+    reads it) plus :class:`EgocentricFeatures` of the chasers, and of the target agent with its
+    ``target`` config (the pursuit-evasion game, both groups trained)."""
     state = reads_state(config.algo, config.hyperparameters)
     env = PursuitTorchRLEnv(config.scenario, n_envs, device=device, seed=seed, state=state, **config.overrides)
     if state:
         check_state_available(config.algo, env)
-    return TransformedEnv(env, EgocentricFeatures(config))
+    features = [EgocentricFeatures(c) for c in (config, target) if c is not None]
+    return TransformedEnv(env, features[0] if len(features) == 1 else Compose(*features))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -420,7 +455,9 @@ def make_env(config: PolicyConfig, n_envs: int, seed: int | None = None, device:
 # ---------------------------------------------------------------------------------------------
 class TorchRLPolicy(BatchPolicy):
     """A trained actor with the scripted policy's interface: ``act_batch(obs (B, N, D)) -> (B, N, A)``
-    (deterministic: the squashed mean), ``act(observations dict)``, ``reset()`` (stateless).
+    (deterministic: the squashed mean), ``act(observations dict)``, ``reset()`` (stateless); a
+    target agent's (``team == "target"``) ``act_batch(target_obs (B, D)) -> (B, 3)``, as
+    :class:`~baselines.learners.sb3.SB3Policy`'s.
 
     Observations go through the training path: cast to float32 as the env hands them out, then
     ``config.network_input`` (egocentric features) and the actor's own normalisation. ``overrides``
@@ -431,12 +468,14 @@ class TorchRLPolicy(BatchPolicy):
         self.actor = actor
         self.config = config
         self.overrides = dict(config.overrides)
-        self.name = name or config.algo.upper()
+        self.team = config.team
+        self.group = group_of(config)
+        self.name = name or config.algo.upper() + (" evader" if self.team == "target" else "")
         self.residual_scale = None
-        self.n = int(config.layout["n_chasers"])
+        self.n = 1 if self.team == "target" else int(config.layout["n_chasers"])
         self.obs_dim = int(config.layout["observation_dim"])
         self.action_dim = int(config.layout["action_dim"])
-        self.agents = agent_names(self.n)
+        self.agents = [TARGET_AGENT] if self.team == "target" else agent_names(self.n)
         self.device = next(actor.parameters()).device
 
     def reset(self) -> None:
@@ -445,14 +484,16 @@ class TorchRLPolicy(BatchPolicy):
     @torch.no_grad()
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs)
-        if obs.ndim != 3 or obs.shape[1:] != (self.n, self.obs_dim):
-            raise ValueError(f"obs must have shape (B, {self.n}, {self.obs_dim}), got {obs.shape}")
-        features = torch.from_numpy(self.config.network_input(obs.astype(np.float32))).to(self.device)
-        td = TensorDict({GROUP: TensorDict({"features": features}, batch_size=obs.shape[:2])},
-                        batch_size=obs.shape[:1], device=self.device)
+        shape = (self.obs_dim,) if self.team == "target" else (self.n, self.obs_dim)
+        if obs.ndim != 1 + len(shape) or obs.shape[1:] != shape:
+            raise ValueError(f"obs must have shape (B, {', '.join(map(str, shape))}), got {obs.shape}")
+        agents = obs.reshape(obs.shape[0], self.n, self.obs_dim)
+        features = torch.from_numpy(self.config.network_input(agents.astype(np.float32))).to(self.device)
+        td = TensorDict({self.group: TensorDict({"features": features}, batch_size=agents.shape[:2])},
+                        batch_size=agents.shape[:1], device=self.device)
         with set_exploration_type(ExplorationType.DETERMINISTIC), one_torch_thread():
-            action = self.actor(td).get((GROUP, "action"))
-        return action.cpu().numpy().astype(np.float32)
+            action = self.actor(td).get((self.group, "action"))
+        return action.cpu().numpy().astype(np.float32).reshape(obs.shape[:-1] + (self.action_dim,))
 
 
 def save_checkpoint(path: str | Path, modules: Modules, config: PolicyConfig,
@@ -525,14 +566,17 @@ def load_policy(path: str | Path, algo: str | None = None, scenario: Any = None,
 # training
 # ---------------------------------------------------------------------------------------------
 class TrainingReward:
-    """The learner's reward ``("next", "chasers", "train_reward")`` of a collected batch ``[B, T]``:
+    """The learner's reward ``("next", group, "train_reward")`` of a collected batch ``[B, T]``:
     the env's per-agent reward plus the potential-based shaping of :mod:`baselines.shaping`
     (a truncation keeps ``Phi(s')``, as GAE bootstraps there), then divided by the
-    running standard deviation of each agent's discounted return (clipped to +-10)."""
+    running standard deviation of each agent's discounted return (clipped to +-10). The shaping is
+    of the chasers' distance to their slots: the target agent's reward is the env's zero-sum one
+    unshaped (as ``train.py --team target`` trains it)."""
 
-    def __init__(self, hyperparameters: Mapping[str, Any], n_envs: int, n_agents: int) -> None:
+    def __init__(self, hyperparameters: Mapping[str, Any], n_envs: int, n_agents: int, group: str = GROUP) -> None:
+        self.group = group
         self.gamma = float(hyperparameters["gamma"])
-        self.shaping = hyperparameters["shaping"] != "none"
+        self.shaping = hyperparameters["shaping"] != "none" and group == GROUP
         self.scale = float(hyperparameters["shaping_scale"])
         self.normalize = bool(hyperparameters["normalize_reward"])
         self.returns = torch.zeros(n_envs, n_agents, 1, dtype=torch.float64)
@@ -540,7 +584,7 @@ class TrainingReward:
 
     @torch.no_grad()
     def __call__(self, data: TensorDictBase) -> torch.Tensor:
-        reward = data.get(("next", GROUP, "reward")).to(torch.float64)
+        reward = data.get(("next", self.group, "reward")).to(torch.float64)
         if self.shaping:
             info, nxt = data.get((GROUP, "info")), data.get(("next", GROUP))
             terminated = nxt.get("terminated")
@@ -548,7 +592,7 @@ class TrainingReward:
             phi_next = potential(nxt.get(("info", "distance_to_slot")).to(torch.float64), self.scale)
             reward = shaped_reward(reward, phi, phi_next, terminated, self.gamma)
         if self.normalize:
-            done = data.get(("next", GROUP, "done"))
+            done = data.get(("next", self.group, "done"))
             discounted = torch.empty_like(reward)
             for t in range(reward.shape[1]):
                 self.returns = self.returns * self.gamma + reward[:, t]
@@ -556,18 +600,19 @@ class TrainingReward:
                 self.returns = torch.where(done[:, t], 0.0, self.returns)
             self.rms.update(discounted)
             reward = (reward / torch.sqrt(self.rms.var + 1e-8)).clamp(-10.0, 10.0)
-        data.set(("next", *TRAIN_REWARD_KEY), reward.to(torch.float32))
+        data.set(("next", *train_reward_key(self.group)), reward.to(torch.float32))
         return reward
 
 
 class EpisodeReturns:
-    """Per-agent returns of the episodes that ended in collected batches (the env's own reward)."""
+    """Per-agent returns of ``group``'s episodes that ended in collected batches (the env's own reward)."""
 
-    def __init__(self, n_envs: int, n_agents: int) -> None:
+    def __init__(self, n_envs: int, n_agents: int, group: str = GROUP) -> None:
+        self.group = group
         self.running = torch.zeros(n_envs, n_agents, dtype=torch.float64)
 
     def __call__(self, data: TensorDictBase) -> list[float]:
-        reward = data.get(("next", GROUP, "reward"))[..., 0].to(torch.float64)
+        reward = data.get(("next", self.group, "reward"))[..., 0].to(torch.float64)
         done = data.get(("next", "done"))[..., 0]
         finished = []
         for t in range(reward.shape[1]):
@@ -592,6 +637,13 @@ class TrainingRun:
     threads: int
     resume: Path | None
     start: int = 0  # agent timesteps the resume checkpoint was trained for
+    #: The target agent's config where the scenario has one (the pursuit-evasion game): both groups train.
+    target_config: PolicyConfig | None = None
+
+    @property
+    def configs(self) -> list[PolicyConfig]:
+        """The config of every group trained: the chasers', then the target's if it trains."""
+        return [self.config] + ([] if self.target_config is None else [self.target_config])
 
 
 def resolve(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides: Mapping[str, Any] | None = None,
@@ -601,7 +653,11 @@ def resolve(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides: Ma
     """Check every argument of :func:`train`: nothing is created, written or trained (``logdir``
     must exist and take new files, or be creatable)."""
     config = make_config(algo, scenario, overrides, hyperparameters)
-    chasers_task(config.make_scenario(), algo)
+    target_config = make_config(algo, scenario, overrides, hyperparameters, team="target") \
+        if isinstance(config.make_scenario().target_program, AgentTarget) else None
+    if target_config is not None and resume is not None:
+        raise ValueError(f"--resume: a {algo} run of the pursuit-evasion game trains both teams; starting it from one "
+                         "team's checkpoint is not supported")
     timesteps = positive_int("timesteps", DEFAULT_TIMESTEPS if timesteps is None else timesteps)
     n_envs = positive_int("n_envs", DEFAULT_N_ENVS if n_envs is None else n_envs)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -635,7 +691,10 @@ def resolve(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides: Ma
                       "threads": threads, "val_episodes": val_episodes,
                       "resume": None if resume is None else str(resume)}
     config = dataclasses.replace(config, train=train_settings)
-    return TrainingRun(config, logdir, device, timesteps, n_envs, int(seed), val_episodes, threads, resume, start)
+    if target_config is not None:
+        target_config = dataclasses.replace(target_config, train=train_settings)
+    return TrainingRun(config, logdir, device, timesteps, n_envs, int(seed), val_episodes, threads, resume, start,
+                       target_config)
 
 
 def _ppo_loss(modules: Modules, hp: Mapping[str, Any]) -> ClipPPOLoss:
@@ -643,18 +702,21 @@ def _ppo_loss(modules: Modules, hp: Mapping[str, Any]) -> ClipPPOLoss:
                        entropy_bonus=hp["entropy_coeff"] > 0, entropy_coeff=hp["entropy_coeff"] or None,
                        critic_coeff=hp["critic_coeff"], loss_critic_type="l2", normalize_advantage=True,
                        normalize_advantage_exclude_dims=(-2,))  # per agent: the pinned one earns differently
-    loss.set_keys(reward=TRAIN_REWARD_KEY, action=(GROUP, "action"), value=(GROUP, "state_value"),
-                  sample_log_prob=(GROUP, "action_log_prob"), done=(GROUP, "done"), terminated=(GROUP, "terminated"))
+    g = modules.group
+    loss.set_keys(reward=train_reward_key(g), action=(g, "action"), value=(g, "state_value"),
+                  sample_log_prob=(g, "action_log_prob"), done=(g, "done"), terminated=(g, "terminated"),
+                  advantage=(g, "advantage"), value_target=(g, "value_target"))  # each group's own
     loss.make_value_estimator(ValueEstimators.GAE, gamma=hp["gamma"], lmbda=hp["gae_lambda"])
     return loss
 
 
 def _update(loss: ClipPPOLoss, optimizer: torch.optim.Optimizer, buffer: ReplayBuffer, data: TensorDictBase,
-            hp: Mapping[str, Any]) -> dict[str, float]:
-    """GAE on ``data``, then ``epochs`` passes of clipped-PPO minibatch steps; mean loss terms."""
+            hp: Mapping[str, Any], group: str = GROUP) -> dict[str, float]:
+    """GAE on ``data``, then ``epochs`` passes of clipped-PPO minibatch steps of ``group``'s
+    learner; mean loss terms."""
     with torch.no_grad():
         loss.value_estimator(data, params=loss.critic_network_params, target_params=loss.target_critic_network_params)
-    keys = [FEATURES_KEY, "state", (GROUP, "action"), (GROUP, "action_log_prob"), (GROUP, "state_value"),
+    keys = [features_key(group), "state", (group, "action"), (group, "action_log_prob"), (group, "state_value"),
             loss.tensor_keys.advantage, loss.tensor_keys.value_target]
     flat = data.select(*keys, strict=False).reshape(-1)  # what the loss reads once the advantages are in
     buffer.empty()
@@ -677,81 +739,118 @@ def _update(loss: ClipPPOLoss, optimizer: torch.optim.Optimizer, buffer: ReplayB
     return {k: float(np.mean(v)) for k, v in logs.items()}
 
 
+def team_path(path: Path, config: PolicyConfig) -> Path:
+    """Where a model file of ``config``'s team goes when both teams train: the chasers' at ``path``
+    (``final_model.pt``), the target's beside it (``final_target_model.pt``, ``checkpoints/
+    target_model_<steps>_steps.pt``)."""
+    return path if config.team == "chasers" else path.with_name(path.name.replace("model", "target_model", 1))
+
+
+@dataclass
+class _Team:
+    """One agent group's learner in a training session: its config, networks, optimiser, loss and
+    minibatch buffer, its learner reward and its episode returns."""
+
+    config: PolicyConfig
+    modules: Modules
+    optimizer: torch.optim.Optimizer
+    loss: ClipPPOLoss
+    buffer: ReplayBuffer
+    rewards: TrainingReward
+    returns: EpisodeReturns
+
+    @property
+    def n_agents(self) -> int:
+        return 1 if self.config.team == "target" else int(self.config.layout["n_chasers"])
+
+
 class _Monitor:
     """Validation on fixed seeds (:class:`baselines.validation.Validation`: ``evaluations.json``, the
-    best model; TensorBoard) and checkpoints, at 1/10 and 1/4 of the run."""
+    best model; TensorBoard) and checkpoints, at 1/10 and 1/4 of the run. Where both teams train,
+    the chasers are validated against the target as it is at that point, and every model file is
+    saved for both (:func:`team_path`)."""
 
-    def __init__(self, run: TrainingRun, modules: Modules, writer: Any, label: str, t0: float,
+    def __init__(self, run: TrainingRun, teams: Sequence[_Team], writer: Any, label: str, t0: float,
                  on_checkpoint: Callable[[int], None] | None = None,
                  on_save: Callable[[Path, int], None] | None = None) -> None:
-        self.run, self.modules, self.writer = run, modules, writer
+        self.run, self.teams, self.writer = run, list(teams), writer
         self.on_checkpoint, self.on_save = on_checkpoint, on_save
-        self.validation = Validation(run.logdir, label, run.config.scenario, run.config.overrides, run.val_episodes, t0)
+        target = next((TorchRLPolicy(t.modules.actor, t.config) for t in teams if t.config.team == "target"), None)
+        self.validation = Validation(run.logdir, label, run.config.scenario, run.config.overrides, run.val_episodes, t0,
+                                     opponent=target)
         self.eval_freq = max(1, run.timesteps // VALIDATIONS)
         self.checkpoint_freq = max(1, run.timesteps // rundir.CHECKPOINTS)
 
     def due(self, before: int, now: int, every: int) -> bool:
         return now // every > before // every
 
-    def validate(self, timesteps: int, optimizer: torch.optim.Optimizer) -> dict[str, tuple[float, float]]:
-        run = self.run
+    def validate(self, timesteps: int) -> dict[str, tuple[float, float]]:
+        run, chasers = self.run, self.teams[0]
         best = run.logdir / "best_model.pt"
-        summary = self.validation(TorchRLPolicy(self.modules.actor, run.config), timesteps,
-                                  lambda: self.save(best, optimizer, timesteps))
+        summary = self.validation(TorchRLPolicy(chasers.modules.actor, run.config), timesteps,
+                                  lambda: self.save(best, timesteps))
         for key, (mean, _) in summary.items():
             self.writer.add_scalar(f"eval/{key}", mean, timesteps)
         return summary
 
-    def after(self, before: int, now: int, optimizer: torch.optim.Optimizer) -> None:
+    def after(self, before: int, now: int) -> None:
         if self.due(before, now, self.eval_freq):
-            self.validate(now, optimizer)
+            self.validate(now)
         if self.due(before, now, self.checkpoint_freq):
-            self.save(self.run.logdir / "checkpoints" / f"model_{now}_steps.pt", optimizer, now)
+            self.save(self.run.logdir / "checkpoints" / f"model_{now}_steps.pt", now)
             if self.on_checkpoint is not None:
                 self.on_checkpoint(now)
 
-    def save(self, path: Path, optimizer: torch.optim.Optimizer, timesteps: int) -> Path:
-        """Write the checkpoint ``path`` of the networks trained for ``timesteps``, then tell ``on_save``."""
-        save_checkpoint(path, self.modules, self.run.config, optimizer, timesteps)
-        if self.on_save is not None:
-            self.on_save(path, timesteps)
+    def save(self, path: Path, timesteps: int) -> Path:
+        """Write the checkpoint ``path`` of the chasers' networks trained for ``timesteps`` (and the
+        target's beside it where it trains), then tell ``on_save`` of each file."""
+        for team in self.teams:
+            written = save_checkpoint(team_path(path, team.config), team.modules, team.config, team.optimizer, timesteps)
+            if self.on_save is not None:
+                self.on_save(written, timesteps)
         return path
 
 
-def _start(run: TrainingRun) -> tuple[TransformedEnv, Modules, torch.optim.Optimizer, int]:
-    """Seeded env and networks (from the resume checkpoint if any), the optimiser, the steps done."""
+def _start(run: TrainingRun) -> tuple[TransformedEnv, list[tuple[Modules, torch.optim.Optimizer]], int]:
+    """Seeded env and every trained group's networks (the chasers' from the resume checkpoint if
+    any) with their optimisers, and the agent timesteps done."""
     torch.manual_seed(run.seed)
-    env = make_env(run.config, run.n_envs, run.seed, run.device)
+    env = make_env(run.config, run.n_envs, run.seed, run.device, run.target_config)
     state_dim = env.observation_spec["state"].shape[-1] if "state" in env.observation_spec.keys() else None
-    n_features = env.observation_spec[FEATURES_KEY].shape[-1]
-    done = 0
+    done, payload = 0, None
     if run.resume is not None:
         payload, _ = read_checkpoint(run.resume, run.config.algo)
-        modules = restore_modules(payload, run.config)
+        built = [restore_modules(payload, run.config)]
         done = int(payload.get("timesteps", 0))
     else:
-        modules = build_modules(run.config, n_features, state_dim)
-    modules.actor.to(run.device)
-    modules.critic.to(run.device)
-    if run.resume is None:  # first statistics from the episodes' first observations
-        modules.update_normalisers(env.reset())
-    params = list(modules.actor_net.parameters()) + list(modules.critic_net.parameters())
-    optimizer = torch.optim.Adam(params, lr=run.config.hyperparameters["lr"])
-    if run.resume is not None and payload.get("optimizer") is not None:
-        optimizer.load_state_dict(payload["optimizer"])
-    return env, modules, optimizer, done
+        built = [build_modules(c, env.observation_spec[features_key(group_of(c))].shape[-1], state_dim)
+                 for c in run.configs]
+    first = env.reset() if run.resume is None else None  # first statistics from the episodes' first observations
+    learners = []
+    for modules in built:
+        modules.actor.to(run.device)
+        modules.critic.to(run.device)
+        if first is not None:
+            modules.update_normalisers(first)
+        params = list(modules.actor_net.parameters()) + list(modules.critic_net.parameters())
+        learners.append((modules, torch.optim.Adam(params, lr=run.config.hyperparameters["lr"])))
+    if payload is not None and payload.get("optimizer") is not None:
+        learners[0][1].load_state_dict(payload["optimizer"])
+    return env, learners, done
 
 
 def _log_iteration(writer: Any, timesteps: int, logs: Mapping[str, float], returns: Sequence[float],
-                   modules: Modules, fps: float) -> None:
+                   modules: Modules, fps: float | None, prefix: str = "train/") -> None:
+    """One iteration's TensorBoard scalars of a group's learner (the target's under ``target/``)."""
     for key, value in logs.items():
-        writer.add_scalar(f"train/{key}", value, timesteps)
+        writer.add_scalar(f"{prefix}{key}", value, timesteps)
     if returns:
-        writer.add_scalar("train/episode_return", float(np.mean(returns)), timesteps)
+        writer.add_scalar(f"{prefix}episode_return", float(np.mean(returns)), timesteps)
     std = modules.actor_net[2].state_independent_scale.detach().exp()
-    writer.add_scalar("train/std_speed", float(std[0]), timesteps)
-    writer.add_scalar("train/std_others", float(std[1:].mean()), timesteps)
-    writer.add_scalar("time/agent_steps_per_s", fps, timesteps)
+    writer.add_scalar(f"{prefix}std_speed", float(std[0]), timesteps)
+    writer.add_scalar(f"{prefix}std_others", float(std[1:].mean()), timesteps)
+    if fps is not None:
+        writer.add_scalar("time/agent_steps_per_s", fps, timesteps)
 
 
 def train(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides: Mapping[str, Any] | None = None,
@@ -787,7 +886,8 @@ def rollout_bytes(config: PolicyConfig, n_envs: int) -> int:
     state = (2 * ObservationLayout.for_scenario(config.make_scenario()).state.width
              if reads_state(config.algo, config.hyperparameters) else 0)
     frames = int(n_envs) * int(config.hyperparameters["rollout_steps"])
-    return 3 * frames * 4 * (int(layout["n_chasers"]) * per_agent + state)
+    agents = 1 if config.team == "target" else int(layout["n_chasers"])
+    return 3 * frames * 4 * (agents * per_agent + state)
 
 
 def iteration_timesteps(config: PolicyConfig, n_envs: int) -> int:
@@ -797,71 +897,78 @@ def iteration_timesteps(config: PolicyConfig, n_envs: int) -> int:
 
 @dataclass
 class _Training:
-    """The parts of one training session, built in a fixed order (the torch seed is drawn from in it)."""
+    """The parts of one training session, built in a fixed order (the torch seed is drawn from in it):
+    one :class:`_Team` per trained group, the chasers first."""
 
     env: TransformedEnv
-    modules: Modules
-    optimizer: torch.optim.Optimizer
+    teams: list[_Team]
     done: int
-    loss: ClipPPOLoss
     collector: Collector
-    buffer: ReplayBuffer
-    rewards: TrainingReward
-    returns: EpisodeReturns
     frames_per_batch: int
     iterations: int
 
 
 def _setup(run: TrainingRun) -> _Training:
-    hp, n = run.config.hyperparameters, int(run.config.layout["n_chasers"])
-    env, modules, optimizer, done = _start(run)
+    hp = run.config.hyperparameters
+    env, learners, done = _start(run)
     frames_per_batch = run.n_envs * hp["rollout_steps"]
     iterations = math.ceil(run.timesteps / iteration_timesteps(run.config, run.n_envs))
-    loss = _ppo_loss(modules, hp)
-    collector = Collector(env, modules.actor, frames_per_batch=frames_per_batch,
+    teams = []
+    for config, (modules, optimizer) in zip(run.configs, learners):
+        n = 1 if config.team == "target" else int(config.layout["n_chasers"])
+        buffer = ReplayBuffer(storage=LazyTensorStorage(frames_per_batch, device=run.device),
+                              sampler=SamplerWithoutReplacement(), batch_size=hp["minibatch_frames"])
+        teams.append(_Team(config, modules, optimizer, _ppo_loss(modules, hp), buffer,
+                           TrainingReward(hp, run.n_envs, n, modules.group), EpisodeReturns(run.n_envs, n, modules.group)))
+    policy = teams[0].modules.actor if len(teams) == 1 else TensorDictSequential(*(t.modules.actor for t in teams))
+    collector = Collector(env, policy, frames_per_batch=frames_per_batch,
                           total_frames=iterations * frames_per_batch, device=run.device, storing_device=run.device,
                           auto_register_policy_transforms=False)
-    buffer = ReplayBuffer(storage=LazyTensorStorage(frames_per_batch, device=run.device),
-                          sampler=SamplerWithoutReplacement(), batch_size=hp["minibatch_frames"])
-    return _Training(env, modules, optimizer, done, loss, collector, buffer, TrainingReward(hp, run.n_envs, n),
-                     EpisodeReturns(run.n_envs, n), frames_per_batch, iterations)
+    return _Training(env, teams, done, collector, frames_per_batch, iterations)
 
 
 def _iterate(run: TrainingRun, parts: _Training, monitor: _Monitor, writer: Any, bar: Any,
              stop: Callable[[], bool] | None) -> tuple[int, bool]:
-    """Collect and update until the frames are done or ``stop()``; the agent timesteps trained and
-    whether ``stop`` ended it."""
-    hp, n = run.config.hyperparameters, int(run.config.layout["n_chasers"])
-    optimizer, agent_steps = parts.optimizer, parts.frames_per_batch * n
+    """Collect and update every group until the frames are done or ``stop()``; the agent timesteps
+    trained (the chasers') and whether ``stop`` ended it."""
+    hp, chasers = run.config.hyperparameters, parts.teams[0]
+    agent_steps = parts.frames_per_batch * chasers.n_agents
     steps = parts.done
-    monitor.validate(steps, optimizer)
+    monitor.validate(steps)
     for k, data in enumerate(parts.collector):
         t_iter = time.time()
-        if hp["lr_schedule"] == "linear":
-            for group in optimizer.param_groups:
-                group["lr"] = hp["lr"] * (1.0 - k / parts.iterations)
-        parts.rewards(data)
-        finished = parts.returns(data)
-        logs = _update(parts.loss, optimizer, parts.buffer, data, hp)
-        parts.modules.update_normalisers(data)
+        finished = []
+        for team in parts.teams:
+            if hp["lr_schedule"] == "linear":
+                for group in team.optimizer.param_groups:
+                    group["lr"] = hp["lr"] * (1.0 - k / parts.iterations)
+            team.rewards(data)
+            returns = team.returns(data)
+            logs = _update(team.loss, team.optimizer, team.buffer, data, hp, team.modules.group)
+            team.modules.update_normalisers(data)
+            if team is chasers:
+                finished, chaser_logs = returns, logs
+            else:
+                _log_iteration(writer, steps + agent_steps, logs, returns, team.modules, None, prefix="target/")
         parts.collector.update_policy_weights_()
         before, steps = steps, steps + agent_steps
-        _log_iteration(writer, steps, logs, finished, parts.modules, agent_steps / max(time.time() - t_iter, 1e-9))
+        _log_iteration(writer, steps, chaser_logs, finished, chasers.modules, agent_steps / max(time.time() - t_iter, 1e-9))
         bar.update(agent_steps)
         if finished:
             bar.set_postfix(episode_return=f"{np.mean(finished):.1f}", refresh=False)
-        monitor.after(before, steps, optimizer)
+        monitor.after(before, steps)
         if stop is not None and stop():
             return steps, True
     if monitor.validation.last != steps:
-        monitor.validate(steps, optimizer)
+        monitor.validate(steps)
     return steps, False
 
 
 def train_run(run: TrainingRun, progress: bool = True, *, stop: Callable[[], bool] | None = None,
               on_checkpoint: Callable[[int], None] | None = None,
               on_save: Callable[[Path, int], None] | None = None) -> dict[str, Any]:
-    """Train a resolved ``run`` (:func:`resolve`), creating its logdir; returns what :func:`train` does.
+    """Train a resolved ``run`` (:func:`resolve`), creating its logdir; returns what :func:`train` does
+    (and, where both teams train, ``target_checkpoint`` and ``target_policy``).
 
     ``stop`` is asked after every iteration: when it says True, training ends there (the networks
     have trained on every timestep counted), ``final_model.pt`` is saved without a last validation
@@ -878,22 +985,27 @@ def train_run(run: TrainingRun, progress: bool = True, *, stop: Callable[[], boo
     run.logdir.mkdir(parents=True, exist_ok=True)
     parts = _setup(run)
     writer = SummaryWriter(str(run.logdir / "tb"))
-    monitor = _Monitor(run, parts.modules, writer, run.config.algo.upper(), t0, on_checkpoint, on_save)
-    bar = tqdm(total=parts.iterations * parts.frames_per_batch * int(run.config.layout["n_chasers"]),
+    monitor = _Monitor(run, parts.teams, writer, run.config.algo.upper(), t0, on_checkpoint, on_save)
+    bar = tqdm(total=parts.iterations * parts.frames_per_batch * parts.teams[0].n_agents,
                disable=not progress, unit="agent steps", desc=f"{run.config.algo} {run.config.scenario}")
     try:
         steps, interrupted = _iterate(run, parts, monitor, writer, bar, stop)
-        final = monitor.save(run.logdir / "final_model.pt", parts.optimizer, steps)
+        final = monitor.save(run.logdir / "final_model.pt", steps)
     finally:
         bar.close()
         parts.collector.shutdown()
         writer.close()
         torch.set_num_threads(threads)
-    config = dataclasses.replace(run.config, obs_norm=parts.modules.obs_norm())
-    return {"checkpoint": str(final), "best": str(run.logdir / "best_model.pt"), "timesteps": steps,
-            "interrupted": interrupted,
-            "train_seconds": round(time.time() - t0, 1), "history": monitor.validation.history,
-            "config": json.loads(config.to_json()), "policy": TorchRLPolicy(parts.modules.actor, config)}
+    trained = [(t, dataclasses.replace(t.config, obs_norm=t.modules.obs_norm())) for t in parts.teams]
+    (chasers, config), *target = trained
+    summary = {"checkpoint": str(final), "best": str(run.logdir / "best_model.pt"), "timesteps": steps,
+               "interrupted": interrupted,
+               "train_seconds": round(time.time() - t0, 1), "history": monitor.validation.history,
+               "config": json.loads(config.to_json()), "policy": TorchRLPolicy(chasers.modules.actor, config)}
+    for team, target_config in target:
+        summary["target_checkpoint"] = str(team_path(final, target_config))
+        summary["target_policy"] = TorchRLPolicy(team.modules.actor, target_config)
+    return summary
 
 
 # ---------------------------------------------------------------------------------------------
@@ -924,9 +1036,11 @@ def prepare(request: Request, options: TorchRLOptions) -> Prepared:
     except (TypeError, ValueError) as exc:
         raise ValueError(f"--hp: {exc}") from None
     config = make_config(algo, request.scenario, request.overrides, hyper)
+    game = isinstance(config.make_scenario().target_program, AgentTarget)
+    configs = [config] + ([make_config(algo, request.scenario, request.overrides, hyper, team="target")] if game else [])
     check_memory(f"--hp rollout_steps={hyper['rollout_steps']} x {n_envs} episodes (--n-envs)",
-                 f"{algo.upper()}'s rollout ({config.layout['n_chasers']} agents a frame, and its copies in an update)",
-                 rollout_bytes(config, n_envs))
+                 f"{algo.upper()}'s rollout ({config.layout['n_chasers'] + game} agents a frame, and its copies in an "
+                 "update)", sum(rollout_bytes(c, n_envs) for c in configs))
     rollout = iteration_timesteps(config, n_envs)
     total = whole_rollouts(requested, rollout)
     notes = () if total == requested else (
@@ -935,8 +1049,11 @@ def prepare(request: Request, options: TorchRLOptions) -> Prepared:
     logdir, plan = request.plan(f"{algo}-{request.scenario}-{request.overrides['obs_mode']}-s{request.seed}")
     run = resolve(algo, request.scenario, request.overrides, total, n_envs, request.seed, device, logdir, hyper,
                   options.val_episodes, options.resume, request.threads)
+    # in the game both teams train: the chasers are evaluated against the target trained beside them
+    target = str(team_path(Path(logdir) / "final_model.pt", run.target_config)) if game else None
     return Prepared(plan, algo.upper(), run.config.scenario, run.config.overrides, json.loads(run.config.to_json()),
-                    request.seed, run.config.versions, requested, run.start, run.start + total, run, notes)
+                    request.seed, run.config.versions, requested, run.start, run.start + total, run, notes,
+                    opponent=target)
 
 
 def learn(run: TrainingRun, session: Session) -> Trained:
@@ -944,13 +1061,16 @@ def learn(run: TrainingRun, session: Session) -> Trained:
     the current iteration (the final model is saved)."""
     config = run.config
     n = config.layout["n_chasers"]
+    both = " and the target (both teams train)" if run.target_config is not None else ""
     print(f"[train] {config.algo.upper()} on {config.scenario!r} ({config.overrides}), {run.timesteps:,} agent "
-          f"timesteps from {run.start:,}, {run.n_envs} episodes x {n} chasers (TorchRL), device {run.device}, "
+          f"timesteps from {run.start:,}, {run.n_envs} episodes x {n} chasers{both} (TorchRL), device {run.device}, "
           f"logdir {session.run.path}", flush=True)
     summary = train_run(run, session.progress_bar, stop=session.stop, on_checkpoint=session.run.progress,
                         on_save=session.run.record_model)
     session.run.progress(summary["timesteps"])
     line = f"{summary['timesteps']:,} agent timesteps, {run.n_envs} episodes x {n} chasers, seed {run.seed}"
+    if run.target_config is not None:
+        line += f", every row against the target trained beside them ({Path(summary['target_checkpoint']).name})"
     return Trained(summary["checkpoint"], summary["timesteps"], line, summary["train_seconds"],
                    {"config": summary["config"], "timesteps": summary["timesteps"]}, summary["interrupted"])
 

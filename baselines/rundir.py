@@ -52,7 +52,8 @@ LOCK = "run.lock"
 #: Where a run keeps the replay buffer of its latest model (off-policy learners).
 REPLAY_BUFFER = "replay_buffer.pkl"
 #: Everything a train.py run may write into its logdir, whichever learner trains it (names or patterns).
-OUTPUTS = (MANIFEST, LOCK, REPLAY_BUFFER, "final_model.*", "best_model.*", "evaluations.json", "learning_curve.png",
+OUTPUTS = (MANIFEST, LOCK, REPLAY_BUFFER, "final_model.*", "best_model.*", "final_target_model.*", "best_target_model.*",
+           "evaluations.json", "learning_curve.png",
            "results.json", "results.md", "history.json", "checkpoints", "checkpoint", "tb")
 #: Checkpoints a run saves by default (at every quarter of it).
 CHECKPOINTS = 4

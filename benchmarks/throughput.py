@@ -479,7 +479,8 @@ def print_cold_start(cs: dict[str, Any]) -> None:
 
 
 #: A process that keeps one core busy for the given seconds (the ``contention`` section's competitor).
-_SPINNER = "import time\nend = time.perf_counter() + {seconds}\nwhile time.perf_counter() < end:\n    pass\n"
+_SPINNER = ("import time\nprint('spinning', flush=True)\nend = time.perf_counter() + {seconds}\n"
+            "while time.perf_counter() < end:\n    pass\n")
 
 
 def _timed_steps(step: Callable[[], None], seconds: float) -> float:
@@ -499,7 +500,7 @@ def contention(budget: float, reps: int) -> dict[str, Any] | None:
     threads = numba.get_num_threads()
     if threads < 2:
         return None
-    out: dict[str, Any] = {"threads": threads, "target": CONTENTION_TARGET,
+    out: dict[str, Any] = {"threads": threads, "target": CONTENTION_TARGET, "budget_s": budget, "reps": reps,
                            "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"), "modes": {}}
     for mode in ("measurement", "estimate"):
         step, _ = world_case(mode, 1024, section="contention").make({"resets": 0})
@@ -507,10 +508,14 @@ def contention(budget: float, reps: int) -> dict[str, Any] | None:
             numba.set_num_threads(n)
             step()
         seconds = 2 * reps * budget + 30.0  # outlives the timing; killed when it is done
-        spinner = subprocess.Popen([sys.executable, "-c", _SPINNER.format(seconds=seconds)])
+        spinner = subprocess.Popen([sys.executable, "-c", _SPINNER.format(seconds=seconds)], stdout=subprocess.PIPE,
+                                   text=True)
         try:
-            if hasattr(os, "sched_setaffinity"):
+            spinner.stdout.readline()  # its interpreter is up and spinning before the clock starts
+            try:
                 os.sched_setaffinity(spinner.pid, {min(os.sched_getaffinity(0))})
+            except (AttributeError, OSError):  # no affinity on this OS, or not allowed: it competes unpinned
+                pass
             times: dict[str, list[float]] = {"serial": [], "threaded": []}
             for _ in range(reps):
                 for name, n in (("serial", 1), ("threaded", threads)):
@@ -518,7 +523,7 @@ def contention(budget: float, reps: int) -> dict[str, Any] | None:
                     times[name].append(_timed_steps(step, budget))
         finally:
             spinner.kill()
-            spinner.wait()
+            spinner.communicate()
             numba.set_num_threads(threads)
         serial, threaded = (1e3 * statistics.median(times[k]) for k in ("serial", "threaded"))
         out["modes"][mode] = {"serial_ms": serial, "threaded_ms": threaded, "ratio": threaded / serial,

@@ -305,10 +305,20 @@ def test_mappo_and_ippo_train_both_teams_of_the_game_at_once(tmp_path, algo, cap
     np.testing.assert_allclose(target.act({TARGET_AGENT: world.observe_target()[0]})[TARGET_AGENT], actions[0],
                                rtol=1e-5, atol=1e-7)
     assert evaluate(chasers, sc, 1, TEST_SEED, target=target).summary()["length"][0] == sc.max_steps
+    if algo == "ippo":
+        return
+    # a new run from the pair's checkpoints (the command an interrupted run prints), and --overwrite of the run
+    again = tmp_path / "again"
+    train.main(["--algo", algo, "--scenario", "pursuit_evasion", "--logdir", str(again),
+                "--resume", str(logdir / "checkpoints" / "model_768_steps.pt"), *tiny])
+    for name in ("final_model.pt", "final_target_model.pt"):
+        assert read_checkpoint(again / name, algo)[0]["timesteps"] == 2 * 768
+    train.main(["--algo", algo, "--scenario", "pursuit_evasion", "--logdir", str(logdir), "--overwrite", *tiny])
+    (logdir / "final_target_model.pt").unlink()
     with pytest.raises(SystemExit):  # one team's checkpoint cannot start a run that trains both
-        train.main(["--algo", algo, "--scenario", "pursuit_evasion", "--logdir", str(tmp_path / "again"),
+        train.main(["--algo", algo, "--scenario", "pursuit_evasion", "--logdir", str(tmp_path / "third"),
                     "--resume", str(logdir / "final_model.pt"), *tiny])
-    assert "trains both teams" in capsys.readouterr().err
+    assert "final_target_model.pt' must lie beside" in capsys.readouterr().err
 
 
 def torch_allclose(a, b) -> bool:

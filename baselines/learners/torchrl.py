@@ -32,8 +32,8 @@ its one agent), its own optimiser and minibatches, and learns from the env's zer
 unshaped; the collector's policy runs both actors. The chasers are validated against the target
 as it is at each point; every model file is written for both teams (``final_model.pt`` and
 ``final_target_model.pt``, the checkpoints likewise), and the final table flies every row against
-the trained target. ``--timesteps`` counts the chasers' agent steps. Such a run cannot start from
-one team's checkpoint (``--resume`` is refused).
+the trained target. ``--timesteps`` counts the chasers' agent steps. ``--resume MODEL.pt`` starts
+such a run from both teams' checkpoints of that point (the target's beside it, :func:`team_path`).
 
 A checkpoint (``.pt``) holds the networks and a :class:`baselines.policy_config.PolicyConfig`
 (algorithm, scenario and overrides, hyperparameters, observation layout, the normalisation
@@ -119,6 +119,11 @@ CRITIC_INPUTS = ("state", "team")
 def group_of(config: PolicyConfig) -> str:
     """The TorchRL env's agent group a policy of ``config`` plays: ``"chasers"`` or ``"target"``."""
     return TARGET_GROUP if config.team == "target" else GROUP
+
+
+def n_agents(config: PolicyConfig) -> int:
+    """The agents of the group ``config``'s team plays: its chasers, or the one target agent."""
+    return 1 if config.team == "target" else int(config.layout["n_chasers"])
 
 
 def features_key(group: str) -> tuple[str, str]:
@@ -401,7 +406,7 @@ def build_modules(config: PolicyConfig, n_features: int, state_dim: int | None) 
     """Actor and critic for ``config`` (``state_dim``: the env's state width, None if it has none),
     of the agent group its team plays: the chasers, or the target agent (a group of one)."""
     g = group_of(config)
-    hp, n = config.hyperparameters, 1 if g == TARGET_GROUP else int(config.layout["n_chasers"])
+    hp, n = config.hyperparameters, n_agents(config)
     features = features_key(g)
     action_dim = int(config.layout["action_dim"])
     arch = hp["net_arch"]
@@ -472,7 +477,7 @@ class TorchRLPolicy(BatchPolicy):
         self.group = group_of(config)
         self.name = name or config.algo.upper() + (" evader" if self.team == "target" else "")
         self.residual_scale = None
-        self.n = 1 if self.team == "target" else int(config.layout["n_chasers"])
+        self.n = n_agents(config)
         self.obs_dim = int(config.layout["observation_dim"])
         self.action_dim = int(config.layout["action_dim"])
         self.agents = [TARGET_AGENT] if self.team == "target" else agent_names(self.n)
@@ -570,13 +575,13 @@ class TrainingReward:
     the env's per-agent reward plus the potential-based shaping of :mod:`baselines.shaping`
     (a truncation keeps ``Phi(s')``, as GAE bootstraps there), then divided by the
     running standard deviation of each agent's discounted return (clipped to +-10). The shaping is
-    of the chasers' distance to their slots: the target agent's reward is the env's zero-sum one
-    unshaped (as ``train.py --team target`` trains it)."""
+    of the chasers' distance to their slots: a target agent's config has none
+    (:func:`game_target_config`)."""
 
     def __init__(self, hyperparameters: Mapping[str, Any], n_envs: int, n_agents: int, group: str = GROUP) -> None:
         self.group = group
         self.gamma = float(hyperparameters["gamma"])
-        self.shaping = hyperparameters["shaping"] != "none" and group == GROUP
+        self.shaping = hyperparameters["shaping"] != "none"
         self.scale = float(hyperparameters["shaping_scale"])
         self.normalize = bool(hyperparameters["normalize_reward"])
         self.returns = torch.zeros(n_envs, n_agents, 1, dtype=torch.float64)
@@ -653,11 +658,7 @@ def resolve(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides: Ma
     """Check every argument of :func:`train`: nothing is created, written or trained (``logdir``
     must exist and take new files, or be creatable)."""
     config = make_config(algo, scenario, overrides, hyperparameters)
-    target_config = make_config(algo, scenario, overrides, hyperparameters, team="target") \
-        if isinstance(config.make_scenario().target_program, AgentTarget) else None
-    if target_config is not None and resume is not None:
-        raise ValueError(f"--resume: a {algo} run of the pursuit-evasion game trains both teams; starting it from one "
-                         "team's checkpoint is not supported")
+    target_config = game_target_config(config)
     timesteps = positive_int("timesteps", DEFAULT_TIMESTEPS if timesteps is None else timesteps)
     n_envs = positive_int("n_envs", DEFAULT_N_ENVS if n_envs is None else n_envs)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -673,17 +674,13 @@ def resolve(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides: Ma
     start = 0
     if resume is not None:
         resume = Path(resume)
-        source = f"resume checkpoint {str(resume)!r}"
-        payload, saved = read_checkpoint(resume, algo)
-        check_layout(saved, config.make_scenario(), source)
-        try:
-            restore_modules(payload, config)
-        except (RuntimeError, KeyError) as exc:  # load_state_dict on networks of another shape
-            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            raise ValueError(f"{source} does not fit the networks of these hyperparameters (net_arch "
-                             f"{hp['net_arch']}; it was trained with {saved.hyperparameters.get('net_arch')}): "
-                             f"{first}") from None
-        start = int(payload.get("timesteps", 0))
+        start = _resumable(resume, config)
+        if target_config is not None:  # the game: the target's checkpoint of the same point, beside it
+            target = team_path(resume, target_config)
+            if not target.is_file():
+                raise ValueError(f"--resume: a {algo} run of the pursuit-evasion game trains both teams; the target's "
+                                 f"checkpoint {str(target)!r} must lie beside {str(resume)!r}")
+            _resumable(target, target_config)
     name = f"{algo}-{scenario}-{ObsMode(config.make_scenario().obs_mode).value}-s{seed}"
     logdir = Path(logdir) if logdir is not None else Path("runs") / name
     output_dir("logdir", logdir)
@@ -695,6 +692,34 @@ def resolve(algo: str = "mappo", scenario: str = DEFAULT_SCENARIO, overrides: Ma
         target_config = dataclasses.replace(target_config, train=train_settings)
     return TrainingRun(config, logdir, device, timesteps, n_envs, int(seed), val_episodes, threads, resume, start,
                        target_config)
+
+
+def game_target_config(config: PolicyConfig) -> PolicyConfig | None:
+    """The target agent's config beside the chasers' ``config`` where its scenario has a target
+    agent (both teams train), else None: the same algorithm, scenario and hyperparameters, but no
+    shaping (the target learns from its zero-sum reward, as ``train.py --team target`` does)."""
+    if not isinstance(config.make_scenario().target_program, AgentTarget):
+        return None
+    return make_config(config.algo, config.scenario, config.overrides, {**config.hyperparameters, "shaping": "none"},
+                       dict(config.train), team="target")
+
+
+def _resumable(path: Path, config: PolicyConfig) -> int:
+    """The agent timesteps the checkpoint ``path`` was trained for, once checked against ``config``:
+    its algorithm, its team, its observation layout and the networks it fits."""
+    source = f"resume checkpoint {str(path)!r}"
+    payload, saved = read_checkpoint(path, config.algo)
+    if saved.team != config.team:
+        raise ValueError(f"{source} flies the {saved.team}; this run trains the {config.team} from it")
+    check_layout(saved, config.make_scenario(), source)
+    try:
+        restore_modules(payload, config)
+    except (RuntimeError, KeyError) as exc:  # load_state_dict on networks of another shape
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ValueError(f"{source} does not fit the networks of these hyperparameters (net_arch "
+                         f"{config.hyperparameters['net_arch']}; it was trained with "
+                         f"{saved.hyperparameters.get('net_arch')}): {first}") from None
+    return int(payload.get("timesteps", 0))
 
 
 def _ppo_loss(modules: Modules, hp: Mapping[str, Any]) -> ClipPPOLoss:
@@ -761,7 +786,7 @@ class _Team:
 
     @property
     def n_agents(self) -> int:
-        return 1 if self.config.team == "target" else int(self.config.layout["n_chasers"])
+        return n_agents(self.config)
 
 
 class _Monitor:
@@ -817,11 +842,11 @@ def _start(run: TrainingRun) -> tuple[TransformedEnv, list[tuple[Modules, torch.
     torch.manual_seed(run.seed)
     env = make_env(run.config, run.n_envs, run.seed, run.device, run.target_config)
     state_dim = env.observation_spec["state"].shape[-1] if "state" in env.observation_spec.keys() else None
-    done, payload = 0, None
-    if run.resume is not None:
-        payload, _ = read_checkpoint(run.resume, run.config.algo)
-        built = [restore_modules(payload, run.config)]
-        done = int(payload.get("timesteps", 0))
+    done, payloads = 0, []
+    if run.resume is not None:  # every team from its checkpoint of that point (team_path)
+        payloads = [read_checkpoint(team_path(run.resume, c), c.algo)[0] for c in run.configs]
+        built = [restore_modules(p, c) for p, c in zip(payloads, run.configs)]
+        done = int(payloads[0].get("timesteps", 0))
     else:
         built = [build_modules(c, env.observation_spec[features_key(group_of(c))].shape[-1], state_dim)
                  for c in run.configs]
@@ -834,8 +859,9 @@ def _start(run: TrainingRun) -> tuple[TransformedEnv, list[tuple[Modules, torch.
             modules.update_normalisers(first)
         params = list(modules.actor_net.parameters()) + list(modules.critic_net.parameters())
         learners.append((modules, torch.optim.Adam(params, lr=run.config.hyperparameters["lr"])))
-    if payload is not None and payload.get("optimizer") is not None:
-        learners[0][1].load_state_dict(payload["optimizer"])
+    for (_, optimizer), payload in zip(learners, payloads):
+        if payload.get("optimizer") is not None:
+            optimizer.load_state_dict(payload["optimizer"])
     return env, learners, done
 
 
@@ -886,8 +912,7 @@ def rollout_bytes(config: PolicyConfig, n_envs: int) -> int:
     state = (2 * ObservationLayout.for_scenario(config.make_scenario()).state.width
              if reads_state(config.algo, config.hyperparameters) else 0)
     frames = int(n_envs) * int(config.hyperparameters["rollout_steps"])
-    agents = 1 if config.team == "target" else int(layout["n_chasers"])
-    return 3 * frames * 4 * (agents * per_agent + state)
+    return 3 * frames * 4 * (n_agents(config) * per_agent + state)  # MAPPO's state: once per team, erring high
 
 
 def iteration_timesteps(config: PolicyConfig, n_envs: int) -> int:
@@ -915,11 +940,12 @@ def _setup(run: TrainingRun) -> _Training:
     iterations = math.ceil(run.timesteps / iteration_timesteps(run.config, run.n_envs))
     teams = []
     for config, (modules, optimizer) in zip(run.configs, learners):
-        n = 1 if config.team == "target" else int(config.layout["n_chasers"])
+        n = n_agents(config)
         buffer = ReplayBuffer(storage=LazyTensorStorage(frames_per_batch, device=run.device),
                               sampler=SamplerWithoutReplacement(), batch_size=hp["minibatch_frames"])
         teams.append(_Team(config, modules, optimizer, _ppo_loss(modules, hp), buffer,
-                           TrainingReward(hp, run.n_envs, n, modules.group), EpisodeReturns(run.n_envs, n, modules.group)))
+                           TrainingReward(config.hyperparameters, run.n_envs, n, modules.group),
+                           EpisodeReturns(run.n_envs, n, modules.group)))
     policy = teams[0].modules.actor if len(teams) == 1 else TensorDictSequential(*(t.modules.actor for t in teams))
     collector = Collector(env, policy, frames_per_batch=frames_per_batch,
                           total_frames=iterations * frames_per_batch, device=run.device, storing_device=run.device,
@@ -940,8 +966,8 @@ def _iterate(run: TrainingRun, parts: _Training, monitor: _Monitor, writer: Any,
         finished = []
         for team in parts.teams:
             if hp["lr_schedule"] == "linear":
-                for group in team.optimizer.param_groups:
-                    group["lr"] = hp["lr"] * (1.0 - k / parts.iterations)
+                for param_group in team.optimizer.param_groups:
+                    param_group["lr"] = hp["lr"] * (1.0 - k / parts.iterations)
             team.rewards(data)
             returns = team.returns(data)
             logs = _update(team.loss, team.optimizer, team.buffer, data, hp, team.modules.group)
@@ -1036,10 +1062,10 @@ def prepare(request: Request, options: TorchRLOptions) -> Prepared:
     except (TypeError, ValueError) as exc:
         raise ValueError(f"--hp: {exc}") from None
     config = make_config(algo, request.scenario, request.overrides, hyper)
-    game = isinstance(config.make_scenario().target_program, AgentTarget)
-    configs = [config] + ([make_config(algo, request.scenario, request.overrides, hyper, team="target")] if game else [])
+    target_config = game_target_config(config)
+    configs = [config] + ([] if target_config is None else [target_config])
     check_memory(f"--hp rollout_steps={hyper['rollout_steps']} x {n_envs} episodes (--n-envs)",
-                 f"{algo.upper()}'s rollout ({config.layout['n_chasers'] + game} agents a frame, and its copies in an "
+                 f"{algo.upper()}'s rollout ({sum(n_agents(c) for c in configs)} agents a frame, and its copies in an "
                  "update)", sum(rollout_bytes(c, n_envs) for c in configs))
     rollout = iteration_timesteps(config, n_envs)
     total = whole_rollouts(requested, rollout)
@@ -1050,7 +1076,7 @@ def prepare(request: Request, options: TorchRLOptions) -> Prepared:
     run = resolve(algo, request.scenario, request.overrides, total, n_envs, request.seed, device, logdir, hyper,
                   options.val_episodes, options.resume, request.threads)
     # in the game both teams train: the chasers are evaluated against the target trained beside them
-    target = str(team_path(Path(logdir) / "final_model.pt", run.target_config)) if game else None
+    target = None if run.target_config is None else str(team_path(Path(logdir) / "final_model.pt", run.target_config))
     return Prepared(plan, algo.upper(), run.config.scenario, run.config.overrides, json.loads(run.config.to_json()),
                     request.seed, run.config.versions, requested, run.start, run.start + total, run, notes,
                     opponent=target)

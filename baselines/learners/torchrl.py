@@ -784,10 +784,6 @@ class _Team:
     rewards: TrainingReward
     returns: EpisodeReturns
 
-    @property
-    def n_agents(self) -> int:
-        return n_agents(self.config)
-
 
 class _Monitor:
     """Validation on fixed seeds (:class:`baselines.validation.Validation`: ``evaluations.json``, the
@@ -958,7 +954,7 @@ def _iterate(run: TrainingRun, parts: _Training, monitor: _Monitor, writer: Any,
     """Collect and update every group until the frames are done or ``stop()``; the agent timesteps
     trained (the chasers') and whether ``stop`` ended it."""
     hp, chasers = run.config.hyperparameters, parts.teams[0]
-    agent_steps = parts.frames_per_batch * chasers.n_agents
+    agent_steps = parts.frames_per_batch * n_agents(chasers.config)
     steps = parts.done
     monitor.validate(steps)
     for k, data in enumerate(parts.collector):
@@ -1012,7 +1008,7 @@ def train_run(run: TrainingRun, progress: bool = True, *, stop: Callable[[], boo
     parts = _setup(run)
     writer = SummaryWriter(str(run.logdir / "tb"))
     monitor = _Monitor(run, parts.teams, writer, run.config.algo.upper(), t0, on_checkpoint, on_save)
-    bar = tqdm(total=parts.iterations * parts.frames_per_batch * parts.teams[0].n_agents,
+    bar = tqdm(total=parts.iterations * parts.frames_per_batch * n_agents(run.config),
                disable=not progress, unit="agent steps", desc=f"{run.config.algo} {run.config.scenario}")
     try:
         steps, interrupted = _iterate(run, parts, monitor, writer, bar, stop)
@@ -1062,11 +1058,6 @@ def prepare(request: Request, options: TorchRLOptions) -> Prepared:
     except (TypeError, ValueError) as exc:
         raise ValueError(f"--hp: {exc}") from None
     config = make_config(algo, request.scenario, request.overrides, hyper)
-    target_config = game_target_config(config)
-    configs = [config] + ([] if target_config is None else [target_config])
-    check_memory(f"--hp rollout_steps={hyper['rollout_steps']} x {n_envs} episodes (--n-envs)",
-                 f"{algo.upper()}'s rollout ({sum(n_agents(c) for c in configs)} agents a frame, and its copies in an "
-                 "update)", sum(rollout_bytes(c, n_envs) for c in configs))
     rollout = iteration_timesteps(config, n_envs)
     total = whole_rollouts(requested, rollout)
     notes = () if total == requested else (
@@ -1075,6 +1066,9 @@ def prepare(request: Request, options: TorchRLOptions) -> Prepared:
     logdir, plan = request.plan(f"{algo}-{request.scenario}-{request.overrides['obs_mode']}-s{request.seed}")
     run = resolve(algo, request.scenario, request.overrides, total, n_envs, request.seed, device, logdir, hyper,
                   options.val_episodes, options.resume, request.threads)
+    check_memory(f"--hp rollout_steps={hyper['rollout_steps']} x {n_envs} episodes (--n-envs)",
+                 f"{algo.upper()}'s rollout ({sum(n_agents(c) for c in run.configs)} agents a frame, and its copies "
+                 "in an update)", sum(rollout_bytes(c, n_envs) for c in run.configs))
     # in the game both teams train: the chasers are evaluated against the target trained beside them
     target = None if run.target_config is None else str(team_path(Path(logdir) / "final_model.pt", run.target_config))
     return Prepared(plan, algo.upper(), run.config.scenario, run.config.overrides, json.loads(run.config.to_json()),
